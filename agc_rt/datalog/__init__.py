@@ -1,0 +1,1 @@
+"""Cycle sinks: MCAP and in-memory."""

@@ -1,0 +1,116 @@
+"""Records that flow through one control cycle.
+
+Everything is in SI units (m, m/s, Pa, rad/s, s). Raw CAN units never appear here; they live in
+``drivers/scaling.py`` only. Records are frozen and slotted: cheap to build, safe to hand to the
+logger thread.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Mapping
+
+
+class DriveState(enum.IntEnum):
+    """CiA 402 power state machine states, as decoded from the statusword."""
+
+    UNKNOWN = 0
+    NOT_READY_TO_SWITCH_ON = 1
+    SWITCH_ON_DISABLED = 2
+    READY_TO_SWITCH_ON = 3
+    SWITCHED_ON = 4
+    OPERATION_ENABLED = 5
+    QUICK_STOP_ACTIVE = 6
+    FAULT_REACTION_ACTIVE = 7
+    FAULT = 8
+
+
+class Health(enum.IntFlag):
+    """Facts a ``Hardware.read`` reports about the communication; the supervisor judges them."""
+
+    OK = 0
+    STALE_POSITION = 1 << 0  #: no fresh position sample this cycle
+    STALE_PRESSURE = 1 << 1  #: no fresh pressure sample this cycle
+    STALE_DRIVE = 1 << 2  #: no fresh drive status this cycle
+    BAD_FRAME = 1 << 3  #: a frame of the wrong length or content was dropped
+    EMCY = 1 << 4  #: an emergency message arrived (code in ``Measurement.emcy_code``)
+    HEARTBEAT_LOST = 1 << 5  #: a node's heartbeat timed out
+    BUS_ERROR = 1 << 6  #: the CAN controller reported an error (passive, overrun, send failure)
+    BUS_OFF = 1 << 7  #: the CAN controller is bus-off
+    SENSOR_FAULT = 1 << 8  #: a sensor flagged its own value invalid (out of range, open circuit)
+
+
+STALE_ANY = Health.STALE_POSITION | Health.STALE_PRESSURE | Health.STALE_DRIVE
+
+
+class Verdict(enum.IntEnum):
+    """The supervisor's decision for one cycle."""
+
+    OK = 0  #: apply the shaped command
+    HOLD = 1  #: hold the last good command this cycle (transient, e.g. one stale sample)
+    TRIP = 2  #: go to the safe state and end the active phase
+
+
+@dataclass(frozen=True, slots=True)
+class Tick:
+    """One pacer tick."""
+
+    seq: int  #: cycle number, 0 at start, +1 per cycle (skipped cycles still count)
+    t: float  #: [s] scheduled cycle time since the loop started
+    dt: float  #: [s] time since the previous executed cycle (period x (1 + missed))
+    lateness: float = 0.0  #: [s] wake-up time minus scheduled time (0 in lockstep)
+    missed: int = 0  #: periods skipped since the previous tick (overruns)
+
+
+@dataclass(frozen=True, slots=True)
+class Measurement:
+    """The newest sample of the plant, in SI units."""
+
+    t: float  #: [s] sample instant (the SYNC)
+    x: float  #: [m] cylinder position from stroke start, + = extending, closing the gap
+    p_a: float  #: [Pa] cap-side (chamber 1) pressure, absolute
+    p_b: float  #: [Pa] rod-side (chamber 2) pressure, absolute
+    omega: float  #: [rad/s] measured servo-motor (pump) speed
+    drive: DriveState = DriveState.OPERATION_ENABLED  #: decoded CiA 402 state
+    age: float = 0.0  #: [s] > 0 when any part of the sample is reused (stale)
+    health: Health = Health.OK  #: communication facts for the supervisor
+    emcy_code: int = 0  #: last EMCY error code (CiA 301), 0 if none
+    x_true: float = math.nan  #: [m] simulation ground truth; NaN on real hardware. Never for control.
+
+
+@dataclass(frozen=True, slots=True)
+class Reference:
+    """Desired position and its analytic derivatives (the ARC needs x_d in C^3)."""
+
+    x: float  #: [m]
+    v: float = 0.0  #: [m/s]
+    a: float = 0.0  #: [m/s^2]
+    j: float = 0.0  #: [m/s^3]
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """Motor speed command."""
+
+    omega: float  #: [rad/s] speed set-point for the pump motor
+    enable: bool = True  #: False asks the hardware for the safe state (quick stop, disable)
+
+
+@dataclass(frozen=True, slots=True)
+class CycleRecord:
+    """Everything one cycle saw and did; what the logger writes."""
+
+    tick: Tick
+    meas: Measurement
+    ref: Reference
+    raw: Command  #: the controller's unshaped command
+    applied: Command  #: what was written to the hardware
+    clipped: int  #: limits.Clip flags
+    verdict: Verdict
+    reason: str  #: why the verdict is not OK ("" when OK)
+    diag: Mapping[str, float] = field(default_factory=dict)  #: controller internals
+    t_read: float = 0.0  #: [s] duration of hw.read
+    t_update: float = 0.0  #: [s] duration of controller.update + shaping + assessment
+    t_write: float = 0.0  #: [s] duration of hw.write

@@ -1,0 +1,1 @@
+"""Real device side: python-can bus, CANopen and CiA 402 behind the Hardware protocol."""

@@ -1,0 +1,1 @@
+"""CANopen services used by the driver (one module per service)."""
