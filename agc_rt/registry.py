@@ -11,6 +11,9 @@ from typing import Any
 
 from agc_rt.errors import ConfigError, NotBuilt
 
+#: each entry is a class with a nested frozen dataclass ``Config`` (built from the controller
+#: section without ``kind``) and ``__init__(self, config, model: CylinderParams, dt: float)``;
+#: it satisfies :class:`agc_rt.interfaces.Controller`.
 CONTROLLERS: dict[str, str] = {
     "pid": "agc_rt.control.pid:PidController",
     "arc_lugre": "agc_rt.control.arc:ArcLugreController",

@@ -1,0 +1,42 @@
+# agc_rt embedded default: the simulated mill, real time at 1 kHz.
+# Merge order: base.yaml < --scenario < -c files (in order) < --set dotted.key=value.
+# Units are SI everywhere (m, m/s, Pa, rad/s, s, N).
+loop:
+  rate_hz: 1000.0
+  clock: realtime          # realtime | lockstep (virtual time, as fast as possible)
+  duration: null           # [s]; null runs until stopped
+  status_every: 1.0        # [s] status line period on stderr (0 = off)
+limits:
+  omega_max: 300.0         # [rad/s] speed command saturation (motor limit 314)
+  slew_max: 2.0e4          # [rad/s^2] speed command rate limit (= drive acceleration limit)
+safety:
+  x_min: 0.0               # [m]
+  x_max: 0.100             # [m] stroke
+  p_min: -1.0e5            # [Pa] a reading below this is an open circuit
+  p_max: 3.0e7             # [Pa]
+  max_stale_cycles: 3
+  max_consecutive_overruns: 50
+run:
+  x0: 0.08206              # [m] initial position
+  seed: 1
+plant:
+  preset: S                # S (paper, symmetric) | R (single-rod); every CylinderParams field settable
+model:
+  mismatch: {}             # controllers' nominal model = plant x these factors, e.g. {beta_e: 0.8, C_t: 1.3}
+sensors: {}                # simulated sensors (sim_backend.sensors.SensorParams); defaults: 0.1 um, 16-bit pressures
+controller:
+  kind: pid                # pid | arc_lugre | arc_lugre_paper | fuzzy_imc
+reference:
+  kind: hold               # hold | scurve | sine; hold defaults to run.x0
+hardware:
+  kind: sim                # sim (in-process plant) | cia402 (CANopen drive + sensor nodes)
+log:
+  enabled: false
+control: {}
+metrics:
+  window: [2.0, null]
+  settle_from: 0.0
+  band: 2.0e-6
+scenario:
+  name: hold
+  description: Hold the initial position, open gap.
