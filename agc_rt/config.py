@@ -371,3 +371,8 @@ def load(files: typing.Sequence[Path | str] = (), sets: typing.Sequence[str] = (
 
 __all__ = ["AppConfig", "ConfigError", "build", "load", "load_tree", "resolve", "deep_merge",
            "apply_set", "read_yaml", "CONFIG_DIR", "Disturbance"]
+
+
+def yaml_dump(tree: Mapping[str, Any]) -> str:
+    """The resolved tree as YAML (what ``agc-run --check`` prints and logs embed)."""
+    return yaml.safe_dump(dict(tree), sort_keys=False, default_flow_style=None)

@@ -1,0 +1,143 @@
+"""Composition root: the only code that turns an :class:`AppConfig` into concrete objects."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from agc_rt import registry
+from agc_rt.config import AppConfig, build
+from agc_rt.interfaces import Controller, CycleSink, Hardware, Pacer, ReferenceSource
+from agc_rt.loop import ControlLoop, LoopResult
+from agc_rt.metrics import MetricsAccumulator
+from agc_rt.timing import PeriodicPacer, SteppedPacer
+from agc_rt.types import CycleRecord
+
+
+def make_controller(cfg: AppConfig) -> Controller[Any]:
+    cls = registry.load("controller", cfg.kind("controller"))
+    config = build(cls.Config, cfg.options("controller"), "controller")
+    return cls(config, cfg.nominal_model, cfg.loop.dt)  # type: ignore[no-any-return]
+
+
+def make_reference(cfg: AppConfig) -> ReferenceSource:
+    cls = registry.load("reference", cfg.kind("reference"))
+    options = cfg.options("reference")
+    names = {f.name for f in dataclasses.fields(cls)}
+    if "x0" in names and "x0" not in options:
+        options["x0"] = cfg.run.x0
+    return build(cls, options, "reference")  # type: ignore[no-any-return]
+
+
+def make_hardware(cfg: AppConfig) -> Hardware:
+    factory = registry.load("hardware", cfg.kind("hardware"))
+    return factory(cfg)  # type: ignore[no-any-return]
+
+
+def make_pacer(cfg: AppConfig) -> Pacer:
+    if cfg.loop.clock == "lockstep":
+        return SteppedPacer(cfg.loop.dt)
+    return PeriodicPacer(cfg.loop.dt)
+
+
+def make_sink(cfg: AppConfig, log_path: Path | None) -> CycleSink | None:
+    """The log sink when logging is on (``log.enabled`` or an explicit path), else None."""
+    if log_path is None and not cfg.log.get("enabled", False):
+        return None
+    factory = registry.load("sink", "mcap")
+    return factory(cfg, log_path)  # type: ignore[no-any-return]
+
+
+def validate(cfg: AppConfig) -> None:
+    """Build every plugin's config (no bus opened, nothing run). :raises ConfigError:"""
+    make_controller(cfg)
+    make_reference(cfg)
+    make_hardware(cfg).close()
+
+
+class TeeSink:
+    """Feeds each record to the run's metrics and to any number of other sinks."""
+
+    def __init__(self, metrics: MetricsAccumulator, sinks: list[CycleSink]) -> None:
+        self.metrics, self.sinks = metrics, sinks
+
+    def put(self, rec: CycleRecord) -> None:
+        self.metrics.add(rec)
+        for s in self.sinks:
+            s.put(rec)
+
+    def event(self, t: float, kind: str, message: str, **fields: object) -> None:
+        for s in self.sinks:
+            s.event(t, kind, message, **fields)
+
+    def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:
+        for s in self.sinks:
+            put = getattr(s, "put_frame", None)
+            if put is not None:
+                put(t, can_id, data, is_tx)
+
+    def close(self) -> None:
+        for s in self.sinks:
+            s.close()
+
+
+@dataclass
+class RunOutcome:
+    result: LoopResult
+    summary: dict[str, Any]
+    sinks: list[CycleSink] = field(default_factory=list)
+
+    @property
+    def records(self) -> list[CycleRecord]:
+        """The records of the first in-memory sink (empty if none)."""
+        for s in self.sinks:
+            if hasattr(s, "records"):
+                return list(getattr(s, "records"))
+        return []
+
+
+def run(cfg: AppConfig, *, sinks: list[CycleSink] | None = None, log_path: Path | None = None,
+        should_stop: Callable[[], bool] | None = None,
+        on_tick: Callable[[CycleRecord], None] | None = None) -> RunOutcome:
+    """Build everything from ``cfg`` and run the loop to its end. Returns the summary.
+
+    :raises ConfigError: a bad config (nothing started).
+    :raises HardwareError: bring-up failed (nothing driven).
+    """
+    controller = make_controller(cfg)
+    reference = make_reference(cfg)
+    all_sinks = list(sinks or [])
+    log_sink = make_sink(cfg, log_path)
+    if log_sink is not None:
+        all_sinks.append(log_sink)
+    hw = make_hardware(cfg)
+    x_final = reference(1.0e9).x if cfg.metrics.step else None
+    metrics = MetricsAccumulator(cfg.metrics, x_final)
+    tee = TeeSink(metrics, all_sinks)
+    if hasattr(hw, "frame_tap"):
+        setattr(hw, "frame_tap", tee.put_frame)
+    loop = ControlLoop(hw, controller, reference, tee, make_pacer(cfg), cfg.limits, cfg.safety,
+                       should_stop=should_stop, on_tick=on_tick)
+    result = loop.run(cfg.loop.duration)
+    summary = {
+        "scenario": cfg.scenario.name,
+        "controller": cfg.kind("controller"),
+        "hardware": cfg.kind("hardware"),
+        "clock": cfg.loop.clock,
+        "rate_hz": cfg.loop.rate_hz,
+        "duration_s": result.cycles * cfg.loop.dt,
+        "stopped_by": result.stopped_by,
+        "trip_reason": result.trip,
+        **metrics.summary(),
+    }
+    return RunOutcome(result, summary, all_sinks)
+
+
+def run_lockstep(cfg: AppConfig, *, sinks: list[CycleSink] | None = None) -> RunOutcome:
+    """Run ``cfg`` in virtual time with an in-memory sink (tools, tests, tuning)."""
+    from agc_rt.datalog.memory_sink import MemorySink
+
+    lockstep = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, clock="lockstep"))
+    return run(lockstep, sinks=[MemorySink(), *(sinks or [])])

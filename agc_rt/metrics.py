@@ -1,0 +1,156 @@
+"""Figures of merit of a run (docs/controls.md 5.3), accumulated cycle by cycle.
+
+    e(t) = x(t) - x_d(t)         (true position in simulation, measured position on hardware)
+    max_abs_error_um   = max |e| over the steady-state window W
+    rms_error_um       = sqrt(mean e^2) over W
+    p99_7_abs_error_um = 99.7th percentile of |e| over W
+    settling_time_s    = inf{t >= t_ref : |e(tau)| <= band for all tau in [t, T_end]} - t_ref
+    overshoot_um       = max(x - x_final) over the run, for a positive step (0 if none)
+    max_tracking_error_um = max |e| over the motion window
+
+Streaming and bounded in memory, so a daemon that runs for weeks can still summarise: the
+percentiles come from a log-spaced histogram (bins 0.5 % wide), exact to that resolution.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable
+
+from agc_rt.config import MetricsConfig
+from agc_rt.types import CycleRecord, Verdict
+
+
+class LogHistogram:
+    """Percentiles of positive values to 0.5 % resolution in bounded memory."""
+
+    def __init__(self, lo: float, hi: float, ratio: float = 1.005) -> None:
+        self.lo, self.log_ratio = lo, math.log(ratio)
+        self.n_bins = int(math.log(hi / lo) / self.log_ratio) + 2
+        self.counts = [0] * self.n_bins
+        self.count = 0
+        self.max = 0.0
+
+    def add(self, value: float) -> None:
+        self.count += 1
+        if value > self.max:
+            self.max = value
+        if value <= self.lo:
+            self.counts[0] += 1
+            return
+        self.counts[min(self.n_bins - 1, int(math.log(value / self.lo) / self.log_ratio) + 1)] += 1
+
+    def percentile(self, q: float) -> float | None:
+        """The value below which a fraction ``q/100`` of the samples lie (bin upper edge)."""
+        if self.count == 0:
+            return None
+        target = q / 100.0 * self.count
+        seen = 0
+        for i, c in enumerate(self.counts):
+            seen += c
+            if seen >= target and c:
+                return min(self.max, self.lo * math.exp(i * self.log_ratio)) if i else self.lo
+        return self.max
+
+
+class MetricsAccumulator:
+    """Feed every cycle with :meth:`add`; read the figures with :meth:`summary`."""
+
+    def __init__(self, cfg: MetricsConfig, x_final: float | None = None) -> None:
+        self.cfg = cfg
+        self.x_final = x_final
+        self.w_start, self.w_end = cfg.window
+        self.err_hist = LogHistogram(1e-12, 1.0)
+        self.late_hist = LogHistogram(1e-7, 10.0)
+        self.compute_hist = LogHistogram(1e-7, 10.0)
+        self.sum_sq = 0.0
+        self.max_abs = 0.0
+        self.n_window = 0
+        self.last_violation: float | None = None
+        self.settle_started = False
+        self.overshoot = 0.0
+        self.max_tracking = 0.0
+        self.cycles = 0
+        self.missed = 0
+        self.t_end = 0.0
+        self.dt = 0.0
+        self.trips: list[dict[str, Any]] = []
+        self.holds = 0
+
+    def add(self, rec: CycleRecord) -> None:
+        tick, meas = rec.tick, rec.meas
+        t = tick.t
+        self.cycles += 1
+        self.missed += tick.missed
+        self.t_end, self.dt = t, tick.dt
+        self.late_hist.add(max(tick.lateness, 0.0))
+        self.compute_hist.add(rec.t_read + rec.t_update + rec.t_write)
+        if rec.verdict is Verdict.TRIP:
+            self.trips.append({"t": t, "reason": rec.reason})
+        elif rec.verdict is Verdict.HOLD:
+            self.holds += 1
+        x = meas.x_true if math.isfinite(meas.x_true) else meas.x
+        e = x - rec.ref.x
+        if not math.isfinite(e):
+            return
+        ae = abs(e)
+        if t >= self.w_start and (self.w_end is None or t <= self.w_end):
+            self.n_window += 1
+            self.sum_sq += e * e
+            if ae > self.max_abs:
+                self.max_abs = ae
+            self.err_hist.add(ae)
+        if t >= self.cfg.settle_from and ae > self.cfg.band:
+            self.last_violation = t
+        if self.cfg.motion is not None and self.cfg.motion[0] <= t <= self.cfg.motion[1]:
+            self.max_tracking = max(self.max_tracking, ae)
+        if self.x_final is not None and self.cfg.step and self.cfg.step > 0:
+            self.overshoot = max(self.overshoot, x - self.x_final)
+
+    def summary(self) -> dict[str, Any]:
+        um = 1e6
+        us = 1e6
+        n = self.n_window
+        settling: float | None
+        if self.t_end < self.cfg.settle_from:
+            settling = None
+        elif self.last_violation is None:
+            settling = 0.0
+        elif self.last_violation >= self.t_end:
+            settling = None  # never settled within the run
+        else:
+            settling = self.last_violation + self.dt - self.cfg.settle_from
+
+        def pct(h: LogHistogram, q: float, scale: float) -> float | None:
+            v = h.percentile(q)
+            return None if v is None else v * scale
+
+        return {
+            "max_abs_error_um": self.max_abs * um if n else None,
+            "rms_error_um": math.sqrt(self.sum_sq / n) * um if n else None,
+            "p99_7_abs_error_um": pct(self.err_hist, 99.7, um),
+            "settling_time_s": settling,
+            "settling_band_um": self.cfg.band * um,
+            "overshoot_um": self.overshoot * um if self.cfg.step else None,
+            "max_tracking_error_um": self.max_tracking * um if self.cfg.motion else None,
+            "window_s": [self.w_start, self.w_end if self.w_end is not None else self.t_end],
+            "window_samples": n,
+            "cycles": self.cycles,
+            "missed_cycles": self.missed,
+            "hold_cycles": self.holds,
+            "lateness_p50_us": pct(self.late_hist, 50, us),
+            "lateness_p99_us": pct(self.late_hist, 99, us),
+            "lateness_max_us": self.late_hist.max * us if self.cycles else None,
+            "compute_p50_us": pct(self.compute_hist, 50, us),
+            "compute_p99_us": pct(self.compute_hist, 99, us),
+            "trips": list(self.trips),
+        }
+
+
+def summarize(records: Iterable[CycleRecord], cfg: MetricsConfig,
+              x_final: float | None = None) -> dict[str, Any]:
+    """Figures of a finished list of records."""
+    acc = MetricsAccumulator(cfg, x_final)
+    for rec in records:
+        acc.add(rec)
+    return acc.summary()

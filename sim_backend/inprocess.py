@@ -1,0 +1,84 @@
+"""``SimHardware``: the plant and its sensors behind the Hardware protocol, with no CAN.
+
+Timing matches a SYNC-driven CANopen drive exactly (and the CAN ``SimulatedMill``): at cycle
+k's ``read`` the plant first advances from t_{k-1} to t_k with the command that was active over
+that interval, then the command written in cycle k-1 becomes active, then the sensors sample.
+Sample-to-actuation delay is therefore one period, with the command held (ZOH).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from agc_rt.errors import HardwareError
+from agc_rt.model import CylinderParams
+from agc_rt.types import Command, DriveState, Measurement, Tick
+from sim_backend.plant import PumpCylinderPlant
+from sim_backend.sensors import SensorParams, Sensors
+
+
+class SimHardware:
+    """In-process simulated mill. ``x0`` is the initial (equilibrium) position [m]."""
+
+    def __init__(self, plant: PumpCylinderPlant, sensors: Sensors, dt: float, x0: float) -> None:
+        self.plant, self.sensors, self.dt, self.x0 = plant, sensors, dt, x0
+        self.active_cmd = 0.0  #: [rad/s] the speed command the drive applies now
+        self.pending_cmd = 0.0  #: [rad/s] written this cycle, applied at the next sample instant
+        self.drive = DriveState.SWITCH_ON_DISABLED
+        self.configured = False
+        self.last_seq = -1
+
+    def configure(self) -> None:
+        state = self.plant.reset(self.x0)
+        self.active_cmd = self.pending_cmd = state.n  # the drive starts at the holding speed
+        self.configured = True
+        self.last_seq = -1
+
+    def activate(self) -> None:
+        if not self.configured:
+            raise HardwareError("sim: activate() before configure()")
+        self.drive = DriveState.OPERATION_ENABLED
+
+    def read(self, tick: Tick) -> Measurement:
+        if self.last_seq >= 0:
+            for _ in range(max(1, tick.seq - self.last_seq)):  # skipped cycles still pass in time
+                self.plant.step(self.active_cmd, self.dt)
+            self.active_cmd = self.pending_cmd
+        self.last_seq = tick.seq
+        state = self.plant.state
+        x_m, p1_m, p2_m, omega_m = self.sensors.sample(state)
+        return Measurement(self.plant.t, x_m, p1_m, p2_m, omega_m, self.drive, x_true=state.x)
+
+    def write(self, cmd: Command, tick: Tick) -> None:
+        if self.drive is not DriveState.OPERATION_ENABLED:
+            self.pending_cmd = 0.0
+            return
+        if not cmd.enable:
+            self.pending_cmd = 0.0
+            self.drive = DriveState.SWITCH_ON_DISABLED  # quick stop, then disabled
+            return
+        self.pending_cmd = cmd.omega
+
+    def deactivate(self) -> None:
+        self.pending_cmd = 0.0
+        self.drive = DriveState.SWITCH_ON_DISABLED
+
+    def close(self) -> None:
+        self.configured = False
+
+
+def build_hardware(cfg: Any) -> SimHardware:
+    """Registry factory: the in-process mill from an :class:`agc_rt.config.AppConfig`."""
+    from agc_rt.config import build  # local: keeps the module importable without config
+
+    sensor_params = build(SensorParams, {"seed": cfg.run.seed, **cfg.sensors}, "sensors")
+    extra = {k: v for k, v in cfg.hardware.items() if k not in ("kind", "substeps")}
+    if extra:
+        from agc_rt.errors import ConfigError
+
+        raise ConfigError(f"hardware.{sorted(extra)[0]}: unknown key for hardware kind 'sim'")
+    plant = PumpCylinderPlant(cfg.plant, substeps=cfg.hardware.get("substeps"))
+    return SimHardware(plant, Sensors(sensor_params), cfg.loop.dt, cfg.run.x0)
+
+
+__all__ = ["SimHardware", "build_hardware", "CylinderParams"]
