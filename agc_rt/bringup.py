@@ -8,11 +8,11 @@ from pathlib import Path
 from typing import Any, Callable
 
 from agc_rt import registry
-from agc_rt.config import AppConfig, build
+from agc_rt.config import CONFIG_DIR, AppConfig, ConfigError, build, read_yaml
 from agc_rt.interfaces import Controller, CycleSink, Hardware, Pacer, ReferenceSource
 from agc_rt.loop import ControlLoop, LoopResult
 from agc_rt.metrics import MetricsAccumulator
-from agc_rt.timing import PeriodicPacer, SteppedPacer
+from agc_rt.timing import HardwarePacedPacer, PeriodicPacer, SteppedPacer
 from agc_rt.types import CycleRecord
 
 
@@ -20,6 +20,22 @@ def make_controller(cfg: AppConfig) -> Controller[Any]:
     cls = registry.load("controller", cfg.kind("controller"))
     config = build(cls.Config, cfg.options("controller"), "controller")
     return cls(config, cfg.nominal_model, cfg.loop.dt)  # type: ignore[no-any-return]
+
+
+def controller_factory(cfg: AppConfig) -> Callable[[str], Controller[Any]]:
+    """``kind -> Controller`` for choosing the controller at run time: the configured options
+    for the configured kind, else ``configs/controller/<kind>.yaml`` if it exists, else defaults."""
+
+    def make(kind: str) -> Controller[Any]:
+        if kind == cfg.kind("controller"):
+            return make_controller(cfg)
+        preset = CONFIG_DIR / "controller" / f"{kind}.yaml"
+        options = read_yaml(preset) if preset.exists() else {}
+        options = dict(options.get("controller", options))
+        options["kind"] = kind
+        return make_controller(dataclasses.replace(cfg, controller=options))
+
+    return make
 
 
 def make_reference(cfg: AppConfig) -> ReferenceSource:
@@ -36,10 +52,19 @@ def make_hardware(cfg: AppConfig) -> Hardware:
     return factory(cfg)  # type: ignore[no-any-return]
 
 
-def make_pacer(cfg: AppConfig) -> Pacer:
+def make_pacer(cfg: AppConfig, hw: Hardware | None = None) -> Pacer:
+    """Lockstep, periodic, or paced by the hardware's SYNC (``loop.pacer: hardware``).
+
+    :raises ConfigError: a hardware pacer on hardware without ``wait_sync``.
+    """
     if cfg.loop.clock == "lockstep":
         return SteppedPacer(cfg.loop.dt)
-    return PeriodicPacer(cfg.loop.dt)
+    if cfg.loop.pacer == "hardware":
+        if not hasattr(hw, "wait_sync"):
+            raise ConfigError(f"loop.pacer: hardware kind {cfg.kind('hardware')!r} has no "
+                              f"kernel-timed SYNC (wait_sync); use 'periodic'")
+        return HardwarePacedPacer(hw, cfg.loop.dt)  # type: ignore[arg-type]
+    return PeriodicPacer(cfg.loop.dt, cfg.loop.spin)
 
 
 def make_sink(cfg: AppConfig, log_path: Path | None) -> CycleSink | None:
@@ -98,6 +123,71 @@ class RunOutcome:
         return []
 
 
+@dataclass
+class Assembly:
+    """Everything :func:`assemble` built, before the run."""
+
+    cfg: AppConfig
+    loop: ControlLoop
+    metrics: MetricsAccumulator
+    tee: TeeSink
+    sinks: list[CycleSink]
+
+    def summary(self, result: LoopResult) -> dict[str, Any]:
+        cfg = self.cfg
+        return {
+            "scenario": cfg.scenario.name,
+            "controller": self.loop.controller_kind or cfg.kind("controller"),
+            "hardware": cfg.kind("hardware"),
+            "clock": cfg.loop.clock,
+            "rate_hz": cfg.loop.rate_hz,
+            "duration_s": result.cycles * cfg.loop.dt,
+            "stopped_by": result.stopped_by,
+            "trip_reason": result.trip,
+            **self.metrics.summary(),
+        }
+
+
+def assemble(cfg: AppConfig, *, sinks: list[CycleSink] | None = None,
+             log_path: Path | None = None, should_stop: Callable[[], bool] | None = None,
+             on_tick: Callable[[CycleRecord], None] | None = None,
+             **loop_options: Any) -> Assembly:
+    """Build the loop and its parts from ``cfg`` without running it (the daemon wires its
+    housekeeping to the loop before the run). ``loop_options`` go to :class:`ControlLoop`.
+
+    :raises ConfigError: a bad config (nothing started).
+    """
+    controller = make_controller(cfg)
+    reference = make_reference(cfg)
+    all_sinks = list(sinks or [])
+    log_sink = make_sink(cfg, log_path)
+    if log_sink is not None:
+        all_sinks.append(log_sink)
+    try:
+        hw = make_hardware(cfg)
+    except Exception:
+        for s in all_sinks:  # a started log writer must still finish its file
+            s.close()
+        raise
+    try:
+        pacer = make_pacer(cfg, hw)
+    except Exception:
+        hw.close()
+        for s in all_sinks:
+            s.close()
+        raise
+    x_final = reference(1.0e9).x if cfg.metrics.step else None
+    metrics = MetricsAccumulator(cfg.metrics, x_final)
+    tee = TeeSink(metrics, all_sinks)
+    if hasattr(hw, "frame_tap"):
+        setattr(hw, "frame_tap", tee.put_frame)
+    loop_options.setdefault("controller_kind", cfg.kind("controller"))
+    loop_options.setdefault("controller_factory", controller_factory(cfg))
+    loop = ControlLoop(hw, controller, reference, tee, pacer, cfg.limits, cfg.safety,
+                       should_stop=should_stop, on_tick=on_tick, **loop_options)
+    return Assembly(cfg, loop, metrics, tee, all_sinks)
+
+
 def run(cfg: AppConfig, *, sinks: list[CycleSink] | None = None, log_path: Path | None = None,
         should_stop: Callable[[], bool] | None = None,
         on_tick: Callable[[CycleRecord], None] | None = None) -> RunOutcome:
@@ -106,33 +196,10 @@ def run(cfg: AppConfig, *, sinks: list[CycleSink] | None = None, log_path: Path 
     :raises ConfigError: a bad config (nothing started).
     :raises HardwareError: bring-up failed (nothing driven).
     """
-    controller = make_controller(cfg)
-    reference = make_reference(cfg)
-    all_sinks = list(sinks or [])
-    log_sink = make_sink(cfg, log_path)
-    if log_sink is not None:
-        all_sinks.append(log_sink)
-    hw = make_hardware(cfg)
-    x_final = reference(1.0e9).x if cfg.metrics.step else None
-    metrics = MetricsAccumulator(cfg.metrics, x_final)
-    tee = TeeSink(metrics, all_sinks)
-    if hasattr(hw, "frame_tap"):
-        setattr(hw, "frame_tap", tee.put_frame)
-    loop = ControlLoop(hw, controller, reference, tee, make_pacer(cfg), cfg.limits, cfg.safety,
-                       should_stop=should_stop, on_tick=on_tick)
-    result = loop.run(cfg.loop.duration)
-    summary = {
-        "scenario": cfg.scenario.name,
-        "controller": cfg.kind("controller"),
-        "hardware": cfg.kind("hardware"),
-        "clock": cfg.loop.clock,
-        "rate_hz": cfg.loop.rate_hz,
-        "duration_s": result.cycles * cfg.loop.dt,
-        "stopped_by": result.stopped_by,
-        "trip_reason": result.trip,
-        **metrics.summary(),
-    }
-    return RunOutcome(result, summary, all_sinks)
+    parts = assemble(cfg, sinks=sinks, log_path=log_path, should_stop=should_stop,
+                     on_tick=on_tick)
+    result = parts.loop.run(cfg.loop.duration)
+    return RunOutcome(result, parts.summary(result), parts.sinks)
 
 
 def run_lockstep(cfg: AppConfig, *, sinks: list[CycleSink] | None = None) -> RunOutcome:

@@ -94,8 +94,10 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
             return
     except (ConfigError, NotBuilt) as err:
         _fail(str(err), EXIT_STARTUP)
+    from agc_rt import daemon
+
     try:
-        outcome = bringup.run(cfg, log_path=None if no_log or not log_path else Path(log_path))
+        outcome = daemon.serve(cfg, log_path=None if no_log or not log_path else Path(log_path))
     except (ConfigError, HardwareError, NotBuilt) as err:
         _fail(str(err), EXIT_STARTUP)
     except AgcError as err:

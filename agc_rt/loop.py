@@ -1,174 +1,510 @@
-"""One control cycle, and the lifecycle calls around it.
+"""One control cycle, the lifecycle around it, and the actions an operator may take.
+
+Every cycle, in every state::
 
     tick = pacer.next()
-    meas = hw.read(tick)                    drivers: SYNC/TPDO; sims: plant sample
-    ref  = reference(tick.t)
-    step = controller.update(state, meas, ref, tick.dt)
-    applied, clipped = limits.shape(step.command, last_applied, dt)
-    verdict = safety.assess(meas, step.command, tick, counters)
-    hw.write(applied | last good | zero-and-disable, tick)
-    sink.put(CycleRecord(...))
+    meas = hw.read(tick)
+    ACTIVE:    ref = setpoint(t); step = controller.update(...); applied = limits.shape(...)
+               finding = supervisor.assess(...)      OK -> applied, HOLD -> last, else trip
+    STOPPING:  ramp the speed to zero at the slew limit, then disable the drive
+    CONFIGURED / TRIPPED: write the safe command (or, after a ZERO_SPEED trip, zero speed with
+               the drive still enabled); instrument faults still escalate a trip
+    hw.write(out, tick); sink.put(CycleRecord(...)); on_tick(record)   (housekeeping)
 
-The loop never dies of an exception: anything raised inside a cycle becomes a TRIP with the
-stage and the error as its reason; the ``finally`` path always sends zero speed with the drive
-disabled, deactivates and closes the hardware, and closes the sink, so the log is kept.
+The loop never dies of an exception: an exception in a stage becomes that stage's supervisor
+finding; the ``finally`` path always sends the safe command, deactivates and closes the hardware
+and closes the sink, so the log is finished on every exit path.
+
+The operator actions (:meth:`ControlLoop.start`, ``stop``, ``reset``, ``hold``, ``begin_move``,
+``set_controller``) are called on the loop thread between cycles (from ``on_tick``); each checks
+the lifecycle and raises :class:`~agc_rt.lifecycle.Refused` having changed nothing.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from agc_rt import limits as limits_mod
-from agc_rt import safety as safety_mod
 from agc_rt.config import LimitsConfig, SafetyConfig
 from agc_rt.interfaces import Controller, CycleSink, Hardware, Pacer, ReferenceSource
+from agc_rt.lifecycle import Lifecycle, Refused, State, StopLatch, Transition
+from agc_rt.safety import Counters, Finding, Reaction, Supervisor
+from agc_rt.setpoint import Move, SetpointReference
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick, Verdict
 
 SAFE_COMMAND = Command(0.0, enable=False)
+_NO_COMMAND = Command(math.nan, enable=False)  #: "raw" of a cycle without a controller update
+_NAN = math.nan
+
+
+@dataclass(frozen=True, slots=True)
+class TripInfo:
+    t: float  #: [s] loop time of the trip
+    rule: str
+    reaction: str
+    reason: str
 
 
 @dataclass
 class LoopResult:
     cycles: int = 0  #: cycles executed
-    trip: str | None = None  #: reason of the trip that ended the run, None if it did not trip
-    stopped_by: str = ""  #: "duration", "stop request", "trip"
+    trip: str | None = None  #: reason of the trip latched at the end, None if not tripped then
+    stopped_by: str = ""  #: "duration", "trip", "stop request", "SIGTERM", "forced stop (SIGINT)"
     last: CycleRecord | None = None  #: the final cycle
     holds: int = 0
+    trips: list[TripInfo] = field(default_factory=list)  #: every trip of the run, in order
     events: list[tuple[float, str, str]] = field(default_factory=list)
 
 
 class ControlLoop:
-    """Runs ``controller`` on ``hw`` at the pace of ``pacer``, logging every cycle to ``sink``."""
+    """Runs ``controller`` on ``hw`` at the pace of ``pacer``, logging every cycle to ``sink``.
+
+    :param should_stop: polled every cycle; its first True is a graceful stop request.
+    :param on_tick: housekeeping, called with each cycle's record (operator requests, status,
+        watchdog); an exception in it is logged, never fatal.
+    :param on_ready: called once after bring-up, before the first cycle (real-time setup,
+        readiness notification).
+    :param stay_tripped: after a trip keep cycling in TRIPPED until a reset or a stop request
+        (the daemon); False ends the run once the trip reaction is done (batch runs).
+    :param autostart: enable the drive right after bring-up (False: wait for :meth:`start`).
+    :param controller_factory: builds a controller by kind, for :meth:`set_controller`.
+    """
 
     def __init__(self, hw: Hardware, controller: Controller[Any], reference: ReferenceSource,
                  sink: CycleSink, pacer: Pacer, limits: LimitsConfig, safety: SafetyConfig, *,
                  should_stop: Callable[[], bool] | None = None,
-                 on_tick: Callable[[CycleRecord], None] | None = None) -> None:
-        self.hw, self.controller, self.reference = hw, controller, reference
-        self.sink, self.pacer = sink, pacer
+                 on_tick: Callable[[CycleRecord], None] | None = None,
+                 on_ready: Callable[[], None] | None = None,
+                 stay_tripped: bool = False, autostart: bool = True,
+                 controller_kind: str = "",
+                 controller_factory: Callable[[str], Controller[Any]] | None = None,
+                 latch: StopLatch | None = None) -> None:
+        self.hw, self.reference, self.sink, self.pacer = hw, reference, sink, pacer
         self.limits, self.safety = limits, safety
-        self.should_stop = should_stop or (lambda: False)
-        self.on_tick = on_tick
+        self.should_stop = should_stop
+        self.on_tick, self.on_ready = on_tick, on_ready
+        self.stay_tripped, self.autostart = stay_tripped, autostart
+        self.controller_factory = controller_factory
+        self.latch = latch or StopLatch()
+        self.supervisor = Supervisor(safety, limits)
+        self.setpoint = SetpointReference(reference)
+        self.lifecycle = Lifecycle(self._on_change)
+        self.result = LoopResult()
+        self.controller: Controller[Any] = controller
+        self.controller_kind = controller_kind
+        self._diag_nan = self._nan_diag(controller)
+        self.ctrl_state: Any = None  #: None: reset (bumpless) at the next active cycle
+        self.counters = Counters()
+        self.last_applied = 0.0  #: [rad/s] the speed written in the last cycle
+        self.hw_enabled = False  #: activate() done and no deactivate() since
+        self.trip: Finding | None = None
+        self.t = 0.0  #: [s] loop time of the last cycle
+        self.tick = Tick(0, 0.0, 0.0)  #: the last cycle's tick
+        self.last_meas: Measurement | None = None
+        self._stage = "read"
+        self._exit_after_stop = False
+        self._handled_stops = 0
+        self._hook_stopped = False
+        self._errors_seen: set[str] = set()
 
-    def _event(self, result: LoopResult, t: float, kind: str, message: str) -> None:
-        result.events.append((t, kind, message))
-        try:
-            self.sink.event(t, kind, message)
-        except Exception:  # the log must never take the loop down
-            pass
-
+    # ---- the run ---------------------------------------------------------------------------
     def run(self, duration: float | None = None) -> LoopResult:
-        """Configure, activate and run until ``duration`` [s], a stop request or a trip.
+        """Configure, (activate,) and cycle until ``duration`` [s], a stop request, or a trip
+        that is not waited on.
 
         :raises HardwareError: bring-up failed (nothing was driven; hardware and sink are closed).
         """
-        result = LoopResult()
-        hw = self.hw
-        active = False
         try:
-            hw.configure()
-            hw.activate()
-            active = True
-            self._event(result, 0.0, "lifecycle", "active")
-            self._cycles(result, duration)
+            self.hw.configure()
+            self.lifecycle.fire(Transition.CONFIGURE)
+            if self.autostart:
+                self._activate()
+                self.lifecycle.fire(Transition.START)
+            if self.on_ready is not None:
+                self.on_ready()
+            self._cycles(duration)
         finally:
-            self._shutdown(result, active)
-        return result
+            self._shutdown()
+        return self.result
 
-    def _cycles(self, result: LoopResult, duration: float | None) -> None:
-        hw, ctrl, sink = self.hw, self.controller, self.sink
-        shape, assess = limits_mod.shape, safety_mod.assess
-        lim, saf = self.limits, self.safety
-        perf = time.perf_counter
-        counters = safety_mod.Counters()
-        state: Any = None
-        last_applied = 0.0
+    def _cycles(self, duration: float | None) -> None:
+        sink, result = self.sink, self.result
         n_max = None if duration is None else round(duration / self.pacer_dt())
         tick = self.pacer.start()
         while True:
-            stage = "read"
-            meas: Measurement | None = None
-            ref: Reference | None = None
+            rec = self._cycle(tick)
             try:
-                t0 = perf()
-                meas = hw.read(tick)
-                t1 = perf()
-                stage = "reference"
-                ref = self.reference(tick.t)
-                stage = "controller"
-                if state is None:
-                    state = ctrl.reset(meas, ref)
-                step = ctrl.update(state, meas, ref, tick.dt)
-                stage = "supervisor"
-                applied, clipped = shape(step.command, last_applied, tick.dt, lim)
-                verdict, reason, counters = assess(meas, step.command, tick, counters, saf)
-                if verdict is Verdict.OK:
-                    out, state, last_applied = applied, step.state, applied.omega
-                elif verdict is Verdict.HOLD:
-                    out = Command(last_applied)
-                else:
-                    out = SAFE_COMMAND
-                t2 = perf()
-                stage = "write"
-                hw.write(out, tick)
-                t3 = perf()
-                rec = CycleRecord(tick, meas, ref, step.command, out, clipped, verdict, reason,
-                                  step.diag, t1 - t0, t2 - t1, t3 - t2)
-            except Exception as err:  # never die of an exception: trip to the safe state
-                reason = f"exception in {stage}: {type(err).__name__}: {err}"
-                rec = self._trip_record(tick, meas, ref, reason)
-                verdict = Verdict.TRIP
-            sink.put(rec)
+                sink.put(rec)
+            except Exception as err:  # a failing log must not stop the cylinder's control
+                self._error_once(f"log sink failed: {type(err).__name__}: {err}")
             result.cycles += 1
             result.last = rec
             if self.on_tick is not None:
-                self.on_tick(rec)
-            if verdict is Verdict.TRIP:
-                result.trip, result.stopped_by = rec.reason, "trip"
-                self._event(result, tick.t, "trip", rec.reason)
-                return
-            if verdict is Verdict.HOLD:
-                result.holds += 1
-            if n_max is not None and result.cycles >= n_max:
-                result.stopped_by = "duration"
-                return
-            if self.should_stop():
-                result.stopped_by = "stop request"
-                self._event(result, tick.t, "lifecycle", "stop requested")
+                try:
+                    self.on_tick(rec)
+                except Exception as err:  # housekeeping must never take the loop down
+                    self._error_once(f"housekeeping failed: {type(err).__name__}: {err}")
+            if self._finished(tick, n_max):
                 return
             tick = self.pacer.next()
+
+    def _finished(self, tick: Tick, n_max: int | None) -> bool:
+        """Handle stop requests and decide whether the run ends after this cycle."""
+        result, state = self.result, self.lifecycle.state
+        if self.should_stop is not None and not self._hook_stopped and self.should_stop():
+            self._hook_stopped = True
+            self.latch.request("stop request")
+        requests = self.latch.count
+        if requests > self._handled_stops:
+            self._handled_stops = requests
+            why = self.latch.signals[-1] if self.latch.signals else "stop request"
+            if requests >= 2:
+                self.event("lifecycle", f"second stop request ({why}): quick stop")
+                self._quick_stop()
+                result.stopped_by = f"forced stop ({why})"
+                return True
+            self.event("lifecycle", f"stop requested ({why})")
+            result.stopped_by = why
+            self._exit_after_stop = True
+            if state is State.ACTIVE:
+                self.lifecycle.fire(Transition.STOP)
+                return False
+            if state is State.STOPPING:
+                return False
+            return True
+        if self._exit_after_stop and state is State.CONFIGURED:
+            return True  # the stop ramp is done and the drive disabled
+        if state is State.TRIPPED and not self.stay_tripped and self._reaction_done():
+            result.stopped_by = "trip"
+            return True
+        if n_max is not None and tick.seq + 1 >= n_max:
+            result.stopped_by = result.stopped_by or "duration"
+            return True
+        return False
+
+    def _reaction_done(self) -> bool:
+        return not (self.trip is not None and self.trip.reaction is Reaction.ZERO_SPEED
+                    and self.last_applied != 0.0)
 
     def pacer_dt(self) -> float:
         return float(getattr(self.pacer, "dt"))
 
-    def _trip_record(self, tick: Tick, meas: Measurement | None, ref: Reference | None,
-                     reason: str) -> CycleRecord:
-        nan = float("nan")
+    # ---- one cycle ---------------------------------------------------------------------------
+    def _cycle(self, tick: Tick) -> CycleRecord:
+        perf = time.perf_counter
+        self._stage = "read"
+        meas: Measurement | None = None
+        self.t, self.tick = tick.t, tick
         try:
-            self.hw.write(SAFE_COMMAND, tick)
-        except Exception:
-            pass
-        meas = meas or Measurement(tick.t, nan, nan, nan, nan)
-        ref = ref or Reference(nan)
-        return CycleRecord(tick, meas, ref, Command(nan), SAFE_COMMAND, 0, Verdict.TRIP, reason)
+            t0 = perf()
+            meas = self.hw.read(tick)
+            t1 = perf()
+            self.last_meas = meas
+            state = self.lifecycle.state
+            if state is State.ACTIVE:
+                return self._control(tick, meas, t0, t1)
+            if state is State.STOPPING:
+                return self._stopping(tick, meas, t0, t1)
+            return self._idle(tick, meas, t0, t1)
+        except Exception as err:  # never die of an exception: the stage's rule decides
+            return self._failed(tick, meas, self.supervisor.exception(self._stage, err))
 
-    def _shutdown(self, result: LoopResult, active: bool) -> None:
-        t = result.last.tick.t if result.last else 0.0
-        tick = result.last.tick if result.last else Tick(0, 0.0, 0.0)
-        for action in ("write", "deactivate", "close"):
-            try:
-                if action == "write" and active:
-                    self.hw.write(SAFE_COMMAND, tick)
-                elif action == "deactivate" and active:
-                    self.hw.deactivate()
-                elif action == "close":
-                    self.hw.close()
-            except Exception as err:
-                self._event(result, t, "error", f"{action} during shutdown failed: {err}")
-        self._event(result, t, "lifecycle", f"stopped ({result.stopped_by or 'startup failure'})")
+    def _control(self, tick: Tick, meas: Measurement, t0: float, t1: float) -> CycleRecord:
+        perf = time.perf_counter
+        self._stage = "reference"
+        ref = self.setpoint(tick.t)
+        self._stage = "controller"
+        if self.ctrl_state is None:
+            self.ctrl_state = self.controller.reset(meas, ref)
+        step = self.controller.update(self.ctrl_state, meas, ref, tick.dt)
+        self._stage = "supervisor"
+        applied, clipped = limits_mod.shape(step.command, self.last_applied, tick.dt, self.limits)
+        finding, self.counters = self.supervisor.assess(meas, step.command, applied,
+                                                        self.last_applied, tick, self.counters)
+        if finding is None:
+            out, verdict, reason = applied, Verdict.OK, ""
+            self.ctrl_state, self.last_applied = step.state, applied.omega
+        elif finding.reaction is Reaction.HOLD:
+            out, verdict, reason = Command(self.last_applied), Verdict.HOLD, finding.reason
+            self.result.holds += 1
+        else:
+            out, verdict, reason = self._begin_trip(finding), Verdict.TRIP, finding.reason
+        t2 = perf()
+        self._write(out, tick)
+        if verdict is Verdict.TRIP:
+            self._after_trip_write()
+        t3 = perf()
+        return CycleRecord(tick, meas, ref, step.command, out, clipped, verdict, reason,
+                           step.diag, t1 - t0, t2 - t1, t3 - t2)
+
+    def _stopping(self, tick: Tick, meas: Measurement, t0: float, t1: float) -> CycleRecord:
+        perf = time.perf_counter
+        self._stage = "supervisor"
+        ref = self.setpoint(tick.t)
+        finding = self.supervisor.check_measurement(meas)
+        if finding is not None and finding.reaction >= Reaction.QUICK_STOP:
+            out, verdict, reason = self._begin_trip(finding), Verdict.TRIP, finding.reason
+        elif self.last_applied == 0.0:
+            # zero speed was written last cycle: now disable the drive and go idle
+            out, verdict, reason = SAFE_COMMAND, Verdict.IDLE, "stopped"
+        else:
+            out = Command(self._ramp(self.last_applied, tick.dt))
+            verdict, reason = Verdict.IDLE, "stopping"
+            self.last_applied = out.omega
+        t2 = perf()
+        self._write(out, tick)
+        if verdict is Verdict.TRIP:
+            self._after_trip_write()
+        elif reason == "stopped":
+            self._deactivate()
+            self.lifecycle.fire(Transition.STOPPED)
+        t3 = perf()
+        return CycleRecord(tick, meas, ref, _NO_COMMAND, out, 0, verdict, reason,
+                           self._diag_nan, t1 - t0, t2 - t1, t3 - t2)
+
+    def _idle(self, tick: Tick, meas: Measurement, t0: float, t1: float) -> CycleRecord:
+        perf = time.perf_counter
+        self._stage = "supervisor"
+        ref = self.setpoint(tick.t)
+        trip = self.trip
+        if self.lifecycle.state is State.TRIPPED and trip is not None:
+            worse = self.supervisor.check_measurement(meas, enabled=self.hw_enabled)
+            if worse is not None and worse.reaction > trip.reaction \
+                    and worse.reaction >= Reaction.QUICK_STOP:
+                self._escalate(worse)
+            reason = f"tripped: {self.trip.reason if self.trip else ''}"
+        else:
+            reason = "configured"
+        if self.hw_enabled:  # after a ZERO_SPEED trip: ramp down and keep zero speed
+            out = Command(self._ramp(self.last_applied, tick.dt))
+            self.last_applied = out.omega
+        else:
+            out = SAFE_COMMAND
+        t2 = perf()
+        self._write(out, tick)
+        t3 = perf()
+        return CycleRecord(tick, meas, ref, _NO_COMMAND, out, 0, Verdict.IDLE, reason,
+                           self._diag_nan, t1 - t0, t2 - t1, t3 - t2)
+
+    def _failed(self, tick: Tick, meas: Measurement | None, finding: Finding) -> CycleRecord:
+        """The record of a cycle in which a stage raised."""
+        meas = meas or Measurement(tick.t, _NAN, _NAN, _NAN, _NAN)
+        ref = Reference(_NAN)
+        state = self.lifecycle.state
+        if state in (State.ACTIVE, State.STOPPING):
+            out = self._begin_trip(finding)
+            verdict, reason = Verdict.TRIP, finding.reason
+            if finding.reaction < Reaction.DISABLE:
+                self._try_write(out, tick)
+            self._after_trip_write()
+        else:
+            if state is State.TRIPPED and self.trip is not None \
+                    and finding.reaction > self.trip.reaction:
+                self._escalate(finding)
+            self._error_once(finding.reason)
+            out = SAFE_COMMAND if not self.hw_enabled else Command(self.last_applied)
+            verdict, reason = Verdict.IDLE, finding.reason
+            if not self.hw_enabled:
+                self._try_write(out, tick)
+        return CycleRecord(tick, meas, ref, _NO_COMMAND, out, 0, verdict, reason, self._diag_nan)
+
+    # ---- trips and reactions -------------------------------------------------------------------
+    def _begin_trip(self, finding: Finding) -> Command:
+        """Latch ``finding`` and return the first command of its reaction."""
+        self.trip = finding
+        self.lifecycle.fire(Transition.TRIP)
+        self.result.trip = finding.reason
+        self.result.trips.append(TripInfo(self.t, finding.rule.value, finding.reaction.name,
+                                          finding.reason))
+        self.event("trip", finding.reason, rule=finding.rule.value,
+                    reaction=finding.reaction.name)
+        if finding.reaction is Reaction.ZERO_SPEED:
+            self.last_applied = self._ramp(self.last_applied, self.pacer_dt())
+            return Command(self.last_applied)
+        self.last_applied = 0.0
+        if finding.reaction is Reaction.DISABLE:
+            self._deactivate()  # no further commands to a drive or link in fault
+        return SAFE_COMMAND
+
+    def _after_trip_write(self) -> None:
+        """After the quick-stop command went out: disable the drive (ZERO_SPEED keeps it on)."""
+        if self.trip is not None and self.trip.reaction >= Reaction.QUICK_STOP:
+            self._deactivate()
+
+    def _escalate(self, finding: Finding) -> None:
+        """A worse fault while tripped: take the harsher reaction at once."""
+        self.trip = finding
+        self.result.trip = finding.reason
+        self.result.trips.append(TripInfo(self.t, finding.rule.value, finding.reaction.name,
+                                          finding.reason))
+        self.event("trip", f"escalated: {finding.reason}", rule=finding.rule.value,
+                    reaction=finding.reaction.name)
+        self.last_applied = 0.0
+        if finding.reaction is Reaction.QUICK_STOP:
+            self._try_write(SAFE_COMMAND, self.tick)
+        self._deactivate()
+
+    def _ramp(self, omega: float, dt: float) -> float:
+        """One step of ``omega`` toward zero at the slew limit."""
+        step = self.limits.slew_max * dt
+        if abs(omega) <= step:
+            return 0.0
+        return omega - math.copysign(step, omega)
+
+    def _quick_stop(self) -> None:
+        """The forced stop (a second signal): safe command and disable, now."""
+        self.last_applied = 0.0
+        if self.hw_enabled:
+            self._try_write(SAFE_COMMAND, self.tick)
+            self._deactivate()
+
+    # ---- hardware calls ----------------------------------------------------------------------
+    def _write(self, out: Command, tick: Tick) -> None:
+        self._stage = "write"
+        self.hw.write(out, tick)
+
+    def _try_write(self, out: Command, tick: Tick) -> None:
+        try:
+            self.hw.write(out, tick)
+        except Exception as err:
+            self._error_once(f"write of the safe command failed: {type(err).__name__}: {err}")
+
+    def _activate(self) -> None:
+        self.hw.activate()
+        self.hw_enabled = True
+
+    def _deactivate(self) -> None:
+        if not self.hw_enabled:
+            return
+        self.hw_enabled = False
+        try:
+            self.hw.deactivate()
+        except Exception as err:
+            self.event("error", f"deactivate failed: {type(err).__name__}: {err}")
+
+    def _shutdown(self) -> None:
+        if self.hw_enabled:
+            self._try_write(SAFE_COMMAND, self.tick)
+            self._deactivate()
+        try:
+            self.hw.close()
+        except Exception as err:
+            self.event("error", f"close during shutdown failed: {type(err).__name__}: {err}")
+        if self.lifecycle.allowed(Transition.FINISH):
+            self.lifecycle.fire(Transition.FINISH)
+        self.event("lifecycle", f"finished ({self.result.stopped_by or 'startup failure'})")
         try:
             self.sink.close()
-        except Exception:
+        except Exception:  # nothing left to tell it to
             pass
+
+    # ---- events --------------------------------------------------------------------------------
+    def _on_change(self, old: State, new: State, transition: Transition) -> None:
+        self.event("lifecycle", f"{old.value} -> {new.value} ({transition.value})",
+                    state=new.value)
+
+    def event(self, kind: str, message: str, **fields: object) -> None:
+        self.result.events.append((self.t, kind, message))
+        try:
+            self.sink.event(self.t, kind, message, **fields)
+        except Exception:  # the log must never take the loop down
+            pass
+
+    def _error_once(self, message: str) -> None:
+        """Log an error event the first time this message occurs (no flood from a stuck fault)."""
+        if message not in self._errors_seen and len(self._errors_seen) < 1000:
+            self._errors_seen.add(message)
+            self.event("error", message)
+
+    @staticmethod
+    def _nan_diag(controller: Controller[Any]) -> dict[str, float]:
+        return {k: _NAN for k in getattr(controller, "diag_fields", ())}
+
+    # ---- operator actions (loop thread, between cycles) ----------------------------------------
+    @property
+    def state(self) -> State:
+        return self.lifecycle.state
+
+    def start(self) -> None:
+        """CONFIGURED -> ACTIVE: enable the drive and hold the measured position (bumpless).
+
+        :raises Refused: not CONFIGURED, a fault persists, or the drive did not enable.
+        """
+        self.lifecycle.check(Transition.START)
+        meas = self._fault_free("start")
+        try:
+            self._activate()
+        except Exception as err:
+            raise Refused(f"start failed, drive stays disabled: {type(err).__name__}: {err}") \
+                from err
+        self.setpoint.hold(meas.x)
+        self.ctrl_state, self.counters, self.last_applied = None, Counters(), 0.0
+        self.lifecycle.fire(Transition.START)
+
+    def stop(self) -> None:
+        """ACTIVE -> STOPPING: ramp to zero speed, then disable; the daemon stays up.
+
+        :raises Refused: not ACTIVE.
+        """
+        self.lifecycle.check(Transition.STOP)
+        self.lifecycle.fire(Transition.STOP)
+
+    def reset(self) -> None:
+        """TRIPPED -> CONFIGURED: clear the trip; the drive is (left) disabled.
+
+        :raises Refused: not TRIPPED, or the cause is still present.
+        """
+        self.lifecycle.check(Transition.RESET)
+        self._fault_free("reset")
+        self._deactivate()
+        self.last_applied = 0.0
+        self.trip = None
+        self.result.trip = None
+        self.counters = Counters()
+        self.lifecycle.fire(Transition.RESET)
+
+    def hold(self) -> float:
+        """Hold the current set-point (ends a move). Returns it [m]. :raises Refused: not ACTIVE."""
+        if self.lifecycle.state is not State.ACTIVE:
+            raise Refused(f"cannot hold while {self.lifecycle.state.value}")
+        x = self.setpoint(self.t).x
+        self.setpoint.hold(x)
+        self.event("operator", f"hold at {x:.6f} m")
+        return x
+
+    def begin_move(self, move: Move) -> None:
+        """Start a validated move. :raises Refused: not ACTIVE."""
+        if self.lifecycle.state is not State.ACTIVE:
+            raise Refused(f"cannot move while {self.lifecycle.state.value}")
+        self.setpoint.start(move)
+        self.event("operator", f"move {move.x_from:.6f} -> {move.x_to:.6f} m in "
+                    f"{move.duration:g} s", x_to=move.x_to, duration=move.duration)
+
+    def set_controller(self, kind: str) -> None:
+        """Choose the controller for the next run. :raises Refused: active, or unknown kind."""
+        if self.lifecycle.state not in (State.CONFIGURED, State.TRIPPED):
+            raise Refused(f"cannot change the controller while {self.lifecycle.state.value} "
+                          f"(stop first)")
+        if self.controller_factory is None:
+            raise Refused("this loop cannot build controllers")
+        try:
+            controller = self.controller_factory(kind)
+        except Exception as err:
+            raise Refused(f"controller {kind!r}: {err}") from err
+        self.controller, self.controller_kind = controller, kind
+        self._diag_nan = self._nan_diag(controller)
+        self.ctrl_state = None
+        self.event("controller", f"controller {kind}", kind=kind,
+                    diag_fields=list(getattr(controller, "diag_fields", ())))
+
+    def _fault_free(self, action: str) -> Measurement:
+        meas = self.last_meas
+        if meas is None:
+            raise Refused(f"cannot {action}: no measurement yet")
+        finding = self.supervisor.check_measurement(meas, enabled=False)
+        if finding is not None:
+            raise Refused(f"cannot {action}: {finding.reason}")
+        return meas

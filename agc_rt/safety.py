@@ -1,66 +1,234 @@
-"""The supervisor: one pure function decides, every cycle, whether the loop may go on.
+"""The supervisor: every rule that can stop the cylinder, pure and in one place.
 
-Drivers report facts (``Measurement.age``, ``health``, ``drive``, ``emcy_code``); this module
-judges them against ``SafetyConfig`` in one place. A TRIP ends the active phase: the loop sends
-zero speed with the drive disabled and keeps the log. HOLD repeats the last good command for a
-cycle (a transient such as one stale sample). Recovery from a TRIP needs an explicit reset.
+Drivers report facts (``Measurement.age``, ``health``, ``drive``, ``emcy_code``; ``Tick.missed``);
+this module judges them, and the controller's command, against ``SafetyConfig`` and
+``LimitsConfig``. Each rule has one reaction, by severity (``REACTIONS``, docs/daemon.md):
+
+* ``HOLD``       repeat the last good command for this cycle (a transient, e.g. one stale sample)
+* ``ZERO_SPEED`` trip: ramp the speed to zero at the slew limit, drive stays enabled (the pump
+  holds pressure; for faults of the control, not of the plant's instruments or the link)
+* ``QUICK_STOP`` trip: zero speed with the drive's quick stop, then disable (the loop can no
+  longer trust what it sees or its own timing)
+* ``DISABLE``    trip: disable the drive at once, no further commands (the drive or the link
+  itself is in fault)
+
+Rules are checked from the most severe down, so a cycle reports its worst finding. The supervisor
+holds no state: the consecutive-cycle counters go in and come out. A trip is latched by the loop
+and cleared only by an explicit operator reset.
 """
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
-from agc_rt.config import SafetyConfig
+from agc_rt.config import LimitsConfig, SafetyConfig
 from agc_rt.types import STALE_ANY, Command, DriveState, Health, Measurement, Tick, Verdict
 
-#: health facts that trip at once (communication loss or a device's own alarm)
-_TRIP_FLAGS = (
-    (Health.BUS_OFF, "bus-off"),
-    (Health.HEARTBEAT_LOST, "heartbeat lost"),
-    (Health.EMCY, "emergency message"),
-    (Health.SENSOR_FAULT, "sensor reports its value invalid"),
-)
+_isfinite = math.isfinite
+
+
+class Reaction(enum.IntEnum):
+    """What the loop does about a finding, in increasing severity."""
+
+    NONE = 0
+    HOLD = 1
+    ZERO_SPEED = 2
+    QUICK_STOP = 3
+    DISABLE = 4
+
+
+class Rule(enum.Enum):
+    """Every supervisor rule; the value is the name used in logs and on the control socket."""
+
+    BUS_OFF = "bus_off"
+    HEARTBEAT_LOST = "heartbeat_lost"
+    EMCY = "emcy"
+    DRIVE_FAULT = "drive_fault"
+    DRIVE_NOT_ENABLED = "drive_not_enabled"
+    NON_FINITE_MEASUREMENT = "non_finite_measurement"
+    SENSOR_FAULT = "sensor_fault"
+    PRESSURE_IMPLAUSIBLE = "pressure_implausible"
+    OVERSPEED = "overspeed"
+    STALE_LIMIT = "stale_limit"
+    OVERRUNS = "overruns"
+    STALL = "stall"
+    COMMAND_LIMIT = "command_limit"
+    COMMAND_RATE = "command_rate"
+    NON_FINITE_COMMAND = "non_finite_command"
+    POSITION = "position"
+    PRESSURE_HIGH = "pressure_high"
+    SATURATED = "saturated"
+    STALE = "stale"
+    EXCEPTION_READ = "exception_in_read"
+    EXCEPTION_REFERENCE = "exception_in_reference"
+    EXCEPTION_CONTROLLER = "exception_in_controller"
+    EXCEPTION_SUPERVISOR = "exception_in_supervisor"
+    EXCEPTION_WRITE = "exception_in_write"
+
+
+#: the policy: one reaction per rule (docs/daemon.md has this table with the reasons)
+REACTIONS: dict[Rule, Reaction] = {
+    Rule.BUS_OFF: Reaction.DISABLE,
+    Rule.HEARTBEAT_LOST: Reaction.DISABLE,
+    Rule.EMCY: Reaction.DISABLE,
+    Rule.DRIVE_FAULT: Reaction.DISABLE,
+    Rule.DRIVE_NOT_ENABLED: Reaction.DISABLE,
+    Rule.EXCEPTION_WRITE: Reaction.DISABLE,
+    Rule.NON_FINITE_MEASUREMENT: Reaction.QUICK_STOP,
+    Rule.SENSOR_FAULT: Reaction.QUICK_STOP,
+    Rule.PRESSURE_IMPLAUSIBLE: Reaction.QUICK_STOP,
+    Rule.OVERSPEED: Reaction.QUICK_STOP,
+    Rule.STALE_LIMIT: Reaction.QUICK_STOP,
+    Rule.OVERRUNS: Reaction.QUICK_STOP,
+    Rule.STALL: Reaction.QUICK_STOP,
+    Rule.COMMAND_LIMIT: Reaction.QUICK_STOP,
+    Rule.COMMAND_RATE: Reaction.QUICK_STOP,
+    Rule.EXCEPTION_READ: Reaction.QUICK_STOP,
+    Rule.EXCEPTION_SUPERVISOR: Reaction.QUICK_STOP,
+    Rule.NON_FINITE_COMMAND: Reaction.ZERO_SPEED,
+    Rule.POSITION: Reaction.ZERO_SPEED,
+    Rule.PRESSURE_HIGH: Reaction.ZERO_SPEED,
+    Rule.SATURATED: Reaction.ZERO_SPEED,
+    Rule.EXCEPTION_REFERENCE: Reaction.ZERO_SPEED,
+    Rule.EXCEPTION_CONTROLLER: Reaction.ZERO_SPEED,
+    Rule.STALE: Reaction.HOLD,
+}
+
+_STAGE_RULES = {
+    "read": Rule.EXCEPTION_READ, "reference": Rule.EXCEPTION_REFERENCE,
+    "controller": Rule.EXCEPTION_CONTROLLER, "supervisor": Rule.EXCEPTION_SUPERVISOR,
+    "write": Rule.EXCEPTION_WRITE,
+}
 _FAULT_STATES = (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE)
+#: states a drive must not be in while the loop commands it (UNKNOWN is judged by staleness)
+_NOT_ENABLED = (DriveState.NOT_READY_TO_SWITCH_ON, DriveState.SWITCH_ON_DISABLED,
+                DriveState.READY_TO_SWITCH_ON, DriveState.SWITCHED_ON, DriveState.QUICK_STOP_ACTIVE)
+_REL_TOL = 1e-9  #: shaping rounds; a command this close to a limit is within it
+
+
+@dataclass(frozen=True, slots=True)
+class Finding:
+    """One rule that fired: what, how bad, and why in words."""
+
+    rule: Rule
+    reason: str
+
+    @property
+    def reaction(self) -> Reaction:
+        return REACTIONS[self.rule]
+
+    @property
+    def verdict(self) -> Verdict:
+        return Verdict.HOLD if self.reaction is Reaction.HOLD else Verdict.TRIP
 
 
 @dataclass(frozen=True, slots=True)
 class Counters:
     stale: int = 0  #: consecutive cycles with stale data
     overruns: int = 0  #: consecutive ticks that skipped periods
+    saturated: int = 0  #: consecutive cycles the controller asked for more than omega_max
     bad_frames: int = 0  #: total malformed frames reported
 
 
-def assess(meas: Measurement, cmd: Command, tick: Tick, counters: Counters,
-           cfg: SafetyConfig) -> tuple[Verdict, str, Counters]:
-    """Judge one cycle. Returns the verdict, its reason ("" if OK) and the new counters."""
-    stale = counters.stale + 1 if (meas.health & STALE_ANY or meas.age > 0.0) else 0
-    overruns = counters.overruns + 1 if tick.missed > 0 else 0
-    bad = counters.bad_frames + (1 if meas.health & Health.BAD_FRAME else 0)
-    new = Counters(stale, overruns, bad)
+class Supervisor:
+    """Judges one cycle. Pure: the same inputs give the same finding and counters."""
 
-    for name in ("x", "p_a", "p_b", "omega"):
-        value = getattr(meas, name)
-        if not math.isfinite(value):
-            return Verdict.TRIP, f"non-finite measurement {name}={value}", new
-    for flag, text in _TRIP_FLAGS:
-        if meas.health & flag:
-            code = f" (EMCY 0x{meas.emcy_code:04X})" if flag is Health.EMCY else ""
-            return Verdict.TRIP, f"{text}{code}", new
-    if meas.drive in _FAULT_STATES:
-        return Verdict.TRIP, f"drive in {meas.drive.name} (error 0x{meas.emcy_code:04X})", new
-    if not math.isfinite(cmd.omega):
-        return Verdict.TRIP, f"non-finite controller output omega={cmd.omega}", new
-    if stale > cfg.max_stale_cycles:
-        return Verdict.TRIP, f"stale data for {stale} cycles (limit {cfg.max_stale_cycles})", new
-    if overruns > cfg.max_consecutive_overruns:
-        return Verdict.TRIP, f"{overruns} consecutive overruns (limit {cfg.max_consecutive_overruns})", new
-    if not cfg.x_min <= meas.x <= cfg.x_max:
-        return Verdict.TRIP, f"position {meas.x:.6f} m outside [{cfg.x_min}, {cfg.x_max}]", new
-    for name in ("p_a", "p_b"):
-        p = getattr(meas, name)
-        if not cfg.p_min <= p <= cfg.p_max:
-            return Verdict.TRIP, f"pressure {name}={p:.4g} Pa outside [{cfg.p_min:.3g}, {cfg.p_max:.3g}]", new
-    if stale:
-        return Verdict.HOLD, f"stale data ({stale} cycle{'s' if stale > 1 else ''})", new
-    return Verdict.OK, "", new
+    def __init__(self, safety: SafetyConfig, limits: LimitsConfig) -> None:
+        self.cfg, self.limits = safety, limits
+
+    def exception(self, stage: str, err: BaseException) -> Finding:
+        """The finding for an exception raised in a stage of the cycle."""
+        return Finding(_STAGE_RULES.get(stage, Rule.EXCEPTION_SUPERVISOR),
+                       f"exception in {stage}: {type(err).__name__}: {err}")
+
+    def check_measurement(self, meas: Measurement, *, enabled: bool = True) -> Finding | None:
+        """The rules on the measurement alone (no command, no history), most severe first.
+
+        :param enabled: the drive is supposed to be operation-enabled (the loop commands it).
+        """
+        cfg = self.cfg
+        health = meas.health
+        if health:
+            if health & Health.BUS_OFF:
+                return Finding(Rule.BUS_OFF, "bus-off")
+            if health & Health.HEARTBEAT_LOST:
+                return Finding(Rule.HEARTBEAT_LOST, "heartbeat lost")
+            if health & Health.EMCY:
+                return Finding(Rule.EMCY, f"emergency message (EMCY 0x{meas.emcy_code:04X})")
+        drive = meas.drive
+        if drive in _FAULT_STATES:
+            return Finding(Rule.DRIVE_FAULT, f"drive in {drive.name} (error 0x{meas.emcy_code:04X})")
+        if enabled and drive in _NOT_ENABLED:
+            return Finding(Rule.DRIVE_NOT_ENABLED, f"drive left operation enabled ({drive.name})")
+        x, p_a, p_b, omega = meas.x, meas.p_a, meas.p_b, meas.omega
+        if not (_isfinite(x) and _isfinite(p_a) and _isfinite(p_b) and _isfinite(omega)):
+            name, value = next((n, v) for n, v in (("x", x), ("p_a", p_a), ("p_b", p_b),
+                                                   ("omega", omega)) if not _isfinite(v))
+            return Finding(Rule.NON_FINITE_MEASUREMENT, f"non-finite measurement {name}={value}")
+        if health & Health.SENSOR_FAULT:
+            return Finding(Rule.SENSOR_FAULT, "sensor reports its value invalid")
+        if p_a < cfg.p_min or p_b < cfg.p_min:
+            name, p = ("p_a", p_a) if p_a < cfg.p_min else ("p_b", p_b)
+            return Finding(Rule.PRESSURE_IMPLAUSIBLE,
+                           f"pressure {name}={p:.4g} Pa below {cfg.p_min:.3g} (open circuit?)")
+        if abs(omega) > cfg.omega_max:
+            return Finding(Rule.OVERSPEED, f"motor speed {omega:.4g} rad/s beyond "
+                           f"{cfg.omega_max:.4g} (drive not following its command)")
+        if not cfg.x_min <= x <= cfg.x_max:
+            return Finding(Rule.POSITION, f"position {x:.6f} m outside [{cfg.x_min}, {cfg.x_max}]")
+        if p_a > cfg.p_max or p_b > cfg.p_max:
+            name, p = ("p_a", p_a) if p_a > cfg.p_max else ("p_b", p_b)
+            return Finding(Rule.PRESSURE_HIGH, f"pressure {name}={p:.4g} Pa above {cfg.p_max:.3g}")
+        return None
+
+    def assess(self, meas: Measurement, raw: Command, applied: Command, last_omega: float,
+               tick: Tick, counters: Counters) -> tuple[Finding | None, Counters]:
+        """Judge one active cycle.
+
+        :param raw: the controller's unshaped command.
+        :param applied: the shaped command about to be written.
+        :param last_omega: [rad/s] the speed applied in the previous cycle.
+        :returns: the worst finding (None when the cycle is OK) and the new counters.
+        """
+        cfg, lim = self.cfg, self.limits
+        health = meas.health
+        stale = counters.stale + 1 if (health & STALE_ANY or meas.age > 0.0) else 0
+        overruns = counters.overruns + 1 if tick.missed > 0 else 0
+        saturated = counters.saturated + 1 if abs(raw.omega) > lim.omega_max else 0
+        bad = counters.bad_frames + 1 if health & Health.BAD_FRAME else counters.bad_frames
+        new = Counters(stale, overruns, saturated, bad)
+
+        found = self.check_measurement(meas)
+        if found is not None and found.reaction >= Reaction.QUICK_STOP:
+            return found, new
+        if stale > cfg.max_stale_cycles:
+            return Finding(Rule.STALE_LIMIT,
+                           f"stale data for {stale} cycles (limit {cfg.max_stale_cycles})"), new
+        if overruns > cfg.max_consecutive_overruns:
+            return Finding(Rule.OVERRUNS, f"{overruns} consecutive overruns "
+                           f"(limit {cfg.max_consecutive_overruns})"), new
+        if cfg.max_stall and tick.dt > cfg.max_stall:
+            return Finding(Rule.STALL, f"loop stalled for {tick.dt * 1e3:.1f} ms "
+                           f"(limit {cfg.max_stall * 1e3:.0f} ms)"), new
+        if applied.enable:
+            omega = applied.omega
+            if abs(omega) > lim.omega_max * (1.0 + _REL_TOL):
+                return Finding(Rule.COMMAND_LIMIT, f"applied speed {omega:.6g} rad/s beyond "
+                               f"{lim.omega_max:.6g}"), new
+            if abs(omega - last_omega) > lim.slew_max * tick.dt * (1.0 + _REL_TOL) + 1e-9:
+                rate = (omega - last_omega) / tick.dt
+                return Finding(Rule.COMMAND_RATE, f"applied speed changes at {rate:.6g} rad/s^2 "
+                               f"beyond {lim.slew_max:.6g}"), new
+        if not _isfinite(raw.omega):
+            return Finding(Rule.NON_FINITE_COMMAND,
+                           f"non-finite controller output omega={raw.omega}"), new
+        if found is not None:
+            return found, new
+        if cfg.max_saturated_cycles and saturated > cfg.max_saturated_cycles:
+            return Finding(Rule.SATURATED, f"controller saturated for {saturated} cycles "
+                           f"(limit {cfg.max_saturated_cycles}): the target cannot be reached"), new
+        if stale:
+            return Finding(Rule.STALE, f"stale data ({stale} cycle{'s' if stale > 1 else ''})"), new
+        return None, new

@@ -51,6 +51,7 @@ class Verdict(enum.IntEnum):
     OK = 0  #: apply the shaped command
     HOLD = 1  #: hold the last good command this cycle (transient, e.g. one stale sample)
     TRIP = 2  #: go to the safe state and end the active phase
+    IDLE = 3  #: not controlling: configured (drive disabled), stopping (ramp to zero) or tripped
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,15 +1,17 @@
 """ControlLoop on a fake hardware whose physics is a closed form: an ideal pump and cylinder,
-x' = (Dp/A1) n, with the one-period command delay of a SYNC-driven drive.
+x' = (Dp/A1) n, with the one-period command delay of a SYNC-driven drive (the command computed
+from the sample at t_k acts over [t_{k+1}, t_{k+2}]).
 
-Under P control with gain Kp = wc/Kq the error then decays like exp(-wc t) (delay and sampling
-make a few % of difference at wc T = 0.04), which the tests check; and the fake injects the
-faults the loop must survive."""
+Under P control with gain Kp = wc/Kq the error then follows e_k = e_{k-1} - wc T e_{k-2} exactly
+(roughly exp(-wc t); the delay makes it a few % faster at wc T = 0.04), which the tests check;
+and the fake injects the faults the loop must survive."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from agc_rt.config import LimitsConfig, SafetyConfig
@@ -74,9 +76,13 @@ def test_p_control_error_decays_like_exp_minus_wc_t() -> None:
     hw = IntegratorHardware(0.0820)
     result, sink = run_loop(hw, 0.0821, 0.2, wc=wc, ki=0.0)
     assert result.cycles == 200 and result.trip is None
-    e = {round(r.tick.t, 6): r.ref.x - r.meas.x for r in sink.records}
-    for t in (0.025, 0.05, 0.1):
-        assert e[t] == pytest.approx(1e-4 * math.exp(-wc * t), rel=0.08)
+    e = [r.ref.x - r.meas.x for r in sink.records]
+    expected = [1e-4, 1e-4]  # the first command acts from the second period on
+    while len(expected) < len(e):
+        expected.append(expected[-1] - wc * DT * expected[-2])
+    np.testing.assert_allclose(e, expected, rtol=1e-9, atol=1e-15)
+    # and the continuous-time picture it approximates
+    assert e[50] == pytest.approx(1e-4 * math.exp(-wc * 0.05), rel=0.15)
     assert sink.closed and hw.calls == ["configure", "activate", "deactivate", "close"]
 
 

@@ -1,0 +1,222 @@
+"""``agc-run`` as a daemon: signals, real-time setup, systemd, the control socket, housekeeping.
+
+:func:`serve` wraps :func:`agc_rt.bringup.assemble`'s loop with
+
+* a :class:`~agc_rt.lifecycle.StopLatch` on SIGTERM and SIGINT, installed first, so a signal at
+  any moment takes the documented path: the first ramps the speed to zero and disables the
+  drive, the second quick-stops;
+* real-time setup (:mod:`agc_rt.rt`) after bring-up, then ``READY=1`` to systemd;
+* housekeeping on the loop's ticks (uvicorn's ``on_tick``): the control socket, the status line
+  every ``loop.status_every`` seconds, a throttled overrun event, the systemd watchdog petted
+  from the loop's health, and the garbage collector in ``gc: manual`` mode.
+
+Nothing here runs on another thread; the loop's cycle stays the only place that touches the
+hardware or the loop's state.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import sys
+import threading
+from pathlib import Path
+from typing import IO, Any, Callable, Mapping
+
+from agc_rt import bringup, rt
+from agc_rt.bringup import Assembly, RunOutcome
+from agc_rt.config import AppConfig
+from agc_rt.control_socket import ControlServer, default_socket_path
+from agc_rt.interfaces import CycleSink
+from agc_rt.lifecycle import StopLatch
+from agc_rt.operator import Operator
+from agc_rt.systemd import SystemdNotifier, WatchdogGate
+from agc_rt.types import CycleRecord
+
+_GC_EVERY = 1.0  #: [s] loop time between collections in ``gc: manual`` mode
+
+
+def control_enabled(cfg: AppConfig) -> bool:
+    """``control.enabled``: ``auto`` means on with the realtime clock, off in lockstep."""
+    enabled = cfg.control.enabled
+    return cfg.loop.clock == "realtime" if enabled == "auto" else bool(enabled)
+
+
+def stays_tripped(cfg: AppConfig) -> bool:
+    """``loop.on_trip``: ``auto`` waits for an operator reset when the socket is on."""
+    if cfg.loop.on_trip == "auto":
+        return control_enabled(cfg)
+    return cfg.loop.on_trip == "wait"
+
+
+def default_v_max(cfg: AppConfig) -> float:
+    """[m/s] half the cylinder speed the pump gives at ``limits.omega_max`` (nominal model)."""
+    m = cfg.nominal_model
+    return 0.5 * m.Dp * cfg.limits.omega_max / m.A1
+
+
+class Housekeeping:
+    """Everything the daemon does between cycles, driven by loop time (``tick.t``)."""
+
+    def __init__(self, cfg: AppConfig, parts: Assembly, *, server: ControlServer | None,
+                 notifier: SystemdNotifier, out: IO[str] | None,
+                 user_tick: Callable[[CycleRecord], None] | None = None) -> None:
+        self.cfg, self.parts, self.loop = cfg, parts, parts.loop
+        self.server, self.notifier, self.out = server, notifier, out
+        self.user_tick = user_tick
+        self.poll_every = cfg.control.poll_every
+        self.status_every = cfg.loop.status_every
+        self.gc_manual = cfg.loop.rt.enabled and cfg.loop.rt.gc == "manual" \
+            and cfg.loop.clock == "realtime"
+        self.gate = (WatchdogGate(notifier.watchdog_interval, cfg.loop.dt)
+                     if notifier.watchdog_interval else None)
+        self.t_poll = self.t_status = self.t_gc = 0.0
+        # the window since the last status line
+        self.win_late_max = 0.0
+        self.win_missed = 0
+        self.win_overruns = 0
+        self.win_stall_max = 0.0
+        self.win_compute_max = 0.0
+        self.last_status = ""
+
+    def on_tick(self, rec: CycleRecord) -> None:
+        tick = rec.tick
+        t = tick.t
+        if tick.lateness > self.win_late_max:
+            self.win_late_max = tick.lateness
+        if tick.missed:
+            self.win_missed += tick.missed
+            self.win_overruns += 1
+            if tick.dt > self.win_stall_max:
+                self.win_stall_max = tick.dt
+        compute = rec.t_read + rec.t_update + rec.t_write
+        if compute > self.win_compute_max:
+            self.win_compute_max = compute
+        if self.gate is not None and self.gate.tick(t, tick.missed):
+            self.notifier.watchdog()
+        if self.server is not None and t >= self.t_poll:
+            self.t_poll = t + self.poll_every
+            self.server.poll()
+        if self.status_every and t >= self.t_status:
+            self.t_status = t + self.status_every
+            self._status(t)
+        if self.gc_manual and t >= self.t_gc:
+            self.t_gc = t + _GC_EVERY
+            gc.collect()
+        if self.user_tick is not None:
+            self.user_tick(rec)
+
+    def timing(self) -> dict[str, Any]:
+        """The current window's timing, for ``agc-ctl status``."""
+        return {"rate_hz": self.cfg.loop.rate_hz, "window_lateness_max_us": self.win_late_max * 1e6,
+                "window_missed": self.win_missed,
+                "window_compute_max_us": self.win_compute_max * 1e6}
+
+    def status_line(self, t: float) -> str:
+        loop = self.loop
+        meas, rec = loop.last_meas, loop.result.last
+        ref = loop.setpoint(t).x
+        pacer = loop.pacer
+        missed, cycles = int(getattr(pacer, "missed", 0)), loop.result.cycles
+        periods = cycles + missed
+        parts = [f"t={t:.1f}s", loop.state.value.upper(), f"ctl={loop.controller_kind}"]
+        if meas is not None:
+            parts += [f"x={meas.x * 1e3:.4f}mm", f"ref={ref * 1e3:.4f}mm",
+                      f"e={(meas.x - ref) * 1e6:+.2f}um", f"w={rec.applied.omega if rec else 0:.2f}rad/s"]
+        parts += [f"missed={missed}({100.0 * missed / max(periods, 1):.2f}%)",
+                  f"late_max={self.win_late_max * 1e6:.0f}us",
+                  f"compute_max={self.win_compute_max * 1e6:.0f}us"]
+        if loop.trip is not None:
+            parts.append(f"TRIP[{loop.trip.rule.value}]: {loop.trip.reason}")
+        return " ".join(parts)
+
+    def _status(self, t: float) -> None:
+        line = self.status_line(t)
+        self.last_status = line
+        if self.out is not None:
+            try:
+                print(f"agc-run: {line}", file=self.out, flush=True)
+            except (OSError, ValueError):
+                pass
+        self.notifier.status(line)
+        if self.win_overruns:
+            # counted and logged; what trips is the supervisor's policy, not this
+            self.loop.event("overrun", f"{self.win_overruns} late wake-ups, {self.win_missed} "
+                             f"periods missed, longest gap {self.win_stall_max * 1e3:.1f} ms",
+                             overruns=self.win_overruns, missed=self.win_missed,
+                             longest_gap=self.win_stall_max)
+        self.win_late_max = self.win_stall_max = self.win_compute_max = 0.0
+        self.win_missed = self.win_overruns = 0
+
+
+def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink] | None = None,
+          out: IO[str] | None = sys.stderr, env: Mapping[str, str] | None = None,
+          should_stop: Callable[[], bool] | None = None,
+          on_tick: Callable[[CycleRecord], None] | None = None,
+          on_assembled: Callable[[Assembly, Operator], None] | None = None) -> RunOutcome:
+    """Run ``cfg`` as the daemon until stopped. Returns the outcome with its summary.
+
+    :param on_assembled: called with the parts and the operator before the run (tests).
+    :raises ConfigError: a bad config. :raises HardwareError: bring-up failed.
+    :raises ControlSocketError: the control socket cannot be created.
+    """
+    env = os.environ if env is None else env
+    latch = StopLatch()
+    in_main = threading.current_thread() is threading.main_thread()
+    capture = latch.captured() if in_main else None
+    if capture is not None:
+        capture.__enter__()
+    notifier = SystemdNotifier(env)
+    server: ControlServer | None = None
+    report: rt.RtReport | None = None
+    try:
+        parts = bringup.assemble(cfg, sinks=sinks, log_path=log_path, should_stop=should_stop,
+                                 stay_tripped=stays_tripped(cfg),
+                                 autostart=cfg.control.autostart, latch=latch)
+        loop = parts.loop
+        house = Housekeeping(cfg, parts, server=None, notifier=notifier, out=out, user_tick=on_tick)
+        operator = Operator(loop, cfg.control, cfg.safety, cfg.control.v_max or default_v_max(cfg),
+                            timing=house.timing)
+        if control_enabled(cfg):
+            path = Path(cfg.control.socket) if cfg.control.socket else default_socket_path(env)
+            server = ControlServer(path, operator.handle)
+            try:
+                server.open()
+            except Exception:
+                parts.tee.close()
+                raise
+            house.server = server
+        loop.on_tick = house.on_tick
+
+        def ready() -> None:
+            nonlocal report
+            if cfg.loop.clock == "realtime":
+                report = rt.apply(cfg.loop.rt)
+                for line in report.applied:
+                    loop.event("rt", line)
+                for line in report.refused:
+                    loop.event("rt", f"refused: {line}")
+                    if out is not None:
+                        print(f"agc-run: warning: real-time setup: {line} (going on)",
+                              file=out, flush=True)
+            where = f", control socket {server.path}" if server else ""
+            if out is not None:
+                print(f"agc-run: {loop.state.value}: {cfg.kind('hardware')} at "
+                      f"{cfg.loop.rate_hz:g} Hz ({cfg.loop.clock}), controller "
+                      f"{loop.controller_kind}{where}", file=out, flush=True)
+            notifier.ready(f"{loop.state.value}, {cfg.loop.rate_hz:g} Hz")
+
+        loop.on_ready = ready
+        if on_assembled is not None:
+            on_assembled(parts, operator)
+        result = loop.run(cfg.loop.duration)
+        notifier.stopping(f"stopped ({result.stopped_by})")
+        return RunOutcome(result, parts.summary(result), parts.sinks)
+    finally:
+        if server is not None:
+            server.close()
+        if report is not None:
+            report.close()
+        notifier.close()
+        if capture is not None:
+            capture.__exit__(None, None, None)

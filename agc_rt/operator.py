@@ -1,0 +1,198 @@
+"""Operator requests: validate, apply to the loop, answer. Runs on the loop thread.
+
+A request is a mapping ``{"cmd": NAME, ...arguments, "id": optional}``; the answer is
+``{"ok": true, "message": ..., "status": {...}}`` or ``{"ok": false, "error": ..., "status":
+{...}}``. A refused request changes nothing. Units are SI (m, s, rad/s, Pa) on the wire;
+``agc-ctl`` converts what the operator types. docs/daemon.md documents the protocol.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Mapping
+
+from agc_rt.config import ControlConfig, SafetyConfig
+from agc_rt.lifecycle import Refused, State
+from agc_rt.loop import ControlLoop
+from agc_rt.setpoint import SCURVE_PEAK_SPEED
+
+PROTOCOL = 1
+
+#: command -> its arguments and their kinds ("number" or "string"); all are required
+COMMANDS: dict[str, dict[str, str]] = {
+    "status": {},
+    "move": {"x": "number", "duration": "number"},
+    "hold": {},
+    "stop": {},
+    "start": {},
+    "reset": {},
+    "controller": {"kind": "string"},
+}
+
+
+def _finite(value: Any) -> Any:
+    """JSON has no NaN or infinity: report them as null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+class Operator:
+    """The operator's view of one :class:`ControlLoop`.
+
+    :param v_max: [m/s] peak speed of a move (``control.v_max`` or its default).
+    :param timing: extra status fields from the daemon's housekeeping (window lateness etc.).
+    """
+
+    def __init__(self, loop: ControlLoop, control: ControlConfig, safety: SafetyConfig,
+                 v_max: float, timing: Callable[[], dict[str, Any]] | None = None) -> None:
+        self.loop, self.control, self.safety = loop, control, safety
+        self.v_max = v_max
+        self.timing = timing
+        self.x_lo = safety.x_min + control.move_margin
+        self.x_hi = safety.x_max - control.move_margin
+
+    # ---- the entry point -------------------------------------------------------------------
+    def handle(self, request: Any) -> dict[str, Any]:
+        """Answer one request. Never raises."""
+        rid = request.get("id") if isinstance(request, Mapping) else None
+        try:
+            cmd, args = self.parse(request)
+            message = getattr(self, f"do_{cmd}")(**args)
+            reply: dict[str, Any] = {"ok": True, "message": message}
+        except Refused as err:
+            reply = {"ok": False, "error": str(err)}
+        except Exception as err:  # a bug must not take the loop down
+            reply = {"ok": False, "error": f"internal error: {type(err).__name__}: {err}"}
+        try:
+            reply["status"] = self.status()
+        except Exception as err:
+            reply["status"] = None
+            reply.setdefault("error", f"status failed: {err}")
+        reply["protocol"] = PROTOCOL
+        if rid is not None:
+            reply["id"] = rid
+        return reply
+
+    @staticmethod
+    def parse(request: Any) -> tuple[str, dict[str, Any]]:
+        """:raises Refused: not a mapping, unknown command, missing/unknown/ill-typed argument."""
+        if not isinstance(request, Mapping):
+            raise Refused(f"bad request: expected a JSON object, got {type(request).__name__}")
+        cmd = request.get("cmd")
+        if cmd not in COMMANDS:
+            raise Refused(f"bad request: unknown cmd {cmd!r} (known: {', '.join(COMMANDS)})")
+        spec = COMMANDS[cmd]
+        extra = sorted(set(request) - set(spec) - {"cmd", "id"})
+        if extra:
+            raise Refused(f"bad request: {cmd} takes no argument {extra[0]!r}"
+                          f"{' (takes: ' + ', '.join(spec) + ')' if spec else ''}")
+        args: dict[str, Any] = {}
+        for name, kind in spec.items():
+            if name not in request:
+                raise Refused(f"bad request: {cmd} needs {name!r}")
+            value = request[name]
+            if kind == "number":
+                if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                        or not math.isfinite(value):
+                    raise Refused(f"bad request: {cmd}.{name} must be a finite number, "
+                                  f"got {value!r}")
+                value = float(value)
+            elif not isinstance(value, str) or not value:
+                raise Refused(f"bad request: {cmd}.{name} must be a non-empty string, "
+                              f"got {value!r}")
+            args[name] = value
+        return cmd, args
+
+    # ---- commands ----------------------------------------------------------------------------
+    def do_status(self) -> str:
+        return self.loop.state.value
+
+    def do_move(self, x: float, duration: float) -> str:
+        loop, c = self.loop, self.control
+        if loop.state is not State.ACTIVE:
+            raise Refused(f"cannot move while {loop.state.value}"
+                          f"{' (reset, then start)' if loop.state is State.TRIPPED else ''}"
+                          f"{' (start first)' if loop.state is State.CONFIGURED else ''}")
+        if not c.min_duration <= duration <= c.max_duration:
+            raise Refused(f"duration {duration:g} s outside [{c.min_duration:g}, "
+                          f"{c.max_duration:g}] s")
+        if not self.x_lo <= x <= self.x_hi:
+            raise Refused(f"target {x * 1e3:.4f} mm outside the allowed range "
+                          f"[{self.x_lo * 1e3:.3f}, {self.x_hi * 1e3:.3f}] mm")
+        t = loop.t
+        if loop.setpoint.moving(t):
+            move = loop.setpoint.move
+            until = f" for {move.t_end - t:.3g} s more" if move and move.t_end > t else ""
+            raise Refused(f"the set-point is moving{until}; wait, or send hold first")
+        move = loop.setpoint.plan(x, duration, t)
+        if move.peak_speed > self.v_max:
+            t_min = SCURVE_PEAK_SPEED * abs(move.x_to - move.x_from) / self.v_max
+            raise Refused(f"too fast: peak speed {move.peak_speed * 1e3:.3g} mm/s above "
+                          f"{self.v_max * 1e3:.3g} mm/s; take at least {t_min:.3g} s")
+        loop.begin_move(move)
+        return (f"moving {move.x_from * 1e3:.4f} -> {x * 1e3:.4f} mm in {duration:g} s "
+                f"(peak {move.peak_speed * 1e3:.3g} mm/s)")
+
+    def do_hold(self) -> str:
+        return f"holding {self.loop.hold() * 1e3:.4f} mm"
+
+    def do_stop(self) -> str:
+        self.loop.stop()
+        return "stopping: speed ramps to zero, then the drive is disabled"
+
+    def do_start(self) -> str:
+        self.loop.start()
+        return f"active: holding {self.loop.setpoint(self.loop.t).x * 1e3:.4f} mm"
+
+    def do_reset(self) -> str:
+        self.loop.reset()
+        return "trip cleared; the drive is disabled (send start to enable it)"
+
+    def do_controller(self, kind: str) -> str:
+        self.loop.set_controller(kind)
+        return f"controller {kind} chosen for the next run (send start)"
+
+    # ---- status ------------------------------------------------------------------------------
+    def status(self) -> dict[str, Any]:
+        loop = self.loop
+        t = loop.t
+        rec = loop.result.last
+        meas = loop.last_meas
+        ref_x = loop.setpoint(t).x
+        move = loop.setpoint.move
+        trip = loop.trip
+        pacer = loop.pacer
+        out: dict[str, Any] = {
+            "state": loop.state.value,
+            "t": t,
+            "controller": loop.controller_kind,
+            "x": meas.x if meas else None,
+            "x_ref": ref_x,
+            "error": (meas.x - ref_x) if meas else None,
+            "omega": rec.applied.omega if rec else None,
+            "omega_meas": meas.omega if meas else None,
+            "p_a": meas.p_a if meas else None,
+            "p_b": meas.p_b if meas else None,
+            "drive": meas.drive.name if meas else None,
+            "drive_enabled": loop.hw_enabled,
+            "move": None if move is None else {
+                "x_from": move.x_from, "x_to": move.x_to, "t0": move.t0,
+                "duration": move.duration, "remaining": max(0.0, move.t_end - t)},
+            "trip": None if trip is None else {
+                "rule": trip.rule.value, "reaction": trip.reaction.name.lower(),
+                "reason": trip.reason,
+                "t": loop.result.trips[-1].t if loop.result.trips else None},
+            "counters": {
+                "cycles": loop.result.cycles,
+                "missed": int(getattr(pacer, "missed", 0)),
+                "overruns": int(getattr(pacer, "overruns", 0)),
+                "holds": loop.result.holds,
+                "trips": len(loop.result.trips),
+                "stale": loop.counters.stale,
+            },
+        }
+        if self.timing is not None:
+            out["timing"] = self.timing()
+        return {k: (_finite(v) if not isinstance(v, dict) else
+                    {kk: _finite(vv) for kk, vv in v.items()}) for k, v in out.items()}
