@@ -49,7 +49,7 @@ class LogHistogram:
         for i, c in enumerate(self.counts):
             seen += c
             if seen >= target and c:
-                return min(self.max, self.lo * math.exp(i * self.log_ratio)) if i else self.lo
+                return min(self.max, self.lo * math.exp(i * self.log_ratio)) if i else min(self.lo, self.max)
         return self.max
 
 

@@ -1,9 +1,8 @@
 """ControlLoop on a fake hardware whose physics is a closed form: an ideal pump and cylinder,
 x' = (Dp/A1) n, with the one-period command delay of a SYNC-driven drive.
 
-Under P control with gain Kp = wc/Kq the error then decays like exp(-wc t) (delay and sampling
-make a few % of difference at wc T = 0.04), which the tests check; and the fake injects the
-faults the loop must survive."""
+Under P control with gain Kp = wc/Kq the sampled error then follows a closed-form recurrence,
+which the tests check exactly; and the fake injects the faults the loop must survive."""
 
 from __future__ import annotations
 
@@ -69,14 +68,22 @@ def run_loop(hw: IntegratorHardware, target: float, seconds: float, **pid: float
     return loop.run(seconds), sink
 
 
-def test_p_control_error_decays_like_exp_minus_wc_t() -> None:
-    wc = 40.0
+def test_p_control_matches_the_closed_form_with_one_period_delay() -> None:
+    """With the drive applying u_k at the next sample, e_k = e_(k-1) - a e_(k-2) (a = wc T),
+    e_0 = e_1 = E: e_k = c1 z1^k + c2 z2^k with z^2 - z + a = 0. About exp(-wc t)."""
+    wc, big_e = 40.0, 1e-4
     hw = IntegratorHardware(0.0820)
-    result, sink = run_loop(hw, 0.0821, 0.2, wc=wc, ki=0.0)
+    result, sink = run_loop(hw, 0.0820 + big_e, 0.2, wc=wc, ki=0.0)
     assert result.cycles == 200 and result.trip is None
-    e = {round(r.tick.t, 6): r.ref.x - r.meas.x for r in sink.records}
-    for t in (0.025, 0.05, 0.1):
-        assert e[t] == pytest.approx(1e-4 * math.exp(-wc * t), rel=0.08)
+    a = wc * DT
+    z1, z2 = (1 + math.sqrt(1 - 4 * a)) / 2, (1 - math.sqrt(1 - 4 * a)) / 2
+    c1 = big_e * (1 - z2) / (z1 - z2)
+    c2 = big_e - c1
+    for rec in sink.records:
+        k = rec.tick.seq
+        assert rec.ref.x - rec.meas.x == pytest.approx(c1 * z1**k + c2 * z2**k, rel=1e-6, abs=1e-15)
+    e_50ms = sink.records[50].ref.x - sink.records[50].meas.x
+    assert e_50ms == pytest.approx(big_e * math.exp(-wc * 0.05), rel=0.15)
     assert sink.closed and hw.calls == ["configure", "activate", "deactivate", "close"]
 
 
