@@ -8,7 +8,8 @@ Sample-to-actuation delay is therefore one period, with the command held (ZOH).
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, Literal
 
 from agc_rt.errors import HardwareError
 from agc_rt.model import CylinderParams
@@ -17,11 +18,40 @@ from sim_backend.plant import PumpCylinderPlant
 from sim_backend.sensors import SensorParams, Sensors
 
 
+@dataclass(frozen=True, slots=True)
+class SensorFault:
+    """Replace one measured signal by ``value`` from ``start`` to ``end`` [s] (fault injection)."""
+
+    signal: Literal["x", "p_a", "p_b", "omega"] = "x"
+    value: float | str = "nan"  #: a number, or "nan" / "inf" / "-inf"
+    start: float = 0.0  #: [s]
+    end: float | None = None  #: [s]; None = to the end of the run
+
+    def __post_init__(self) -> None:
+        try:
+            float(self.value)
+        except ValueError:
+            from agc_rt.errors import ConfigError
+
+            raise ConfigError(f"hardware.sensor_fault.value: not a number: {self.value!r}") from None
+
+    def active(self, t: float) -> bool:
+        return t >= self.start and (self.end is None or t < self.end)
+
+
+@dataclass(frozen=True, slots=True)
+class SimOptions:
+    substeps: int | None = None  #: plant sub-steps per control period (None: the plant's default)
+    sensor_faults: tuple[SensorFault, ...] = field(default_factory=tuple)
+
+
 class SimHardware:
     """In-process simulated mill. ``x0`` is the initial (equilibrium) position [m]."""
 
-    def __init__(self, plant: PumpCylinderPlant, sensors: Sensors, dt: float, x0: float) -> None:
+    def __init__(self, plant: PumpCylinderPlant, sensors: Sensors, dt: float, x0: float,
+                 sensor_faults: tuple[SensorFault, ...] = ()) -> None:
         self.plant, self.sensors, self.dt, self.x0 = plant, sensors, dt, x0
+        self.sensor_faults = sensor_faults
         self.active_cmd = 0.0  #: [rad/s] the speed command the drive applies now
         self.pending_cmd = 0.0  #: [rad/s] written this cycle, applied at the next sample instant
         self.drive = DriveState.SWITCH_ON_DISABLED
@@ -47,7 +77,12 @@ class SimHardware:
         self.last_seq = tick.seq
         state = self.plant.state
         x_m, p1_m, p2_m, omega_m = self.sensors.sample(state)
-        return Measurement(self.plant.t, x_m, p1_m, p2_m, omega_m, self.drive, x_true=state.x)
+        # the sample instant is the tick (the SYNC); the plant clock only accumulates dt
+        meas = Measurement(tick.t, x_m, p1_m, p2_m, omega_m, self.drive, x_true=state.x)
+        for fault in self.sensor_faults:
+            if fault.active(meas.t):
+                meas = _replace(meas, fault.signal, float(fault.value))
+        return meas
 
     def write(self, cmd: Command, tick: Tick) -> None:
         if self.drive is not DriveState.OPERATION_ENABLED:
@@ -67,18 +102,21 @@ class SimHardware:
         self.configured = False
 
 
+def _replace(meas: Measurement, signal: str, value: float) -> Measurement:
+    from dataclasses import replace
+
+    return replace(meas, **{signal: value})
+
+
 def build_hardware(cfg: Any) -> SimHardware:
     """Registry factory: the in-process mill from an :class:`agc_rt.config.AppConfig`."""
-    from agc_rt.config import build  # local: keeps the module importable without config
+    from agc_rt.config import build
 
     sensor_params = build(SensorParams, {"seed": cfg.run.seed, **cfg.sensors}, "sensors")
-    extra = {k: v for k, v in cfg.hardware.items() if k not in ("kind", "substeps")}
-    if extra:
-        from agc_rt.errors import ConfigError
-
-        raise ConfigError(f"hardware.{sorted(extra)[0]}: unknown key for hardware kind 'sim'")
-    plant = PumpCylinderPlant(cfg.plant, substeps=cfg.hardware.get("substeps"))
-    return SimHardware(plant, Sensors(sensor_params), cfg.loop.dt, cfg.run.x0)
+    options = build(SimOptions, {k: v for k, v in cfg.hardware.items() if k != "kind"}, "hardware")
+    plant = PumpCylinderPlant(cfg.plant, substeps=options.substeps)
+    return SimHardware(plant, Sensors(sensor_params), cfg.loop.dt, cfg.run.x0,
+                       options.sensor_faults)
 
 
 __all__ = ["SimHardware", "build_hardware", "CylinderParams"]
