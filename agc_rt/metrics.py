@@ -61,8 +61,8 @@ class MetricsAccumulator:
         self.x_final = x_final
         self.w_start, self.w_end = cfg.window
         self.err_hist = LogHistogram(1e-12, 1.0)
-        self.late_hist = LogHistogram(1e-7, 10.0)
-        self.compute_hist = LogHistogram(1e-7, 10.0)
+        self.late_hist = LogHistogram(1e-9, 10.0)
+        self.compute_hist = LogHistogram(1e-9, 10.0)
         self.sum_sq = 0.0
         self.max_abs = 0.0
         self.n_window = 0
