@@ -106,6 +106,13 @@ _FAULT_STATES = (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE)
 _NOT_ENABLED = (DriveState.NOT_READY_TO_SWITCH_ON, DriveState.SWITCH_ON_DISABLED,
                 DriveState.READY_TO_SWITCH_ON, DriveState.SWITCHED_ON, DriveState.QUICK_STOP_ACTIVE)
 _REL_TOL = 1e-9  #: shaping rounds; a command this close to a limit is within it
+_ENABLED = DriveState.OPERATION_ENABLED
+_STALE_MASK = int(STALE_ANY)
+_BAD_FRAME = int(Health.BAD_FRAME)
+#: health facts that are findings by themselves (anything else is only counted)
+_BUS_OFF, _HEARTBEAT_LOST = int(Health.BUS_OFF), int(Health.HEARTBEAT_LOST)
+_EMCY, _SENSOR_FAULT = int(Health.EMCY), int(Health.SENSOR_FAULT)
+_ALARM_MASK = int(Health.BUS_OFF | Health.HEARTBEAT_LOST | Health.EMCY | Health.SENSOR_FAULT)
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,6 +144,10 @@ class Supervisor:
 
     def __init__(self, safety: SafetyConfig, limits: LimitsConfig) -> None:
         self.cfg, self.limits = safety, limits
+        self._omega_lim = limits.omega_max  #: a raw command beyond this is saturated
+        self._omega_hi = limits.omega_max * (1.0 + _REL_TOL)
+        self._slew_hi = limits.slew_max * (1.0 + _REL_TOL)
+        self._max_saturated = safety.max_saturated_cycles
 
     def exception(self, stage: str, err: BaseException) -> Finding:
         """The finding for an exception raised in a stage of the cycle."""
@@ -149,13 +160,13 @@ class Supervisor:
         :param enabled: the drive is supposed to be operation-enabled (the loop commands it).
         """
         cfg = self.cfg
-        health = meas.health
-        if health:
-            if health & Health.BUS_OFF:
+        health = int(meas.health)
+        if health & _ALARM_MASK:
+            if health & _BUS_OFF:
                 return Finding(Rule.BUS_OFF, "bus-off")
-            if health & Health.HEARTBEAT_LOST:
+            if health & _HEARTBEAT_LOST:
                 return Finding(Rule.HEARTBEAT_LOST, "heartbeat lost")
-            if health & Health.EMCY:
+            if health & _EMCY:
                 return Finding(Rule.EMCY, f"emergency message (EMCY 0x{meas.emcy_code:04X})")
         drive = meas.drive
         if drive in _FAULT_STATES:
@@ -167,7 +178,7 @@ class Supervisor:
             name, value = next((n, v) for n, v in (("x", x), ("p_a", p_a), ("p_b", p_b),
                                                    ("omega", omega)) if not _isfinite(v))
             return Finding(Rule.NON_FINITE_MEASUREMENT, f"non-finite measurement {name}={value}")
-        if health & Health.SENSOR_FAULT:
+        if health & _SENSOR_FAULT:
             return Finding(Rule.SENSOR_FAULT, "sensor reports its value invalid")
         if p_a < cfg.p_min or p_b < cfg.p_min:
             name, p = ("p_a", p_a) if p_a < cfg.p_min else ("p_b", p_b)
@@ -187,48 +198,82 @@ class Supervisor:
                tick: Tick, counters: Counters) -> tuple[Finding | None, Counters]:
         """Judge one active cycle.
 
+        The common, healthy cycle costs a handful of float and int comparisons (IntFlag
+        operators cost microseconds each, so health is tested as a plain int); the rules are
+        walked and reasons formatted only when something is off. NaN fails every comparison,
+        so it always takes the slow path.
+
         :param raw: the controller's unshaped command.
         :param applied: the shaped command about to be written.
         :param last_omega: [rad/s] the speed applied in the previous cycle.
         :returns: the worst finding (None when the cycle is OK) and the new counters.
         """
-        cfg, lim = self.cfg, self.limits
-        health = meas.health
-        stale = counters.stale + 1 if (health & STALE_ANY or meas.age > 0.0) else 0
+        cfg = self.cfg
+        health = int(meas.health)
+        stale = counters.stale + 1 if (health & _STALE_MASK or meas.age > 0.0) else 0
         overruns = counters.overruns + 1 if tick.missed > 0 else 0
-        saturated = counters.saturated + 1 if abs(raw.omega) > lim.omega_max else 0
-        bad = counters.bad_frames + 1 if health & Health.BAD_FRAME else counters.bad_frames
-        new = Counters(stale, overruns, saturated, bad)
+        omega_raw = raw.omega
+        saturated = counters.saturated + 1 if abs(omega_raw) > self._omega_lim else 0
+        bad = counters.bad_frames + 1 if health & _BAD_FRAME else counters.bad_frames
+        if (stale, overruns, saturated, bad) == (counters.stale, counters.overruns,
+                                                 counters.saturated, counters.bad_frames):
+            new = counters
+        else:
+            new = Counters(stale, overruns, saturated, bad)
+        omega = applied.omega
+        p_lo, p_hi = cfg.p_min, cfg.p_max
+        if (not health & _ALARM_MASK
+                and meas.drive is _ENABLED
+                and cfg.x_min <= meas.x <= cfg.x_max
+                and p_lo <= meas.p_a <= p_hi and p_lo <= meas.p_b <= p_hi
+                and -cfg.omega_max <= meas.omega <= cfg.omega_max
+                and -1e300 < omega_raw < 1e300
+                and stale <= cfg.max_stale_cycles
+                and overruns <= cfg.max_consecutive_overruns
+                and (not cfg.max_stall or tick.dt <= cfg.max_stall)
+                and (not self._max_saturated or saturated <= self._max_saturated)
+                and (not applied.enable or (
+                    -self._omega_hi <= omega <= self._omega_hi
+                    and abs(omega - last_omega) <= self._slew_hi * tick.dt + 1e-9))):
+            if stale:
+                return Finding(Rule.STALE, f"stale data ({stale} cycle"
+                               f"{'s' if stale > 1 else ''})"), new
+            return None, new
+        return self._walk(meas, raw, applied, last_omega, tick, new), new
 
+    def _walk(self, meas: Measurement, raw: Command, applied: Command, last_omega: float,
+              tick: Tick, new: Counters) -> Finding | None:
+        """The slow path: every rule in order of severity; the first that fires."""
+        cfg, lim = self.cfg, self.limits
+        stale, overruns, saturated = new.stale, new.overruns, new.saturated
         found = self.check_measurement(meas)
         if found is not None and found.reaction >= Reaction.QUICK_STOP:
-            return found, new
+            return found
         if stale > cfg.max_stale_cycles:
             return Finding(Rule.STALE_LIMIT,
-                           f"stale data for {stale} cycles (limit {cfg.max_stale_cycles})"), new
+                           f"stale data for {stale} cycles (limit {cfg.max_stale_cycles})")
         if overruns > cfg.max_consecutive_overruns:
             return Finding(Rule.OVERRUNS, f"{overruns} consecutive overruns "
-                           f"(limit {cfg.max_consecutive_overruns})"), new
+                           f"(limit {cfg.max_consecutive_overruns})")
         if cfg.max_stall and tick.dt > cfg.max_stall:
             return Finding(Rule.STALL, f"loop stalled for {tick.dt * 1e3:.1f} ms "
-                           f"(limit {cfg.max_stall * 1e3:.0f} ms)"), new
+                           f"(limit {cfg.max_stall * 1e3:.0f} ms)")
         if applied.enable:
             omega = applied.omega
-            if abs(omega) > lim.omega_max * (1.0 + _REL_TOL):
+            if abs(omega) > self._omega_hi:
                 return Finding(Rule.COMMAND_LIMIT, f"applied speed {omega:.6g} rad/s beyond "
-                               f"{lim.omega_max:.6g}"), new
-            if abs(omega - last_omega) > lim.slew_max * tick.dt * (1.0 + _REL_TOL) + 1e-9:
+                               f"{lim.omega_max:.6g}")
+            if abs(omega - last_omega) > self._slew_hi * tick.dt + 1e-9:
                 rate = (omega - last_omega) / tick.dt
                 return Finding(Rule.COMMAND_RATE, f"applied speed changes at {rate:.6g} rad/s^2 "
-                               f"beyond {lim.slew_max:.6g}"), new
+                               f"beyond {lim.slew_max:.6g}")
         if not _isfinite(raw.omega):
-            return Finding(Rule.NON_FINITE_COMMAND,
-                           f"non-finite controller output omega={raw.omega}"), new
+            return Finding(Rule.NON_FINITE_COMMAND, f"non-finite controller output omega={raw.omega}")
         if found is not None:
-            return found, new
-        if cfg.max_saturated_cycles and saturated > cfg.max_saturated_cycles:
+            return found
+        if self._max_saturated and saturated > self._max_saturated:
             return Finding(Rule.SATURATED, f"controller saturated for {saturated} cycles "
-                           f"(limit {cfg.max_saturated_cycles}): the target cannot be reached"), new
+                           f"(limit {self._max_saturated}): the target cannot be reached")
         if stale:
-            return Finding(Rule.STALE, f"stale data ({stale} cycle{'s' if stale > 1 else ''})"), new
-        return None, new
+            return Finding(Rule.STALE, f"stale data ({stale} cycle{'s' if stale > 1 else ''})")
+        return None
