@@ -28,6 +28,7 @@ from agc_rt.bringup import Assembly, RunOutcome
 from agc_rt.config import AppConfig
 from agc_rt.control_socket import ControlServer, default_socket_path
 from agc_rt.interfaces import CycleSink
+from agc_rt.loop import ControlLoop
 from agc_rt.lifecycle import StopLatch
 from agc_rt.operator import Operator
 from agc_rt.systemd import SystemdNotifier, WatchdogGate
@@ -58,10 +59,11 @@ def default_v_max(cfg: AppConfig) -> float:
 class Housekeeping:
     """Everything the daemon does between cycles, driven by loop time (``tick.t``)."""
 
-    def __init__(self, cfg: AppConfig, parts: Assembly, *, server: ControlServer | None,
-                 notifier: SystemdNotifier, out: IO[str] | None,
+    def __init__(self, cfg: AppConfig, loop: ControlLoop, *, server: ControlServer | None = None,
+                 notifier: SystemdNotifier | None = None, out: IO[str] | None = None,
                  user_tick: Callable[[CycleRecord], None] | None = None) -> None:
-        self.cfg, self.parts, self.loop = cfg, parts, parts.loop
+        notifier = notifier or SystemdNotifier({})
+        self.cfg, self.loop = cfg, loop
         self.server, self.notifier, self.out = server, notifier, out
         self.user_tick = user_tick
         self.poll_every = cfg.control.poll_every
@@ -71,6 +73,7 @@ class Housekeeping:
         self.gate = (WatchdogGate(notifier.watchdog_interval, cfg.loop.dt)
                      if notifier.watchdog_interval else None)
         self.t_poll = self.t_status = self.t_gc = 0.0
+        self.slack = 0.5 * cfg.loop.dt  #: [s] so that rounding of k * dt never skips a cycle
         # the window since the last status line
         self.win_late_max = 0.0
         self.win_missed = 0
@@ -81,7 +84,7 @@ class Housekeeping:
 
     def on_tick(self, rec: CycleRecord) -> None:
         tick = rec.tick
-        t = tick.t
+        t = tick.t + self.slack  # schedules below compare against t_next with this slack
         if tick.lateness > self.win_late_max:
             self.win_late_max = tick.lateness
         if tick.missed:
@@ -92,16 +95,16 @@ class Housekeeping:
         compute = rec.t_read + rec.t_update + rec.t_write
         if compute > self.win_compute_max:
             self.win_compute_max = compute
-        if self.gate is not None and self.gate.tick(t, tick.missed):
+        if self.gate is not None and self.gate.tick(tick.t, tick.missed):
             self.notifier.watchdog()
         if self.server is not None and t >= self.t_poll:
-            self.t_poll = t + self.poll_every
+            self.t_poll = tick.t + self.poll_every
             self.server.poll()
         if self.status_every and t >= self.t_status:
-            self.t_status = t + self.status_every
-            self._status(t)
+            self.t_status = tick.t + self.status_every
+            self._status(tick.t)
         if self.gc_manual and t >= self.t_gc:
-            self.t_gc = t + _GC_EVERY
+            self.t_gc = tick.t + _GC_EVERY
             gc.collect()
         if self.user_tick is not None:
             self.user_tick(rec)
@@ -174,7 +177,7 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
                                  stay_tripped=stays_tripped(cfg),
                                  autostart=cfg.control.autostart, latch=latch)
         loop = parts.loop
-        house = Housekeeping(cfg, parts, server=None, notifier=notifier, out=out, user_tick=on_tick)
+        house = Housekeeping(cfg, loop, notifier=notifier, out=out, user_tick=on_tick)
         operator = Operator(loop, cfg.control, cfg.safety, cfg.control.v_max or default_v_max(cfg),
                             timing=house.timing)
         if control_enabled(cfg):

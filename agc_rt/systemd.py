@@ -90,7 +90,7 @@ class WatchdogGate:
         """Account one cycle at loop time ``t`` [s]; True when a pet should be sent now."""
         self.periods += 1 + missed
         self.missed += missed
-        if t < self.t_next:
+        if t < self.t_next - 0.5 * self.dt:  # half a period of slack against rounding
             return False
         healthy = self.missed < self.max_missed * self.periods
         self.t_next = t + self.interval
