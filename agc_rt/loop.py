@@ -497,7 +497,7 @@ class ControlLoop:
         self.controller, self.controller_kind = controller, kind
         self._diag_nan = self._nan_diag(controller)
         self.ctrl_state = None
-        self.event("controller", f"controller {kind}", kind=kind,
+        self.event("controller", f"controller {kind}", controller=kind,
                     diag_fields=list(getattr(controller, "diag_fields", ())))
 
     def _fault_free(self, action: str) -> Measurement:
