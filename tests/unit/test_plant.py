@@ -102,3 +102,123 @@ def test_reset_is_a_static_equilibrium(name: str) -> None:
         s = plant.step(plant.holding_speed, DT)
     assert abs(s.x - X0) < 0.01e-6
     assert abs(s.p1 - s0.p1) < 100.0 and abs(s.p2 - s0.p2) < 100.0
+
+
+# ---- physics checks ---------------------------------------------------------------------------
+def test_open_gap_speed_is_pump_flow_over_area() -> None:
+    params = CylinderParams()  # open gap: 20 kN balance load, no mill spring
+    plant = PumpCylinderPlant(params)
+    plant.reset(0.05)
+    n_cmd = 60.0
+    run = np.array([plant.step(n_cmd, DT) for _ in range(600)])
+    late = run[300:]  # the lightly damped hydraulic ringing has mostly decayed; average over it
+    v_mean = (late[-1, 0] - late[0, 0]) / ((len(late) - 1) * DT)
+    dp_mean = float((late[:, 3] - late[:, 4]).mean())
+    v_ideal = params.Dp * n_cmd / params.A1
+    leak = params.C_t * dp_mean / params.A1  # what cross-port leakage takes away
+    assert late[-1, 5] == pytest.approx(n_cmd, rel=1e-12)
+    assert 0.0 < v_ideal - v_mean <= 1.01 * leak
+    assert v_mean == pytest.approx(v_ideal - leak, rel=1e-3)
+    # sliding: the mean pressure force carries the load and the sliding friction
+    f_slide = params.Fc + (params.Fs - params.Fc) * math.exp(-(v_mean / params.vs) ** 2) + params.sigma2 * v_mean
+    force = float((params.A1 * late[:, 3] - params.A2 * late[:, 4]).mean())
+    assert force == pytest.approx(params.F_L0 + f_slide, rel=2e-3)
+
+
+def _pressure_run(params: CylinderParams, extra_speed: float, steps: int) -> np.ndarray:
+    plant = PumpCylinderPlant(params)
+    plant.reset(X0)
+    return np.array([plant.step(plant.holding_speed + extra_speed, DT) for _ in range(steps)])
+
+
+def test_check_valve_feeds_the_sucked_chamber() -> None:
+    # loaded mill: the pump pushes oil into chamber 1 against Ks faster than the piston can move,
+    # chamber 2 (the larger V1/V2 ratio) is sucked below the accumulator pressure
+    params = CylinderParams(Ks=1.5e9, F_L0=600e3, x_ref=X0)
+    run = _pressure_run(params, 100.0, 100)
+    pc = params.p_acc - params.dp_crack
+    q_max = params.Dp * np.abs(run[:, 5]).max() + params.A2 * np.abs(run[:, 1]).max()
+    assert run[:, 4].min() < pc  # the valve opened
+    assert run[:, 4].min() >= pc - q_max / params.K_cv  # and supplied at most the flow drawn
+    assert run[:, 4].min() > 0.5e6
+    blocked = _pressure_run(dataclasses.replace(params, K_cv=0.0), 100.0, 100)
+    assert blocked[:, 4].min() == params.p_floor  # without it the chamber cavitates to the floor
+
+
+def test_relief_valve_caps_the_pressure() -> None:
+    params = CylinderParams(Ks=1.5e9, F_L0=600e3, x_ref=X0)
+    run = _pressure_run(params, 300.0, 400)
+    q_max = params.Dp * params.n_max
+    assert run[:, 3].max() >= params.p_relief
+    assert run[:, 3].max() <= params.p_relief + q_max / params.K_rv
+    unrelieved = _pressure_run(dataclasses.replace(params, K_rv=0.0), 300.0, 400)
+    assert unrelieved[:, 3].max() > params.p_relief + 5e6
+
+
+#: no friction and no leakage, so the free oscillation is the hydraulic-mechanical mode alone
+FRICTIONLESS = dict(Fc=1e-3, Fs=1e-3, sigma0=1.0, sigma1=0.0, sigma2=0.0, C_ip=0.0, C_ic=0.0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "x0", "rel"),
+    [({}, X0, 0.01), ({}, 0.05, 0.01), (dict(Ks=1.5e9, F_L0=600e3, x_ref=X0), X0, 0.01),
+     # preset R: the rod line to the accumulator (K_line) stiffens the mode slightly
+     ({**preset("R")}, X0, 0.03), ({**preset("R"), "Ks": 1.5e9, "F_L0": 600e3, "x_ref": X0}, X0, 0.03)],
+)
+def test_small_free_oscillation_has_the_hydraulic_natural_frequency(kwargs, x0, rel) -> None:
+    params = CylinderParams(**{**FRICTIONLESS, "x_ref": x0, **kwargs})
+    plant = PumpCylinderPlant(params, substeps=1)
+    plant.reset(x0)
+    n0, dt = plant.holding_speed, 1e-4
+    p1, xs = [], []
+    for k in range(4000):  # a 2 ms speed pulse, then watch 370 ms of ringing
+        s = plant.step(n0 + 50.0 if k < 20 else n0, dt)
+        p1.append(s.p1)
+        xs.append(s.x)
+    sig = np.array(p1[300:]) - np.mean(p1[300:])
+    k = np.nonzero((sig[:-1] < 0) & (sig[1:] >= 0))[0]
+    crossings = (k + sig[k] / (sig[k] - sig[k + 1])) * dt
+    omega = 2 * math.pi / np.diff(crossings).mean()
+    assert np.ptp(xs) < 10e-6  # small oscillation
+    assert omega == pytest.approx(params.natural_frequency(float(np.mean(xs))), rel=rel)
+
+
+def test_motor_speed_follows_the_rate_limited_first_order_lag() -> None:
+    params = CylinderParams()
+    plant = PumpCylinderPlant(params)
+    plant.reset(X0)
+    n0 = plant.holding_speed
+    u = 250.0
+    # closed form: ramp at a_max until |u - n| = a_max tau, then exp(-t/tau)
+    t1 = (u - n0 - params.a_max * params.tau_m) / params.a_max
+    for k in range(1, 40):
+        n = plant.step(u, DT).n
+        t = k * DT
+        if t <= t1:
+            expected = n0 + params.a_max * t
+        else:
+            expected = u - params.a_max * params.tau_m * math.exp(-(t - t1) / params.tau_m)
+        assert n == pytest.approx(expected, rel=1e-12)
+    assert plant.step(1e4, DT).n <= params.n_max  # speed limit
+
+
+def test_stroke_end_stops_hold_the_piston_inside_the_stroke() -> None:
+    params = CylinderParams()
+    plant = PumpCylinderPlant(params)
+    plant.reset(0.099)
+    for _ in range(500):
+        s = plant.step(300.0, DT)
+        assert 0.0 <= s.x <= params.L
+    assert s.x == params.L and math.isfinite(s.p1) and math.isfinite(s.v)
+
+
+def test_bad_arguments_are_clear_errors() -> None:
+    plant = PumpCylinderPlant(CylinderParams())
+    with pytest.raises(ValueError, match="plant.x0"):
+        plant.reset(0.2)
+    with pytest.raises(ValueError, match="dt"):
+        plant.step(0.0, 0.0)
+    with pytest.raises(ValueError, match="NaN"):
+        plant.step(float("nan"), DT)
+    with pytest.raises(ValueError, match="plant.substeps"):
+        PumpCylinderPlant(CylinderParams(), substeps=0)
