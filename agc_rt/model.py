@@ -59,6 +59,9 @@ class CylinderParams:
     n_max: float = 314.0  #: [rad/s] motor speed limit (3000 rpm)
     tau_m: float = 2.5e-3  #: [s] speed-loop time constant
     a_max: float = 2.0e4  #: [rad/s^2] motor acceleration limit
+    motor_order: int = 1  #: [-] speed loop: 1 = first-order lag tau_m, 2 = second-order (wn, zeta)
+    motor_wn: float = 2.0 * math.pi * 60.0  #: [rad/s] natural frequency of the 2nd-order speed loop
+    motor_zeta: float = 0.7  #: [-] damping ratio of the 2nd-order speed loop
     C_ip: float = 1.0e-12  #: [m^3/(s Pa)] pump cross-port leakage
     C_ic: float = 1.0e-13  #: [m^3/(s Pa)] cylinder internal leakage
     C_ec: float = 0.0  #: [m^3/(s Pa)] external leakage
@@ -91,6 +94,7 @@ class CylinderParams:
         if self.preset not in ("S", "R"):
             raise ConfigError(f"plant.preset: must be 'S' or 'R', got {self.preset!r}")
         positive = ("A1", "A2", "L", "V01", "V02", "beta_e", "Dp", "n_max", "tau_m", "a_max", "m",
+                    "motor_wn", "motor_zeta",
                     "Fc", "Fs", "vs", "stribeck_exp", "sigma0")
         for name in positive:
             value = getattr(self, name)
@@ -102,6 +106,11 @@ class CylinderParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"plant.{name}: must be a finite number >= 0, got {value!r}")
+        if self.motor_order not in (1, 2) or isinstance(self.motor_order, bool):
+            raise ConfigError(f"plant.motor_order: must be 1 or 2, got {self.motor_order!r}")
+        if isinstance(self.ripple_teeth, bool) or not isinstance(self.ripple_teeth, int) \
+                or self.ripple_teeth < 1:
+            raise ConfigError(f"plant.ripple_teeth: must be an integer >= 1, got {self.ripple_teeth!r}")
         if self.Fs < self.Fc:
             raise ConfigError(f"plant.Fs: must be >= Fc ({self.Fc}), got {self.Fs}")
         if not 0.0 <= self.x_ref <= self.L:

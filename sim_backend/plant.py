@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Sequence
 
+from agc_rt.control import lugre
 from agc_rt.model import CylinderParams
 
 _exp = math.exp
@@ -61,12 +62,22 @@ class PumpCylinderPlant:
         self.substeps = substeps
         p = params
         self._preset_r = p.preset == "R"
+        self._lugre = lugre.LugreParams.from_cylinder(p)
         dist = p.disturbance
         self._dist = tuple(
             (a, w, dist.phases[i] if i < len(dist.phases) else 0.0)
             for i, (a, w) in enumerate(zip(dist.amplitudes, dist.omegas)) if a != 0.0
         )
         self._auto: dict[float, int] = {}
+        self._per_dt: dict[float, tuple] = {}
+        self._k = (
+            p.A1, p.A2, p.beta_e, p.Dp, p.C_ip, p.C_ic, p.C_ec, p.V01, p.V02 + p.A2 * p.L, p.L,
+            p.sigma0, p.sigma1, p.Fc, p.Fs - p.Fc, 1.0 / p.vs, p.stribeck_exp, p.stribeck_exp == 2.0,
+            p.sigma1 + p.sigma2, p.F_L0 - p.Ks * p.x_ref, p.Ks, p.p_acc - p.dp_crack, p.p_relief,
+            p.p_floor, p.p_acc, p.K_cv, p.K_rv, p.K_line, self._preset_r, p.ripple * p.Dp,
+            p.ripple_teeth, p.n_max, p.tau_m, p.a_max, p.a_max * p.tau_m, p.motor_order == 2,
+            p.motor_wn**2, 2.0 * p.motor_zeta * p.motor_wn,
+        )
         self._t = 0.0
         self._s_last = 0.0  # LuGre rate |v|/g of the last drift (lagged into the node force)
         self._state = PlantState(p.x_ref, 0.0, 0.0, p.p_acc, p.p_acc, 0.0, 0.0, 0.0)
@@ -161,8 +172,14 @@ class PumpCylinderPlant:
         xp, v, z, p1, p2, n, a_m, th = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
         # motor
         nc = max(-p.n_max, min(p.n_max, u))
-        dn = (nc - n) / p.tau_m
-        dn = max(-p.a_max, min(p.a_max, dn))
+        if p.motor_order == 2:
+            dn = a_m
+            da = p.motor_wn**2 * (nc - n) - 2.0 * p.motor_zeta * p.motor_wn * a_m
+            if (a_m >= p.a_max and da > 0.0) or (a_m <= -p.a_max and da < 0.0):
+                da = 0.0
+        else:
+            dn = max(-p.a_max, min(p.a_max, (nc - n) / p.tau_m))
+            da = 0.0
         # pump
         ripple = p.ripple * p.Dp * abs(n) * _sin(p.ripple_teeth * th) if p.ripple else 0.0
         v1, v2 = p.volumes(xp)
@@ -187,128 +204,123 @@ class PumpCylinderPlant:
             dp1 = 0.0
         if p2 <= p.p_floor and dp2 < 0.0:
             dp2 = 0.0
-        # LuGre
-        r = abs(v / p.vs)
-        e = r * r if p.stribeck_exp == 2.0 else r ** p.stribeck_exp
-        gv = (p.Fc + (p.Fs - p.Fc) * _exp(-e)) / p.sigma0
-        dz = v - abs(v) * z / gv
-        f_fric = p.sigma0 * z + p.sigma1 * dz + p.sigma2 * v
+        # LuGre, through the shared functions (step() inlines the same equations for speed)
+        dz = lugre.z_dot(v, z, self._lugre)
+        f_fric = lugre.friction_force(v, z, self._lugre)
         acc = (p.A1 * p1 - p.A2 * p2 - f_fric - p.load_force(xp, t)) / p.m
-        return [v, acc, dz, dp1, dp2, dn, 0.0, n]
+        return [v, acc, dz, dp1, dp2, dn, da, n]
 
     # ---- the fixed-step integrator ----------------------------------------------------------
+    def _constants_for(self, dt: float) -> tuple:
+        """Per-``dt`` constants of the scheme (cached: dt is the same every call in practice)."""
+        c = self._per_dt.get(dt)
+        if c is None:
+            p = self.params
+            nsub = self.substeps_for(dt)
+            h = dt / nsub
+            hh_m = 0.5 * h / p.m
+            kick2 = 1.0 / (1.0 + hh_m * (p.sigma1 + p.sigma2))
+            decay = _exp(-h / p.tau_m)
+            # 2nd-order motor: e = n - n_c, a = n'; exact transition over h and the integral of e
+            wn, zeta = p.motor_wn, p.motor_zeta
+            phi = _expm([[0.0, h, 0.0], [-wn * wn * h, -2.0 * zeta * wn * h, 0.0], [h, 0.0, 0.0]])
+            motor2 = (phi[0][0], phi[0][1], phi[1][0], phi[1][1], phi[2][0], phi[2][1])
+            c = (nsub, h, hh_m, kick2, decay, motor2)
+            if len(self._per_dt) > 16:
+                self._per_dt.clear()
+            self._per_dt[dt] = c
+        return c
+
     def step(self, u: float, dt: float) -> PlantState:
         """Advance by ``dt`` [s] with the motor speed command ``u`` [rad/s] held constant."""
-        if not dt > 0.0 or dt == math.inf:
+        if not 0.0 < dt < math.inf:
             raise ValueError(f"plant.step: dt must be a finite number > 0, got {dt!r}")
         if u != u:
             raise ValueError("plant.step: the motor speed command is NaN")
-        p = self.params
-        nsub = self.substeps_for(dt)
-        h = dt / nsub
+        nsub, h, hh_m, kick2, decay, (f11, f12, f21, f22, g1, g2) = self._constants_for(dt)
+        (A1, A2, beta, Dp, C_ip, C_ic, C_ec, V01, V02L, L, sig0, sig1, Fc, dF, inv_vs, lam, quad,
+         damp, F_L0x, Ks, pc, prel, pfloor, p_acc, K_cv, K_rv, K_line, preset_r, ripple, teeth,
+         n_max, tau, amax, band, motor2, wn2, zw2) = self._k
+        dist = self._dist
         x, v, z, p1, p2, n, a_m, th = self._state
         t = self._t
-
-        # constants (locals are the fast path in CPython)
-        A1 = p.A1
-        A2 = p.A2
-        m = p.m
-        beta = p.beta_e
-        Dp = p.Dp
-        C_ip = p.C_ip
-        C_ic = p.C_ic
-        C_ec = p.C_ec
-        V01 = p.V01
-        V02L = p.V02 + p.A2 * p.L
-        sig0 = p.sigma0
-        sig1 = p.sigma1
-        Fc = p.Fc
-        dF = p.Fs - p.Fc
-        inv_vs = 1.0 / p.vs
-        lam = p.stribeck_exp
-        quad = lam == 2.0
-        damp = p.sigma1 + p.sigma2
-        F_L0 = p.F_L0 - p.Ks * p.x_ref
-        Ks = p.Ks
-        dist = self._dist
-        hh_m = 0.5 * h / m
-        kick2 = 1.0 / (1.0 + hh_m * damp)
-        pc = p.p_acc - p.dp_crack
-        prel = p.p_relief
-        pfloor = p.p_floor
-        p_acc = p.p_acc
-        preset_r = self._preset_r
-        ripple = p.ripple * Dp
-        teeth = p.ripple_teeth
-        # motor (1st order, exact): n' = sat((nc - n)/tau, +-a_max)
-        nc = u if -p.n_max <= u <= p.n_max else (p.n_max if u > 0 else -p.n_max)
-        tau = p.tau_m
-        amax = p.a_max
-        band = amax * tau
-        decay = _exp(-h / tau)
+        nc = u if -n_max <= u <= n_max else (n_max if u > 0.0 else -n_max)
         cos_prev = _cos(teeth * th) if ripple else 0.0
-        s_last = self._s_last
+        s = self._s_last
 
-        # node force without the damping term: hydraulic - spring/bristle - load
+        # node force without the damping term: hydraulic - bristle spring (+ lagged sigma1 s z)
+        # - mill spring and preload - disturbance
         fd = 0.0
         for a_i, w_i, ph_i in dist:
             fd += a_i * _sin(w_i * t + ph_i)
-        fn = A1 * p1 - A2 * p2 - sig0 * z + sig1 * s_last * z - F_L0 - Ks * x - fd
+        fn = A1 * p1 - A2 * p2 - sig0 * z + sig1 * s * z - F_L0x - Ks * x - fd
 
         for i in range(nsub):
             # --- half kick (explicit)
             vh = v + hh_m * (fn - damp * v)
             # --- motor speed and displaced angle over h, in closed form
-            e = nc - n
-            if -band <= e <= band:
-                n_new = nc - e * decay
-                n_int = nc * h - e * tau * (1.0 - decay)
+            if motor2:
+                e = n - nc
+                a_lin = -wn2 * e - zw2 * a_m
+                if (a_m >= amax and a_lin > 0.0) or (a_m <= -amax and a_lin < 0.0):
+                    n_int = n * h + 0.5 * a_m * h * h  # acceleration-limited ramp
+                    n_new = n + a_m * h
+                else:
+                    a_new = f21 * e + f22 * a_m
+                    if -amax <= a_new <= amax:
+                        n_int = nc * h + g1 * e + g2 * a_m
+                        n_new = nc + f11 * e + f12 * a_m
+                    else:  # reaches the limit within h: acceleration taken linear up to it
+                        a_new = amax if a_new > 0.0 else -amax
+                        n_new = n + 0.5 * (a_m + a_new) * h
+                        n_int = n * h + h * h * (2.0 * a_m + a_new) / 6.0
+                    a_m = a_new
             else:
-                n_new, n_int = _motor_ramp(n, nc, h, tau, amax, band)
+                e = nc - n
+                if -band <= e <= band:
+                    n_new = nc - e * decay
+                    n_int = nc * h - e * tau * (1.0 - decay)
+                else:
+                    n_new, n_int = _motor_ramp(n, nc, h, tau, amax, band)
             # --- bristle state: exact for constant vh
             r = vh * inv_vs
             if r < 0.0:
                 r = -r
             ex = _exp(-(r * r if quad else r ** lam))
-            av = vh if vh >= 0.0 else -vh
-            s = av * sig0 / (Fc + dF * ex)
+            s = (vh if vh >= 0.0 else -vh) * sig0 / (Fc + dF * ex)
             sh = s * h
             if sh < 1e-6:
                 z = z + (vh - s * z) * h * (1.0 - 0.5 * sh)
             else:
                 ez = _exp(-sh)
                 z = z * ez + vh * (1.0 - ez) / s
-            # --- position and chamber volumes at the mid-point
+            # --- position, and chamber volumes at the mid-point
             dx = h * vh
             xm = x + 0.5 * dx
             x = x + dx
             V1 = V01 + A1 * xm
             V2 = V02L - A2 * xm
-            # --- pump volume over h (+ ripple, exact in the shaft angle)
+            # --- pump volume over h (ripple exact in the shaft angle: |n| dt = |d theta|)
             vol = Dp * n_int
+            th += n_int
             if ripple:
-                th += n_int
                 cos_new = _cos(teeth * th)
                 if n_int >= 0.0:
                     vol += ripple * (cos_prev - cos_new) / teeth
                 else:
                     vol -= ripple * (cos_prev - cos_new) / teeth
                 cos_prev = cos_new
-            else:
-                th += n_int
             n = n_new
-            # --- chamber pressures
+            # --- chamber pressures (volumes of oil over h)
             if preset_r:
                 q1 = vol - C_ip * (p1 - p_acc) * h - A1 * dx - (C_ic * (p1 - p2) + C_ec * p1) * h
                 q2 = A2 * dx + (C_ic * (p1 - p2) - C_ec * p2) * h
                 p1n = p1 + beta * q1 / V1
                 if p1n < pc or p1n > prel or p1 < pc or p1 > prel:
-                    p1n = _valves(p1, beta * q1 / (V1 * h), h, beta / V1, pc, p.K_cv, prel, p.K_rv)
-                # rod line: exact relaxation towards p_acc (+ the flow it must carry)
-                k_line = beta * p.K_line / V2
-                if k_line > 0.0:
-                    eq = p_acc + q2 / (h * p.K_line)
-                    p2 = eq + (p2 - eq) * _exp(-k_line * h)
+                    p1n = _valves(p1, beta * q1 / (V1 * h), h, beta / V1, pc, K_cv, prel, K_rv)
+                if K_line > 0.0:  # rod line: exact relaxation towards p_acc (+ its flow)
+                    eq = p_acc + q2 / (h * K_line)
+                    p2 = eq + (p2 - eq) * _exp(-beta * K_line / V2 * h)
                 else:
                     p2 = p2 + beta * q2 / V2
                 p1 = p1n
@@ -321,9 +333,9 @@ class PumpCylinderPlant:
                 p1n = p1 + beta * q1 / V1
                 p2n = p2 + beta * q2 / V2
                 if p1n < pc or p1n > prel or p1 < pc or p1 > prel:
-                    p1n = _valves(p1, beta * q1 / (V1 * h), h, beta / V1, pc, p.K_cv, prel, p.K_rv)
+                    p1n = _valves(p1, beta * q1 / (V1 * h), h, beta / V1, pc, K_cv, prel, K_rv)
                 if p2n < pc or p2n > prel or p2 < pc or p2 > prel:
-                    p2n = _valves(p2, beta * q2 / (V2 * h), h, beta / V2, pc, p.K_cv, prel, p.K_rv)
+                    p2n = _valves(p2, beta * q2 / (V2 * h), h, beta / V2, pc, K_cv, prel, K_rv)
                 p1 = p1n
                 p2 = p2n
             if p1 < pfloor:
@@ -331,24 +343,46 @@ class PumpCylinderPlant:
             if p2 < pfloor:
                 p2 = pfloor
             # --- stroke-end stops (inelastic)
-            if x < 0.0 or x > p.L:
-                x = 0.0 if x < 0.0 else p.L
+            if x < 0.0 or x > L:
+                x = 0.0 if x < 0.0 else L
                 vh = 0.0
             # --- node force at the end of the sub-step, then the second half kick
-            t_node = t + (i + 1) * h
             fd = 0.0
-            for a_i, w_i, ph_i in dist:
-                fd += a_i * _sin(w_i * t_node + ph_i)
-            s_last = s
-            fn = A1 * p1 - A2 * p2 - sig0 * z + sig1 * s * z - F_L0 - Ks * x - fd
+            if dist:
+                t_node = t + (i + 1) * h
+                for a_i, w_i, ph_i in dist:
+                    fd += a_i * _sin(w_i * t_node + ph_i)
+            fn = A1 * p1 - A2 * p2 - sig0 * z + sig1 * s * z - F_L0x - Ks * x - fd
             v = (vh + hh_m * fn) * kick2
 
-        self._s_last = s_last
+        self._s_last = s
         self._t = t + dt
         if th >= _TWO_PI or th < 0.0:
             th %= _TWO_PI
         self._state = PlantState(x, v, z, p1, p2, n, a_m, th)
         return self._state
+
+
+def _expm(a: list[list[float]]) -> list[list[float]]:
+    """Matrix exponential of a small matrix: scaling and squaring with a 14-term Taylor series
+    (plain floats; used once per step size for the motor transition)."""
+    size = len(a)
+    norm = max(sum(abs(x) for x in row) for row in a)
+    squarings = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
+    scale = 2.0 ** -squarings
+    m = [[x * scale for x in row] for row in a]
+
+    def mul(b: list[list[float]], c: list[list[float]]) -> list[list[float]]:
+        return [[sum(b[i][k] * c[k][j] for k in range(size)) for j in range(size)] for i in range(size)]
+
+    result = [[1.0 if i == j else 0.0 for j in range(size)] for i in range(size)]
+    term = [row[:] for row in result]
+    for k in range(1, 15):
+        term = [[x / k for x in row] for row in mul(term, m)]
+        result = [[x + y for x, y in zip(r1, r2)] for r1, r2 in zip(result, term)]
+    for _ in range(squarings):
+        result = mul(result, result)
+    return result
 
 
 def _motor_ramp(n: float, nc: float, h: float, tau: float, amax: float,

@@ -261,6 +261,25 @@ def test_z_bound_is_invariant() -> None:
             assert abs(z) <= z_max * (1 + 1e-12)
 
 
+@pytest.mark.parametrize("exponent", [2.0, 1.5, 0.8])
+def test_smooth_rate_and_its_analytic_derivative(exponent: float) -> None:
+    p = LugreParams(sigma0=3e8, sigma1=3e4, sigma2=2e4, Fc=3e3, Fs=4.5e3, vs=0.01, exponent=exponent)
+    eps = 1e-6
+    for v in [-3e-2, -1e-2, -1e-4, -3e-6, -1e-7, 0.0, 2e-7, 5e-6, 1e-3, 7e-3, 2e-2]:
+        # closed forms written here: |v|_eps = sqrt(v^2 + eps^2) - eps, g = (Fc + (Fs-Fc) e^-|v/vs|^l)/s0
+        gv = (3e3 + 1.5e3 * math.exp(-abs(v / 0.01) ** exponent)) / 3e8
+        assert lugre.g(v, p) == pytest.approx(gv, rel=1e-14)
+        assert lugre.s_rate(v, p) == pytest.approx((math.sqrt(v * v + eps * eps) - eps) / gv, rel=1e-12, abs=1e-12)
+        h = max(abs(v) * 1e-5, 1e-10)
+        fd = (lugre.s_rate(v + h, p) - lugre.s_rate(v - h, p)) / (2 * h)
+        assert lugre.s_rate_prime(v, p) == pytest.approx(fd, rel=1e-5, abs=1e-3)
+        if v != 0.0 and (exponent >= 1.0 or abs(v) > 1e-6):
+            fd_g = (lugre.g(v + h, p) - lugre.g(v - h, p)) / (2 * h)
+            assert lugre.g_prime(v, p) == pytest.approx(fd_g, rel=1e-4, abs=1e-10)  # g' up to 5e-4 s
+    assert lugre.s_rate(0.0, p) == 0.0
+    assert lugre.abs_smooth(0.0) == 0.0 and lugre.abs_smooth_prime(0.0) == 0.0
+
+
 def test_params_from_cylinder_and_validation() -> None:
     c = CylinderParams()
     p = LugreParams.from_cylinder(c)

@@ -23,6 +23,8 @@ CASES = {
     "stiff-friction": CylinderParams(**LOADED, sigma0=1e9, Fc=1e3, Fs=1.5e3),
     "open-gap": CylinderParams(),
     "preset-R": CylinderParams(**{**preset("R"), **LOADED}),
+    # the optional model parts: 2 % pump flow ripple, second-order motor speed loop
+    "ripple-motor2": CylinderParams(**LOADED, ripple=0.02, motor_order=2),
 }
 #: tolerances asserted below (sub-step halving and Radau agreement over 1 s)
 TOL_X = 0.005e-6  # [m]
@@ -91,7 +93,7 @@ def test_agrees_with_radau_on_the_same_ode(name: str) -> None:
 
 @pytest.mark.parametrize("name", CASES)
 def test_reset_is_a_static_equilibrium(name: str) -> None:
-    params = dataclasses.replace(CASES[name], disturbance=Disturbance())
+    params = dataclasses.replace(CASES[name], disturbance=Disturbance(), ripple=0.0)
     plant = PumpCylinderPlant(params)
     s0 = plant.reset(X0)
     assert s0.v == 0.0 and s0.z == 0.0
@@ -200,6 +202,25 @@ def test_motor_speed_follows_the_rate_limited_first_order_lag() -> None:
             expected = u - params.a_max * params.tau_m * math.exp(-(t - t1) / params.tau_m)
         assert n == pytest.approx(expected, rel=1e-12)
     assert plant.step(1e4, DT).n <= params.n_max  # speed limit
+
+
+def test_second_order_motor_step_response() -> None:
+    params = CylinderParams(motor_order=2)
+    plant = PumpCylinderPlant(params, substeps=1)
+    plant.reset(X0)
+    n0, step = plant.holding_speed, 10.0  # small: the acceleration limit stays inactive
+    run = np.array([plant.step(n0 + step, 1e-4) for _ in range(400)])
+    wn, zeta = params.motor_wn, params.motor_zeta
+    wd = wn * math.sqrt(1 - zeta**2)
+    t = np.arange(1, 401) * 1e-4
+    closed = n0 + step * (1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t)))
+    assert np.abs(run[:, 5] - closed).max() < 1e-9 * step
+    assert run[:, 5].max() - n0 == pytest.approx(step * (1 + math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))),
+                                                 rel=1e-3)
+    # a large step is acceleration limited
+    plant.reset(X0)
+    accel = np.diff([plant.step(300.0, 1e-4).n for _ in range(200)]) / 1e-4
+    assert accel.max() <= params.a_max * (1 + 1e-9) and accel.max() > 0.99 * params.a_max
 
 
 def test_stroke_end_stops_hold_the_piston_inside_the_stroke() -> None:
