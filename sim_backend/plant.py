@@ -24,7 +24,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Sequence
 
-from agc_rt.control import lugre
+import agc_rt.control.lugre as lugre
+from agc_rt.errors import ConfigError
 from agc_rt.model import CylinderParams
 
 _exp = math.exp
@@ -81,8 +82,11 @@ class PumpCylinderPlant:
         self._t = 0.0
         self._s_last = 0.0  # LuGre rate |v|/g of the last drift (lagged into the node force)
         self._state = PlantState(p.x_ref, 0.0, 0.0, p.p_acc, p.p_acc, 0.0, 0.0, 0.0)
-        self.holding_speed = 0.0
-        self.reset(p.x_ref)
+        self.holding_speed = 0.0  #: [rad/s] the motor speed that holds the state of the last reset
+        try:
+            self.reset(p.x_ref)
+        except ConfigError:  # no equilibrium at x_ref: the caller's reset(x0) decides
+            pass
 
     # ---- properties ---------------------------------------------------------------------
     @property
@@ -119,8 +123,8 @@ class PumpCylinderPlant:
         p = self.params
         load = p.load_force(x0, t0)
         if self._preset_r:
-            # A1 p1 - A2 p2 = load and (K_line + C_ic) p2 = K_line p_acc + C_ic p1 (rod line at rest)
-            k = p.K_line + p.C_ic
+            # A1 p1 - A2 p2 = load and (K_line + C_ic + C_ec) p2 = K_line p_acc + C_ic p1 (rod side)
+            k = p.K_line + p.C_ic + p.C_ec
             if k > 0.0:
                 c2 = p.C_ic / k
                 p1 = (load + p.A2 * p.K_line * p.p_acc / k) / (p.A1 - p.A2 * c2)
@@ -148,14 +152,18 @@ class PumpCylinderPlant:
             dp = p1 - p2
             # chamber 1 balance: Dp n - C_t dp - C_ec p1 (+ valve) = 0
             n0 = (p.C_t * dp + p.C_ec * p1) / p.Dp
-        n0 = max(-p.n_max, min(p.n_max, n0))
+        if max(p1, p2) > p.p_relief or min(p1, p2) < p.p_floor or abs(n0) > p.n_max:
+            raise ConfigError(
+                f"run.x0: no static equilibrium at x0 = {x0} m: the load {load:.6g} N needs "
+                f"p1 = {p1:.6g} Pa, p2 = {p2:.6g} Pa and {n0:.3g} rad/s (check plant.F_L0, plant.Ks, "
+                f"plant.x_ref, plant.p_relief)")
         return PlantState(x0, 0.0, 0.0, p1, p2, n0, 0.0, 0.0), n0
 
     def reset(self, x0: float, t0: float = 0.0) -> PlantState:
         """Put the plant at static equilibrium at ``x0`` (see :meth:`equilibrium`)."""
         p = self.params
-        if not (math.isfinite(x0) and 0.0 <= x0 <= p.L):
-            raise ValueError(f"plant.x0: must lie in [0, L={p.L}] m, got {x0!r}")
+        if not (isinstance(x0, (int, float)) and math.isfinite(x0) and 0.0 <= x0 <= p.L):
+            raise ConfigError(f"run.x0: must lie in the stroke [0, L={p.L}] m, got {x0!r}")
         self._state, self.holding_speed = self.equilibrium(x0, t0)
         self._t = float(t0)
         self._s_last = 0.0

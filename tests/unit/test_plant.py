@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from agc_rt.errors import ConfigError
 from agc_rt.model import CylinderParams, Disturbance, preset
 from agc_rt.reference import SCurve
-from sim_backend.plant import PlantState, PumpCylinderPlant
+from sim_backend.plant import PumpCylinderPlant
 
 X0 = 0.08206
 DT = 1e-3
@@ -235,8 +236,11 @@ def test_stroke_end_stops_hold_the_piston_inside_the_stroke() -> None:
 
 def test_bad_arguments_are_clear_errors() -> None:
     plant = PumpCylinderPlant(CylinderParams())
-    with pytest.raises(ValueError, match="plant.x0"):
+    with pytest.raises(ConfigError, match=r"^run\.x0: must lie"):
         plant.reset(0.2)
+    loaded = PumpCylinderPlant(CylinderParams(Ks=1.5e9, F_L0=600e3, x_ref=X0))
+    with pytest.raises(ConfigError, match=r"^run\.x0: no static equilibrium"):
+        loaded.reset(X0 + 0.01)  # 15 MN more than the preload: beyond the relief pressure
     with pytest.raises(ValueError, match="dt"):
         plant.step(0.0, 0.0)
     with pytest.raises(ValueError, match="NaN"):
