@@ -362,6 +362,8 @@ class PumpCylinderPlant:
                     fd += a_i * _sin(w_i * t_node + ph_i)
             fn = A1 * p1 - A2 * p2 - sig0 * z + sig1 * s * z - F_L0x - Ks * x - fd
             v = (vh + hh_m * fn) * kick2
+            if (x <= 0.0 and v < 0.0) or (x >= L and v > 0.0):
+                v = 0.0  # resting against a stroke-end stop
 
         self._s_last = s
         self._t = t + dt

@@ -231,7 +231,7 @@ def test_stroke_end_stops_hold_the_piston_inside_the_stroke() -> None:
     for _ in range(500):
         s = plant.step(300.0, DT)
         assert 0.0 <= s.x <= params.L
-    assert s.x == params.L and math.isfinite(s.p1) and math.isfinite(s.v)
+    assert s.x == params.L and s.v == 0.0 and math.isfinite(s.p1)
 
 
 def test_bad_arguments_are_clear_errors() -> None:
