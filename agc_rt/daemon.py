@@ -173,22 +173,20 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
     server: ControlServer | None = None
     report: rt.RtReport | None = None
     try:
+        if control_enabled(cfg):  # first: a socket that cannot be made starts nothing
+            path = Path(cfg.control.socket) if cfg.control.socket else default_socket_path(env)
+            server = ControlServer(path, lambda request: {"ok": False, "error": "starting"})
+            server.open()
         parts = bringup.assemble(cfg, sinks=sinks, log_path=log_path, should_stop=should_stop,
                                  stay_tripped=stays_tripped(cfg),
                                  autostart=cfg.control.autostart, latch=latch)
         loop = parts.loop
-        house = Housekeeping(cfg, loop, notifier=notifier, out=out, user_tick=on_tick)
+        house = Housekeeping(cfg, loop, server=server, notifier=notifier, out=out,
+                             user_tick=on_tick)
         operator = Operator(loop, cfg.control, cfg.safety, cfg.control.v_max or default_v_max(cfg),
                             timing=house.timing)
-        if control_enabled(cfg):
-            path = Path(cfg.control.socket) if cfg.control.socket else default_socket_path(env)
-            server = ControlServer(path, operator.handle)
-            try:
-                server.open()
-            except Exception:
-                parts.tee.close()
-                raise
-            house.server = server
+        if server is not None:
+            server.handler = operator.handle
         loop.on_tick = house.on_tick
 
         def ready() -> None:

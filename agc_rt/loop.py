@@ -175,8 +175,9 @@ class ControlLoop:
             if state is State.STOPPING:
                 return False
             return True
-        if self._exit_after_stop and state is State.CONFIGURED:
-            return True  # the stop ramp is done and the drive disabled
+        if self._exit_after_stop and (state is State.CONFIGURED or (
+                state is State.TRIPPED and self._reaction_done())):
+            return True  # the stop ramp is done (or a trip took over) and the drive is safe
         if state is State.TRIPPED and not self.stay_tripped and self._reaction_done():
             result.stopped_by = "trip"
             return True

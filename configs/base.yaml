@@ -6,6 +6,17 @@ loop:
   clock: realtime          # realtime | lockstep (virtual time, as fast as possible)
   duration: null           # [s]; null runs until stopped
   status_every: 1.0        # [s] status line period on stderr (0 = off)
+  pacer: periodic          # periodic (absolute deadlines) | hardware (kernel-timed SYNC); docs/daemon.md
+  spin: 1.0e-4             # [s] busy-wait before each deadline
+  on_trip: auto            # auto (wait for agc-ctl reset if the control socket is on) | exit | wait
+  rt:                      # real-time setup after bring-up; each refused step warns and goes on
+    priority: 50           # SCHED_FIFO priority of the loop thread (null = keep)
+    cpus: null             # e.g. [3] with isolcpus=3
+    mlockall: true
+    gc: freeze             # default | freeze | manual
+    switch_interval: 5.0e-4
+    timer_slack_ns: 1
+    cpu_dma_latency: true
 limits:
   omega_max: 300.0         # [rad/s] speed command saturation (motor limit 314)
   slew_max: 2.0e4          # [rad/s^2] speed command rate limit (= drive acceleration limit)
@@ -16,6 +27,9 @@ safety:
   p_max: 3.0e7             # [Pa]
   max_stale_cycles: 3
   max_consecutive_overruns: 50
+  omega_max: 330.0         # [rad/s] measured motor speed beyond this is overspeed
+  max_saturated_cycles: 3000  # controller saturated this long: the target cannot be reached (0 = off)
+  max_stall: 0.5           # [s] one gap between cycles longer than this trips (0 = off)
 run:
   x0: 0.08206              # [m] initial position
   seed: 1

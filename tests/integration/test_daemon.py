@@ -466,3 +466,16 @@ def test_agc_run_stops_on_sigterm_with_exit_0_and_a_finished_log(tmp_path: Path)
             summary_section = reader.get_summary()
         assert summary_section is not None and summary_section.statistics is not None
         assert summary_section.statistics.message_count > 2000
+
+
+def test_a_trip_during_the_stop_ramp_ends_the_run_even_when_waiting_for_reset() -> None:
+    rig = Rig()
+    rig.faults.append((43, None, {"health": Health.BUS_OFF}))
+    latch = StopLatch()
+    loop, sink = make_loop(rig, X0 + 5e-4, limits=LimitsConfig(slew_max=200.0), latch=latch,
+                           stay_tripped=True, on_tick=signal_at({40: signal.SIGTERM}))
+    with latch.captured():
+        result = loop.run(10.0)
+    assert [r.reason for r in sink.records[41:43]] == ["stopping", "stopping"]
+    assert sink.records[-1].tick.seq == 43 and sink.records[-1].verdict is Verdict.TRIP
+    assert result.trip == "bus-off" and ("deactivate", 43) in rig.calls
