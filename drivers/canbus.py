@@ -1,0 +1,113 @@
+"""Opening the python-can bus, and what the CAN controller reports about itself.
+
+``open_bus`` passes explicit arguments with ``ignore_config=True`` (a stray ``~/can.conf`` or
+``CAN_INTERFACE`` must not redirect a mill's drive), installs kernel filters for the frames the
+caller consumes, and turns ``can.CanError`` into :class:`HardwareError` naming the channel.
+
+Error frames follow ``linux/can/error.h`` (socketcan delivers them as ``is_error_frame``
+messages with the class bits in the arbitration id and details in the data).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Final, Sequence
+
+import can
+
+from agc_rt.errors import ConfigError, HardwareError
+
+# error classes (arbitration id of an error frame), linux/can/error.h
+CAN_ERR_TX_TIMEOUT: Final = 0x001
+CAN_ERR_LOSTARB: Final = 0x002
+CAN_ERR_CRTL: Final = 0x004
+CAN_ERR_PROT: Final = 0x008
+CAN_ERR_TRX: Final = 0x010
+CAN_ERR_ACK: Final = 0x020
+CAN_ERR_BUSOFF: Final = 0x040
+CAN_ERR_BUSERROR: Final = 0x080
+CAN_ERR_RESTARTED: Final = 0x100
+# data[1] controller status for CAN_ERR_CRTL
+CAN_ERR_CRTL_RX_OVERFLOW: Final = 0x01
+CAN_ERR_CRTL_TX_OVERFLOW: Final = 0x02
+CAN_ERR_CRTL_RX_WARNING: Final = 0x04
+CAN_ERR_CRTL_TX_WARNING: Final = 0x08
+CAN_ERR_CRTL_RX_PASSIVE: Final = 0x10
+CAN_ERR_CRTL_TX_PASSIVE: Final = 0x20
+
+
+@dataclass(frozen=True, slots=True)
+class BusConfig:
+    """``hardware.bus``: which CAN interface to open."""
+
+    interface: str = "virtual"  #: python-can interface name (socketcan, virtual, pcan, ...)
+    channel: str = "agc0"  #: e.g. can0, vcan0; a name for the virtual bus
+    bitrate: int = 1_000_000  #: [bit/s] for interfaces that set it (socketcan: set with ip link)
+    options: dict[str, Any] | None = None  #: extra keyword arguments for can.Bus
+
+    def __post_init__(self) -> None:
+        if not self.interface:
+            raise ConfigError("hardware.bus.interface: must name a python-can interface")
+        if not 10_000 <= self.bitrate <= 1_000_000:
+            raise ConfigError(f"hardware.bus.bitrate: must be 10 kbit/s..1 Mbit/s, got {self.bitrate}")
+
+
+def filters_for(can_ids: Sequence[int]) -> list[dict[str, Any]]:
+    """Exact-match 11-bit filters for ``can_ids`` (error frames pass regardless on socketcan)."""
+    return [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in sorted(set(can_ids))]
+
+
+def open_bus(cfg: BusConfig, can_ids: Sequence[int] | None = None) -> can.BusABC:
+    """A new handle on the configured bus, receiving only ``can_ids`` (all if None).
+
+    :raises HardwareError: the interface or channel cannot be opened.
+    """
+    kwargs: dict[str, Any] = dict(cfg.options or {})
+    if cfg.interface not in ("virtual", "socketcan"):
+        kwargs.setdefault("bitrate", cfg.bitrate)
+    try:
+        return can.Bus(interface=cfg.interface, channel=cfg.channel, ignore_config=True,
+                       can_filters=filters_for(can_ids) if can_ids is not None else None, **kwargs)
+    except (can.CanError, OSError, ValueError, ImportError) as err:
+        raise HardwareError(f"hardware.bus: cannot open {cfg.interface} channel {cfg.channel!r}: "
+                            f"{err}") from err
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerReport:
+    """What one error frame says."""
+
+    bus_off: bool = False
+    restarted: bool = False  #: the controller left bus-off
+    error: bool = False  #: any other error: passive/warning, overflow, protocol, ACK, timeout
+    text: str = ""
+
+
+def decode_error_frame(msg: can.Message) -> ControllerReport:
+    """Decode a socketcan error frame (``msg.is_error_frame``)."""
+    cls = msg.arbitration_id
+    data = msg.data
+    parts = []
+    if cls & CAN_ERR_BUSOFF:
+        parts.append("bus-off")
+    if cls & CAN_ERR_RESTARTED:
+        parts.append("controller restarted")
+    if cls & CAN_ERR_CRTL and len(data) > 1:
+        status = data[1]
+        for bit, name in ((CAN_ERR_CRTL_RX_OVERFLOW, "rx overflow"),
+                          (CAN_ERR_CRTL_TX_OVERFLOW, "tx overflow"),
+                          (CAN_ERR_CRTL_RX_WARNING, "rx warning"),
+                          (CAN_ERR_CRTL_TX_WARNING, "tx warning"),
+                          (CAN_ERR_CRTL_RX_PASSIVE, "rx error passive"),
+                          (CAN_ERR_CRTL_TX_PASSIVE, "tx error passive")):
+            if status & bit:
+                parts.append(name)
+    for bit, name in ((CAN_ERR_TX_TIMEOUT, "tx timeout"), (CAN_ERR_LOSTARB, "lost arbitration"),
+                      (CAN_ERR_PROT, "protocol violation"), (CAN_ERR_TRX, "transceiver"),
+                      (CAN_ERR_ACK, "no ACK"), (CAN_ERR_BUSERROR, "bus error")):
+        if cls & bit:
+            parts.append(name)
+    other = cls & ~(CAN_ERR_BUSOFF | CAN_ERR_RESTARTED)
+    return ControllerReport(bus_off=bool(cls & CAN_ERR_BUSOFF),
+                            restarted=bool(cls & CAN_ERR_RESTARTED), error=bool(other),
+                            text=", ".join(parts) or f"error class 0x{cls:X}")

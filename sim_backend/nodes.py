@@ -1,0 +1,743 @@
+"""Simulated CANopen devices of the mill: a CiA 402 drive, a CiA 406 encoder, a CiA 404 node.
+
+Each node keeps its object dictionary in a ``canopen.LocalNode`` (loaded from the device's EDS),
+whose SDO server answers the master's uploads and downloads. Everything canopen leaves out for a
+device (docs/can.md 4.1) is here: NMT with boot-up, heartbeats and EMCY on the simulation clock,
+PDO maps read from the node's own mapping objects as the master wrote them, synchronous RPDOs
+latched until the next SYNC and TPDOs sampled at each SYNC, the drive's consumer heartbeat on the
+master (0x1016) with its abort-connection reaction (0x6007), and the CiA 402 state machine with
+cyclic synchronous velocity (CSV, mode 9) and profile velocity (PV, mode 3).
+
+This is an independent implementation: it shares no code with ``drivers`` (frame layouts, the
+statusword table and the units are written out again here), so a HIL test of the driver against
+these nodes checks one reading of the standards against another.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import struct
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import canopen
+from canopen.objectdictionary import ODVariable
+from canopen.sdo import SdoAbortedError
+
+if TYPE_CHECKING:
+    from sim_backend.mill import SimulatedMill
+
+#: the EDS files that ship with the project (one per device kind)
+EDS_DIR = Path(__file__).resolve().parent.parent / "drivers" / "eds"
+
+_TWO_PI = 2.0 * math.pi
+
+# CiA 301 data types -> struct format
+_FMT = {0x1: "?", 0x2: "b", 0x3: "h", 0x4: "i", 0x5: "B", 0x6: "H", 0x7: "I", 0x8: "f",
+        0x11: "d", 0x15: "q", 0x1B: "Q"}
+_INT_LIMITS = {"b": 7, "h": 15, "i": 31, "q": 63, "B": 8, "H": 16, "I": 32, "Q": 64}
+
+# SDO abort codes (CiA 301 table 22)
+ABORT_VALUE_RANGE = 0x06090030
+ABORT_NOT_IN_STATE = 0x08000022  #: data cannot be transferred because of the device state
+
+
+def clamp_int(value: float, fmt: str) -> int:
+    """Round and saturate to the integer type of struct format ``fmt``."""
+    bits = _INT_LIMITS[fmt]
+    if fmt.islower():
+        lo, hi = -(1 << bits), (1 << bits) - 1
+    else:
+        lo, hi = 0, (1 << bits) - 1
+    if value != value:
+        return 0
+    r = math.floor(value + 0.5) if math.isfinite(value) else (hi if value > 0 else lo)
+    return lo if r < lo else (hi if r > hi else r)
+
+
+class Nmt(enum.IntEnum):
+    INITIALISING = 0x00
+    STOPPED = 0x04
+    OPERATIONAL = 0x05
+    PRE_OPERATIONAL = 0x7F
+
+
+class _Tpdo:
+    __slots__ = ("num", "cob_id", "trans_type", "objects", "fmt", "count", "last", "event_ms",
+                 "t_last")
+
+    def __init__(self, num: int, cob_id: int, trans_type: int, objects: list[tuple[int, int]],
+                 fmt: str, event_ms: int) -> None:
+        self.num, self.cob_id, self.trans_type = num, cob_id, trans_type
+        self.objects, self.fmt = objects, struct.Struct("<" + fmt)
+        self.count = 0  #: SYNCs since the last transmission
+        self.last: bytes | None = None
+        self.event_ms = event_ms
+        self.t_last = -math.inf
+
+
+class _Rpdo:
+    __slots__ = ("num", "cob_id", "trans_type", "objects", "fmt", "latched")
+
+    def __init__(self, num: int, cob_id: int, trans_type: int, objects: list[tuple[int, int]],
+                 fmt: str) -> None:
+        self.num, self.cob_id, self.trans_type = num, cob_id, trans_type
+        self.objects, self.fmt = objects, struct.Struct("<" + fmt)
+        self.latched: tuple[Any, ...] | None = None  #: received, waiting for the next SYNC
+
+
+class SimNode:
+    """What every simulated device does: OD, SDO, NMT, heartbeat, EMCY and PDOs."""
+
+    profile: ClassVar[int] = 0
+    eds_name: ClassVar[str] = ""
+
+    def __init__(self, name: str, node_id: int, mill: SimulatedMill, eds: Path | None = None) -> None:
+        self.name, self.node_id, self.mill = name, node_id, mill
+        od = canopen.import_od(str(eds or EDS_DIR / self.eds_name), node_id)
+        self.local = canopen.LocalNode(node_id, od)
+        mill.network.add_node(self.local)
+        # NMT and the heartbeat are ours: canopen's NmtSlave sends no boot-up on a reset command
+        # and runs its heartbeat as a python-can periodic task in wall time, off the SYNC clock.
+        mill.network.unsubscribe(0, self.local.nmt.on_command)
+        self.local.nmt.start_heartbeat = self._no_periodic_task  # type: ignore[method-assign]
+        self.local.nmt.stop_heartbeat = self._no_periodic_task  # type: ignore[method-assign]
+        self.local.add_read_callback(self._on_sdo_read)
+        self.local.add_write_callback(self._on_sdo_write)
+        self.nmt = Nmt.INITIALISING
+        self._cache: dict[tuple[int, int], Any] = {}
+        self.tpdos: list[_Tpdo] = []
+        self.rpdos: dict[int, _Rpdo] = {}
+        self._pdo_stale = True
+        self.hb_next = -math.inf
+        self.emcy_count = 0
+        self.error_register = 0
+        self.rpdo_errors = 0
+
+    # ---- object dictionary ----------------------------------------------------------------------
+    @staticmethod
+    def _no_periodic_task(*_args: Any) -> None:
+        return None
+
+    def _var(self, index: int, subindex: int) -> ODVariable:
+        obj = self.local.object_dictionary[index]
+        return obj if isinstance(obj, ODVariable) else obj[subindex]
+
+    def param(self, index: int, subindex: int = 0) -> Any:
+        """A parameter's current value (what the master wrote, else the EDS default)."""
+        key = (index, subindex)
+        try:
+            return self._cache[key]
+        except KeyError:
+            pass
+        var = self._var(index, subindex)
+        value = var.decode_raw(self.local.get_data(index, subindex))
+        self._cache[key] = value
+        return value
+
+    def has(self, index: int, subindex: int = 0) -> bool:
+        od = self.local.object_dictionary
+        if index not in od:
+            return False
+        obj = od[index]
+        return isinstance(obj, ODVariable) or subindex in obj
+
+    def value(self, index: int, subindex: int) -> int | float | None:
+        """A process value (served live to SDO and TPDOs); None: not a process object."""
+        if index == 0x1001:
+            return self.error_register
+        return None
+
+    def write_value(self, index: int, subindex: int, value: Any) -> None:
+        """Apply a written process value (RPDO or SDO). May raise SdoAbortedError."""
+
+    def _on_sdo_read(self, index: int, subindex: int, od: ODVariable) -> Any:
+        fault = self.mill.misreport(self.name, index, subindex)
+        if fault is not None:
+            return fault
+        return self.value(index, subindex)
+
+    def _on_sdo_write(self, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
+        self._cache.pop((index, subindex), None)
+        if 0x1400 <= index < 0x1C00:
+            if self.nmt is Nmt.OPERATIONAL and not self._mapping_change_allowed(index, subindex, data):
+                raise SdoAbortedError(ABORT_NOT_IN_STATE)
+            self._pdo_stale = True
+        self.write_value(index, subindex, od.decode_raw(data))
+
+    def _mapping_change_allowed(self, index: int, subindex: int, data: bytes) -> bool:
+        # CiA 301: a PDO's map or transmission type changes only while its COB-ID is invalid
+        return True
+
+    # ---- NMT --------------------------------------------------------------------------------------
+    def boot(self, reset_application: bool = False) -> None:
+        """Power-on / reset: restore the communication (and application) objects, boot up."""
+        keep = {i: s for i, s in self.local.data_store.items()
+                if not reset_application and not 0x1000 <= i < 0x2000}
+        self.local.data_store.clear()
+        self.local.data_store.update(keep)
+        self._cache.clear()
+        self._pdo_stale = True
+        self.hb_next = -math.inf
+        if reset_application:
+            self.reset_application()
+        self.nmt = Nmt.PRE_OPERATIONAL
+        self.mill.transmit(self, "heartbeat", 0x700 + self.node_id, b"\x00")  # boot-up
+
+    def reset_application(self) -> None:
+        """Back to power-on values of the profile objects."""
+
+    def nmt_command(self, command: int) -> None:
+        if command == 0x01:
+            self.nmt = Nmt.OPERATIONAL
+            self._compile_pdos()
+        elif command == 0x02:
+            self.nmt = Nmt.STOPPED
+        elif command == 0x80:
+            self.nmt = Nmt.PRE_OPERATIONAL
+        elif command == 0x81:
+            self.boot(reset_application=True)
+        elif command == 0x82:
+            self.boot()
+
+    # ---- PDOs -------------------------------------------------------------------------------------
+    def _read_map(self, map_index: int) -> tuple[list[tuple[int, int]], str] | None:
+        n = self.param(map_index, 0)
+        objects, fmt = [], ""
+        for sub in range(1, n + 1):
+            entry = self.param(map_index, sub)
+            index, subindex, bits = entry >> 16, (entry >> 8) & 0xFF, entry & 0xFF
+            if not self.has(index, subindex):
+                return None
+            code = _FMT.get(self._var(index, subindex).data_type)
+            if code is None or struct.calcsize("<" + code) * 8 != bits:
+                return None
+            objects.append((index, subindex))
+            fmt += code
+        return objects, fmt
+
+    def _compile_pdos(self) -> None:
+        """Build the PDO codecs from the node's own communication and mapping objects."""
+        self.tpdos, self.rpdos = [], {}
+        for num in range(1, 513):
+            if not self.has(0x1800 + num - 1, 1):
+                break
+            cob = self.param(0x1800 + num - 1, 1)
+            if cob & 0x80000000:
+                continue
+            mapped = self._read_map(0x1A00 + num - 1)
+            if mapped is None:
+                continue
+            event = self.param(0x1800 + num - 1, 5) if self.has(0x1800 + num - 1, 5) else 0
+            self.tpdos.append(_Tpdo(num, cob & 0x7FF, self.param(0x1800 + num - 1, 2), *mapped,
+                                    event_ms=event))
+        for num in range(1, 513):
+            if not self.has(0x1400 + num - 1, 1):
+                break
+            cob = self.param(0x1400 + num - 1, 1)
+            if cob & 0x80000000:
+                continue
+            mapped = self._read_map(0x1600 + num - 1)
+            if mapped is not None:
+                self.rpdos[cob & 0x7FF] = _Rpdo(num, cob & 0x7FF, self.param(0x1400 + num - 1, 2),
+                                                *mapped)
+        self._pdo_stale = False
+
+    def on_rpdo(self, rpdo: _Rpdo, data: bytes) -> None:
+        if len(data) != rpdo.fmt.size:
+            self.rpdo_errors += 1
+            self.emcy(0x8210, 0x10, bytes((rpdo.num,)))  # PDO not processed due to length error
+            return
+        values = rpdo.fmt.unpack(data)
+        if rpdo.trans_type <= 240:
+            rpdo.latched = values  # synchronous: actuated at the next SYNC
+        else:
+            self._apply_rpdo(rpdo, values)
+
+    def _apply_rpdo(self, rpdo: _Rpdo, values: tuple[Any, ...]) -> None:
+        for (index, subindex), value in zip(rpdo.objects, values):
+            try:
+                self.write_value(index, subindex, value)
+            except SdoAbortedError:
+                pass  # a value the device refuses is ignored, as the object would refuse it
+
+    def apply_sync_rpdos(self) -> None:
+        for rpdo in self.rpdos.values():
+            if rpdo.latched is not None:
+                values, rpdo.latched = rpdo.latched, None
+                self._apply_rpdo(rpdo, values)
+
+    def _tpdo_data(self, tpdo: _Tpdo) -> bytes:
+        values = []
+        for index, subindex in tpdo.objects:
+            v = self.value(index, subindex)
+            values.append(self.param(index, subindex) if v is None else v)
+        return tpdo.fmt.pack(*values)
+
+    def send_sync_tpdos(self) -> None:
+        if self.nmt is not Nmt.OPERATIONAL:
+            return
+        if self._pdo_stale:
+            self._compile_pdos()
+        for tpdo in self.tpdos:
+            tt = tpdo.trans_type
+            if tt > 240:
+                continue
+            tpdo.count += 1
+            if tt == 0:  # acyclic synchronous: at the SYNC, if the data changed
+                data = self._tpdo_data(tpdo)
+                if data != tpdo.last:
+                    tpdo.last = data
+                    self.mill.transmit(self, "tpdo", tpdo.cob_id, data)
+            elif tpdo.count >= tt:
+                tpdo.count = 0
+                self.mill.transmit(self, "tpdo", tpdo.cob_id, self._tpdo_data(tpdo))
+
+    def send_event_tpdos(self, t: float) -> None:
+        """Event-driven TPDOs (254/255): on change of their data, or when the event timer runs out."""
+        if self.nmt is not Nmt.OPERATIONAL:
+            return
+        if self._pdo_stale:
+            self._compile_pdos()
+        for tpdo in self.tpdos:
+            if tpdo.trans_type < 254:
+                continue
+            data = self._tpdo_data(tpdo)
+            timer = tpdo.event_ms > 0 and t - tpdo.t_last >= tpdo.event_ms * 1e-3 - 1e-12
+            if data != tpdo.last or timer:
+                tpdo.last, tpdo.t_last = data, t
+                self.mill.transmit(self, "tpdo", tpdo.cob_id, data)
+
+    # ---- heartbeat and EMCY ---------------------------------------------------------------------
+    def heartbeat_due(self, t: float) -> None:
+        period_ms = self.param(0x1017, 0) if self.nmt is not Nmt.INITIALISING else 0
+        if period_ms <= 0:
+            self.hb_next = -math.inf
+            return
+        if t + 1e-12 < self.hb_next:
+            return
+        period = period_ms * 1e-3
+        self.hb_next = t + period if not math.isfinite(self.hb_next) else self.hb_next + period
+        if self.hb_next <= t:
+            self.hb_next = t + period  # a long pause: keep the period, drop the phase
+        if self.mill.faults.first("heartbeat_stop", self.name, t) is None:
+            self.mill.transmit(self, "heartbeat", 0x700 + self.node_id, bytes((int(self.nmt),)))
+
+    def emcy(self, code: int, register: int, manufacturer: bytes = b"") -> None:
+        """Send an EMCY (COB-ID from 0x1014) and update the error register."""
+        self.error_register = register if code else 0
+        self.emcy_count += 1
+        cob = self.param(0x1014, 0) if self.has(0x1014) else 0x80 + self.node_id
+        if cob & 0x80000000 or self.nmt is Nmt.STOPPED:
+            return
+        data = struct.pack("<HB5s", code, register, manufacturer[:5].ljust(5, b"\0"))
+        self.mill.transmit(self, "emcy", cob & 0x7FF, data)
+
+    # ---- the cycle (called by the mill at each SYNC, after the plant step) -----------------------------
+    def sample(self, x: float, p1: float, p2: float, omega: float, t: float) -> None:
+        """Take this SYNC's sensor sample (all nodes see the same one)."""
+
+
+def error_register_for(code: int) -> int:
+    """CiA 301 error register bits for an EMCY code: generic + the class bit."""
+    reg = 0x01
+    top = code >> 12
+    if top == 0x2:
+        reg |= 0x02
+    elif top == 0x3:
+        reg |= 0x04
+    elif top == 0x4:
+        reg |= 0x08
+    elif code >> 8 in (0x81, 0x82):
+        reg |= 0x10
+    elif code >> 8 == 0xFF:
+        reg |= 0x80
+    return reg
+
+
+class DriveState(enum.IntEnum):
+    """CiA 402 power states (the sim's own numbering)."""
+
+    NOT_READY = 0
+    SWITCH_ON_DISABLED = 1
+    READY_TO_SWITCH_ON = 2
+    SWITCHED_ON = 3
+    OPERATION_ENABLED = 4
+    QUICK_STOP_ACTIVE = 5
+    FAULT_REACTION_ACTIVE = 6
+    FAULT = 7
+
+
+#: statusword bits 0-6 per state (CiA 402 table), plus bit 4 voltage enabled where powered
+_SW = {
+    DriveState.NOT_READY: 0x0000,
+    DriveState.SWITCH_ON_DISABLED: 0x0040,
+    DriveState.READY_TO_SWITCH_ON: 0x0021,
+    DriveState.SWITCHED_ON: 0x0033,
+    DriveState.OPERATION_ENABLED: 0x0037,
+    DriveState.QUICK_STOP_ACTIVE: 0x0017,
+    DriveState.FAULT_REACTION_ACTIVE: 0x001F,
+    DriveState.FAULT: 0x0008,
+}
+SW_REMOTE, SW_TARGET_REACHED, SW_INTERNAL_LIMIT, SW_FOLLOWS = 0x0200, 0x0400, 0x0800, 0x1000
+
+CSV, PV = 9, 3
+
+
+class DriveNode(SimNode):
+    """The pump's servo drive (CiA 402), velocity units from 0x60A9 (0xFDB44700 = 0.001 rpm).
+
+    The drive's output ``u`` [rad/s] is the motor speed command the plant integrates over the
+    next period: CSV follows 0x60FF at each SYNC; PV ramps to it with 0x6083/0x6084; quick stop
+    and fault reactions ramp to zero with 0x6085; any other state drives nothing (u = 0).
+    """
+
+    profile = 402
+    eds_name = "agc_drive.eds"
+
+    def __init__(self, name: str, node_id: int, mill: SimulatedMill, eds: Path | None = None) -> None:
+        super().__init__(name, node_id, mill, eds)
+        self.state = DriveState.SWITCH_ON_DISABLED
+        self.controlword = 0
+        self.target = 0  #: [velocity units] 0x60FF
+        self.mode = 0  #: 0x6060
+        self.u = 0.0  #: [rad/s] output over the coming period
+        self.error_code = 0  #: 0x603F
+        self.limited = False
+        self.vel_raw = 0
+        self.torque_raw = 0
+        self.pos_raw = 0
+        self.ext_pos_raw = 0
+        self.ext_p_raw = (0, 0)
+        self.master_hb_last = -math.inf  #: [s] when the master's heartbeat was last seen
+        self.master_hb_lost = False
+        self.n = 0.0  #: [rad/s] true motor speed at the last SYNC
+        self._fired: set[int] = set()
+
+    def reset_application(self) -> None:
+        self.state = DriveState.SWITCH_ON_DISABLED
+        self.controlword = self.target = self.mode = self.error_code = 0
+        self.u = 0.0
+
+    # ---- units --------------------------------------------------------------------------------------
+    @property
+    def velocity_factor(self) -> float:
+        """[rad/s] per velocity unit, from 0x60A9 (prefix, unit, denominator)."""
+        code = self.param(0x60A9, 0)
+        prefix = struct.unpack("b", bytes((code >> 24,)))[0]
+        per_rev = _TWO_PI if (code >> 16) & 0xFF == 0xB4 else 1.0  # 0xB4: revolution
+        per_time = 60.0 if (code >> 8) & 0xFF == 0x47 else 1.0  # 0x47: minute
+        return 10.0 ** prefix * per_rev / per_time
+
+    def speed_limit(self) -> float:
+        """[rad/s] from 0x6080 (rpm) and 0x607F (velocity units)."""
+        return min(self.param(0x6080, 0) * _TWO_PI / 60.0, self.param(0x607F, 0) * self.velocity_factor)
+
+    # ---- process image ----------------------------------------------------------------------------
+    def statusword(self) -> int:
+        sw = _SW[self.state] | SW_REMOTE
+        if self.state is DriveState.OPERATION_ENABLED:
+            if self.mode == CSV:
+                sw |= SW_FOLLOWS
+            elif self.mode == PV and abs(self.u - self.target * self.velocity_factor) < 1e-9:
+                sw |= SW_TARGET_REACHED
+            if self.limited:
+                sw |= SW_INTERNAL_LIMIT
+        return sw
+
+    def value(self, index: int, subindex: int) -> int | float | None:
+        if index == 0x6041:
+            return self.statusword()
+        if index == 0x606C:
+            return self.vel_raw
+        if index == 0x6077:
+            return self.torque_raw
+        if index == 0x6061:
+            return self.mode
+        if index == 0x6064:
+            return self.pos_raw
+        if index == 0x60FF:
+            return self.target
+        if index == 0x6040:
+            return self.controlword
+        if index == 0x603F:
+            return self.error_code
+        if index == 0x2110:
+            return self.ext_pos_raw
+        if index == 0x2111 and subindex in (1, 2):
+            return self.ext_p_raw[subindex - 1]
+        return super().value(index, subindex)
+
+    def write_value(self, index: int, subindex: int, value: Any) -> None:
+        if index == 0x6040:
+            self.apply_controlword(int(value))
+        elif index == 0x60FF:
+            self.target = int(value)
+        elif index == 0x6060:
+            supported = self.param(0x6502, 0)
+            bit = {CSV: 1 << 8, PV: 1 << 2}.get(int(value))
+            if bit is None or not supported & bit:
+                raise SdoAbortedError(ABORT_VALUE_RANGE)
+            self.mode = int(value)
+
+    # ---- CiA 402 state machine ------------------------------------------------------------------
+    def apply_controlword(self, cw: int) -> None:
+        """Transitions 2-12, 15, 16 of CiA 402 on a new controlword (bits 0-3 and 7)."""
+        rising_reset = bool(cw & 0x80) and not self.controlword & 0x80
+        self.controlword = cw
+        s = self.state
+        if s is DriveState.FAULT:
+            if rising_reset:
+                self.state = DriveState.SWITCH_ON_DISABLED  # 15
+                self.error_code = 0
+                self.emcy(0x0000, 0x00)  # error reset
+            return
+        if s in (DriveState.NOT_READY, DriveState.FAULT_REACTION_ACTIVE):
+            return
+        disable_voltage = not cw & 0x02
+        quick_stop = bool(cw & 0x02) and not cw & 0x04
+        shutdown = cw & 0x07 == 0x06
+        switch_on = cw & 0x0F == 0x07
+        enable = cw & 0x0F == 0x0F
+        if s is DriveState.SWITCH_ON_DISABLED:
+            if shutdown:
+                self.state = DriveState.READY_TO_SWITCH_ON  # 2
+        elif s is DriveState.READY_TO_SWITCH_ON:
+            if disable_voltage or quick_stop:
+                self.state = DriveState.SWITCH_ON_DISABLED  # 7
+            elif switch_on:
+                self.state = DriveState.SWITCHED_ON  # 3
+            elif enable:
+                self.state = DriveState.OPERATION_ENABLED  # 3 + 4
+                self._on_enable()
+        elif s is DriveState.SWITCHED_ON:
+            if disable_voltage or quick_stop:
+                self.state = DriveState.SWITCH_ON_DISABLED  # 10
+            elif shutdown:
+                self.state = DriveState.READY_TO_SWITCH_ON  # 6
+            elif enable:
+                self.state = DriveState.OPERATION_ENABLED  # 4
+                self._on_enable()
+        elif s is DriveState.OPERATION_ENABLED:
+            if disable_voltage:
+                self.state = DriveState.SWITCH_ON_DISABLED  # 9
+            elif quick_stop:
+                self.state = DriveState.QUICK_STOP_ACTIVE  # 11
+                self._quick_stop_entered()
+            elif shutdown:
+                self.state = DriveState.READY_TO_SWITCH_ON  # 8
+            elif switch_on:
+                self.state = DriveState.SWITCHED_ON  # 5
+        elif s is DriveState.QUICK_STOP_ACTIVE:
+            if disable_voltage:
+                self.state = DriveState.SWITCH_ON_DISABLED  # 12
+            elif enable and 5 <= self.param(0x605A, 0) <= 8:
+                self.state = DriveState.OPERATION_ENABLED  # 16
+        if self.state not in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE,
+                              DriveState.FAULT_REACTION_ACTIVE):
+            self.u = 0.0  # power stage off: nothing driven
+
+    def _on_enable(self) -> None:
+        # PV starts its ramp from the motor's present speed; CSV takes the target at the SYNC
+        self.u = self.n
+
+    def _quick_stop_entered(self) -> None:
+        if self.param(0x605A, 0) == 0:
+            self.state = DriveState.SWITCH_ON_DISABLED  # option 0: disable drive function
+            self.u = 0.0
+
+    def fault(self, code: int) -> None:
+        """An internal fault: EMCY, then FAULT REACTION ACTIVE (13) and FAULT once stopped (14)."""
+        if self.state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
+            return
+        self.error_code = code
+        self.emcy(code, error_register_for(code))
+        self.state = DriveState.FAULT_REACTION_ACTIVE
+        if self.param(0x605E, 0) == 0:
+            self.state = DriveState.FAULT  # reaction 0: disable drive, motor coasts
+            self.u = 0.0
+
+    def master_heartbeat(self, node_id: int, t: float) -> None:
+        entry = self.param(0x1016, 1)
+        if (entry >> 16) & 0x7F == node_id:
+            self.master_hb_last = t
+            self.master_hb_lost = False
+
+    def _check_master_heartbeat(self, t: float) -> None:
+        entry = self.param(0x1016, 1)
+        timeout = (entry & 0xFFFF) * 1e-3
+        if timeout <= 0 or not math.isfinite(self.master_hb_last) or self.master_hb_lost:
+            return  # consumption starts with the first heartbeat received
+        if t - self.master_hb_last <= timeout + 1e-12:
+            return
+        self.master_hb_lost = True
+        self.emcy(0x8130, 0x11)  # life guard / heartbeat error
+        behaviour = self.param(0x1029, 1) if self.has(0x1029, 1) else 0
+        reaction = self.param(0x6007, 0)
+        if reaction == 1:
+            self.fault(0x8130)
+        elif reaction == 2:
+            self.apply_controlword(0x0000)
+        elif reaction == 3 and self.state is DriveState.OPERATION_ENABLED:
+            self.apply_controlword(0x0002)
+        if behaviour == 0 and self.nmt is Nmt.OPERATIONAL:
+            self.nmt = Nmt.PRE_OPERATIONAL
+        elif behaviour == 2:
+            self.nmt = Nmt.STOPPED
+
+    def update(self, t: float, dt: float, n: float) -> None:
+        """At the SYNC: watchdog, injected faults, then the output for the next period."""
+        self.n = n
+        if self.nmt is not Nmt.INITIALISING:
+            self._check_master_heartbeat(t)
+        f = self.mill.faults.first("drive_fault", self.name, t)
+        if f is not None and id(f) not in self._fired:
+            self._fired.add(id(f))  # a fault fires once, at its start
+            self.fault(int(f.get("code", 0x2310)))
+        s = self.state
+        factor = self.velocity_factor
+        vmax = self.speed_limit()
+        if s is DriveState.OPERATION_ENABLED:
+            target = self.target * factor
+            self.limited = abs(target) > vmax
+            target = max(-vmax, min(vmax, target))
+            if self.mode == CSV:
+                self.u = target
+            elif self.mode == PV:
+                rate = self.param(0x6083 if abs(target) > abs(self.u) else 0x6084, 0) * factor
+                self.u = _ramp(self.u, target, rate * dt)
+            else:
+                self.u = 0.0
+        elif s in (DriveState.QUICK_STOP_ACTIVE, DriveState.FAULT_REACTION_ACTIVE):
+            self.u = _ramp(self.u, 0.0, self.param(0x6085, 0) * factor * dt)
+            stopped = self.u == 0.0 and abs(n) <= self.param(0x606F, 0) * factor
+            if stopped and s is DriveState.FAULT_REACTION_ACTIVE:
+                self.state = DriveState.FAULT  # 14
+            elif stopped and self.param(0x605A, 0) <= 4:
+                self.state = DriveState.SWITCH_ON_DISABLED  # 12 (automatic after the stop)
+        else:
+            self.u = 0.0
+
+    def sample(self, x: float, p1: float, p2: float, omega: float, t: float) -> None:
+        factor = self.velocity_factor
+        self.vel_raw = clamp_int(omega / factor, "i")
+        rated = self.param(0x6076, 0) * 1e-3  # [N m]
+        torque = self.mill.plant.params.Dp * (p1 - p2)  # ideal pump torque [N m]
+        self.torque_raw = clamp_int(1000.0 * torque / rated, "h") if rated > 0 else 0
+        theta = self.mill.plant.state.theta
+        self.pos_raw = clamp_int(theta / _TWO_PI * 65536.0, "i")
+        self.ext_pos_raw = clamp_int(x * 1e9, "i")
+        self.ext_p_raw = (clamp_int(p1, "i"), clamp_int(p2, "i"))
+
+
+def _ramp(u: float, target: float, step: float) -> float:
+    if step <= 0.0:
+        return u
+    if target > u:
+        return min(target, u + step)
+    return max(target, u - step)
+
+
+class EncoderNode(SimNode):
+    """The cylinder's absolute linear encoder (CiA 406): 0x6004 in steps of 0x6005:1 nm."""
+
+    profile = 406
+    eds_name = "agc_encoder.eds"
+
+    def __init__(self, name: str, node_id: int, mill: SimulatedMill, eds: Path | None = None) -> None:
+        super().__init__(name, node_id, mill, eds)
+        self.position_raw = 0
+        self.alarms = 0
+        self._stuck_reported = False
+        self._range_reported = False
+
+    def value(self, index: int, subindex: int) -> int | float | None:
+        if index == 0x6004:
+            return self.position_raw
+        if index == 0x6503:
+            return self.alarms
+        return super().value(index, subindex)
+
+    def sample(self, x: float, p1: float, p2: float, omega: float, t: float) -> None:
+        step = self.param(0x6005, 1) * 1e-9  # [m]
+        faults = self.mill.faults
+        stuck = faults.first("sensor_stuck", self.name, t)
+        wild = faults.first("out_of_range", self.name, t)
+        if stuck is None:
+            self._stuck_reported = False
+        if wild is None:
+            self._range_reported = False
+        if stuck is not None:
+            if stuck.get("emcy", True) and not self._stuck_reported:
+                self.alarms |= 0x0001
+                self.emcy(0xFF02, error_register_for(0xFF02), b"\x01")
+            self._stuck_reported = True
+            return  # the position value stays frozen
+        if wild is not None:
+            self.position_raw = clamp_int(float(wild.get("value", -1.0)) / step, "i")
+            if not self._range_reported:
+                self.alarms |= 0x0002
+                self.emcy(0xFF01, error_register_for(0xFF01), b"\x01")
+            self._range_reported = True
+            return
+        self.position_raw = clamp_int(x / step, "i")
+
+
+#: CiA 303-2 unit codes of 0x6131 that the pressure node knows: unit -> Pa per unit
+_PRESSURE_UNITS = {0x22: 1.0, 0x4E: 1.0e5}  # Pa, bar
+
+
+class PressureNode(SimNode):
+    """Two chamber pressure transducers behind one CiA 404 analog input node.
+
+    Channel 1 = cap side (p_a), channel 2 = rod side (p_b). Process values: 0x9130 INTEGER32 and
+    0x6130 REAL32 in the unit of 0x6131 (prefix and unit, CiA 303-2) with 0x6132 decimal digits.
+    """
+
+    profile = 404
+    eds_name = "agc_pressure.eds"
+
+    def __init__(self, name: str, node_id: int, mill: SimulatedMill, eds: Path | None = None) -> None:
+        super().__init__(name, node_id, mill, eds)
+        self.pv = [0.0, 0.0]  #: in the physical unit (with decimal digits applied)
+        self.status = [0, 0]
+        self._reported = [False, False]
+
+    def _unit(self, ch: int) -> float:
+        """[Pa] per count of the integer PV of channel ``ch`` (1 or 2)."""
+        code = self.param(0x6131, ch)
+        prefix = struct.unpack("b", bytes((code >> 24,)))[0]
+        per_unit = _PRESSURE_UNITS.get((code >> 16) & 0xFF, 1.0)
+        return per_unit * 10.0 ** prefix / 10.0 ** self.param(0x6132, ch)
+
+    def value(self, index: int, subindex: int) -> int | float | None:
+        if subindex in (1, 2):
+            if index == 0x9130:
+                return clamp_int(self.pv[subindex - 1], "i")
+            if index == 0x6130:
+                return self.pv[subindex - 1] / 10.0 ** self.param(0x6132, subindex)
+            if index == 0x6150:
+                return self.status[subindex - 1]
+        return super().value(index, subindex)
+
+    def sample(self, x: float, p1: float, p2: float, omega: float, t: float) -> None:
+        faults = self.mill.faults
+        stuck = faults.first("sensor_stuck", self.name, t)
+        wild = faults.first("out_of_range", self.name, t)
+        if stuck is None and wild is None:
+            self._reported = [False, False]
+        for ch, p in ((1, p1), (2, p2)):
+            if stuck is not None and stuck.get("channel", ch) == ch:
+                if stuck.get("emcy", True) and not self._reported[ch - 1]:
+                    self.status[ch - 1] |= 0x01
+                    self.emcy(0xFF02, error_register_for(0xFF02), bytes((ch,)))
+                self._reported[ch - 1] = True
+                continue
+            if wild is not None and wild.get("channel", ch) == ch:
+                p = float(wild.get("value", 4.5e7))
+                if not self._reported[ch - 1]:
+                    self.status[ch - 1] |= 0x02 if p > 0 else 0x04
+                    self.emcy(0xFF01, error_register_for(0xFF01), bytes((ch,)))
+                self._reported[ch - 1] = True
+            self.pv[ch - 1] = p / self._unit(ch)
