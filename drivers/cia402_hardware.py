@@ -240,6 +240,11 @@ class Cia402Hardware:
 
         :raises HardwareError: a node did not answer or answered wrongly (names node and object).
         """
+        self._close_session()
+        if self._bus is not None:  # configured before: start over on fresh handles
+            self._bus.shutdown()
+            self._bus = None
+        self.configured = False
         try:
             if self._simulator_factory is not None and self.simulator is None:
                 self.simulator = self._simulator_factory()
