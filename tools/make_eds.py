@@ -244,11 +244,11 @@ def main() -> int:
         text = render(filename, description, product, make())
         path = EDS_DIR / filename
         if args.check:
-            if not path.exists() or path.read_text(newline="") != text:
+            if not path.exists() or path.read_bytes() != text.encode():
                 stale.append(filename)
         else:
             EDS_DIR.mkdir(parents=True, exist_ok=True)
-            path.write_text(text, newline="")
+            path.write_bytes(text.encode())
             print(f"wrote {path}")
     if stale:
         print(f"out of date: {', '.join(stale)} (run python tools/make_eds.py)")

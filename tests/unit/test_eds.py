@@ -1,0 +1,63 @@
+"""The shipped EDS files: readable by canopen, accepted by lely's dcfchk, up to date with
+tools/make_eds.py, and holding every object the layout maps (PDO-mappable, right type)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import canopen
+import pytest
+
+from drivers.layout import EDS_DIR, load_layout, pdo_codec, load_od
+
+ROOT = Path(__file__).resolve().parents[2]
+FILES = sorted(EDS_DIR.glob("*.eds"))
+DCFCHK = shutil.which("dcfchk") or (str(Path(sys.executable).with_name("dcfchk"))
+                                    if Path(sys.executable).with_name("dcfchk").exists() else None)
+
+
+def test_three_devices_ship() -> None:
+    assert [f.name for f in FILES] == ["agc_drive.eds", "agc_encoder.eds", "agc_pressure.eds"]
+
+
+@pytest.mark.parametrize("path", FILES, ids=lambda p: p.name)
+def test_canopen_imports_it(path: Path) -> None:
+    od = canopen.import_od(str(path), 5)
+    for index in (0x1000, 0x1001, 0x1017, 0x1018, 0x1800, 0x1A00):
+        assert index in od
+    assert od[0x1800][1].default == 0x185  # $NODEID+0x180 evaluated
+
+
+@pytest.mark.skipif(DCFCHK is None, reason="lely dcf-tools (dcfchk) is not installed")
+@pytest.mark.parametrize("path", FILES, ids=lambda p: p.name)
+def test_dcfchk_accepts_it(path: Path) -> None:
+    r = subprocess.run([DCFCHK, "-n", "5", str(path)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+
+
+@pytest.mark.skipif(DCFCHK is None, reason="lely dcf-tools (dcfchk) is not installed")
+def test_dcfchk_rejects_a_damaged_copy(tmp_path: Path) -> None:
+    text = (EDS_DIR / "agc_drive.eds").read_text()
+    bad = tmp_path / "bad.eds"
+    bad.write_text(text.replace("DataType=0x0004", "DataType=0x0099"))  # no such type
+    r = subprocess.run([DCFCHK, "-n", "5", str(bad)], capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0
+
+
+def test_files_are_up_to_date_with_the_generator() -> None:
+    r = subprocess.run([sys.executable, str(ROOT / "tools" / "make_eds.py"), "--check"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_every_mapped_object_of_the_layout_is_in_the_eds() -> None:
+    layout = load_layout("mill")
+    for name, spec in layout.nodes.items():
+        od = load_od(name, spec)
+        for kind, pdos in (("rpdo", spec.rpdo), ("tpdo", spec.tpdo)):
+            for num, pdo in pdos.items():
+                codec = pdo_codec(name, kind, num, spec, pdo, od)
+                assert codec.size <= 8
