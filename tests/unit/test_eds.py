@@ -42,7 +42,7 @@ def test_dcfchk_accepts_it(path: Path) -> None:
 def test_dcfchk_rejects_a_damaged_copy(tmp_path: Path) -> None:
     text = (EDS_DIR / "agc_drive.eds").read_text()
     bad = tmp_path / "bad.eds"
-    bad.write_text(text.replace("DataType=0x0004", "DataType=0x0099"))  # no such type
+    bad.write_text(text.replace("SubNumber=3", "SubNumber=7"))  # sub-objects missing
     r = subprocess.run([DCFCHK, "-n", "5", str(bad)], capture_output=True, text=True, timeout=60)
     assert r.returncode != 0
 
