@@ -61,3 +61,21 @@ def test_closed_loop_step_over_can_meets_the_in_process_accuracy(
         assert sum_c[key] is not None and math.isfinite(sum_c[key])
         assert sum_c[key] == pytest.approx(sum_s[key], abs=0.01), key  # within 10 nm
     assert sum_c["trips"] == []
+
+
+def test_threaded_mill_on_a_plain_bus_gives_the_same_run(can_cfg: Callable[..., AppConfig],
+                                                         channel: str) -> None:
+    """The agc-sim arrangement in one process: the mill in its own thread on a plain virtual bus,
+    the driver in lockstep waiting (generously, not sleeping) for each SYNC's TPDOs."""
+    from agc_rt.config import build
+    from sim_backend.mill import SimulatedMill
+    from sim_backend.sensors import SensorParams
+
+    sets = ("loop.duration=0.3", "controller.kind=pid", "reference.kind=hold", "reference.x0=0.0821")
+    cfg = can_cfg(*sets, "hardware.simulate=false")
+    sensors = build(SensorParams, {"seed": cfg.run.seed, **cfg.sensors}, "sensors")
+    with SimulatedMill.virtual(cfg.plant, channel, sensors=sensors, x0=cfg.run.x0).start():
+        x_c, *_, sum_c = _run(cfg)
+    x_s, *_ = _run(load([], ["loop.clock=lockstep", "log.enabled=false", *sets]))
+    assert sum_c["trips"] == [] and len(x_c) == 300
+    assert np.max(np.abs(x_c - x_s)) <= 1e-7 + 1e-12  # at most one sensor quantum

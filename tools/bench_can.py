@@ -1,0 +1,169 @@
+"""CAN link benchmark: frames, bytes and bus load per cycle; the driver's CPU cost per cycle.
+
+    python tools/bench_can.py [--cycles 5000]
+
+1. Traffic: a lockstep run of the driver against SimulatedMill on the virtual bus, every frame
+   counted by a listening handle. Bus load at 1 Mbit/s from the classic 11-bit frame length:
+   47 + 8n bits nominal, plus floor((34 + 8n - 1) / 4) stuff bits worst case (n data bytes).
+2. Driver cost: read() + write() on a null bus (sends dropped, the TPDOs of each SYNC handed back
+   pre-built), so only the driver's encode, decode and bookkeeping are timed. Target: <= 50 us.
+3. Alternatives, as ratios in the same run: the precompiled struct codec against canopen's PdoMap
+   decoding of the same TPDO; the whole lockstep cycle (driver + mill + plant + virtual bus)
+   against real time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import can
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from agc_rt.config import load  # noqa: E402
+from agc_rt.types import Command, Tick  # noqa: E402
+from drivers.canopen.cia402 import OpMode  # noqa: E402
+from drivers.cia402_hardware import Cia402Hardware, build_hardware  # noqa: E402
+
+DT = 1e-3
+BITRATE = 1_000_000
+
+
+def frame_bits(n: int) -> tuple[int, int]:
+    """(nominal, worst-case stuffed) bits of a classic base-format frame with n data bytes,
+    interframe space included."""
+    return 47 + 8 * n, 47 + 8 * n + (34 + 8 * n - 1) // 4
+
+
+class NullBus(can.BusABC):
+    """Drops what is sent; after a SYNC hands back the given TPDO frames (in order)."""
+
+    def __init__(self, tpdos: list[can.Message]) -> None:
+        super().__init__(channel="null")
+        self._tpdos = tpdos
+        self._q: deque[can.Message] = deque()
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if msg.arbitration_id == 0x080:
+            self._q.extend(self._tpdos)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        return (self._q.popleft() if self._q else None), True
+
+
+def traffic(cycles: int) -> dict[str, Any]:
+    cfg = load(["configs/site/simulated-can.yaml"], ["loop.clock=lockstep", "log.enabled=false",
+                                                     "hardware.bus.channel=bench"])
+    hw = build_hardware(cfg)
+    hw.configure()
+    hw.activate()
+    spy = can.Bus(interface="virtual", channel=hw.simulator.bus.channel_id, ignore_config=True)
+    try:
+        t0 = time.perf_counter()
+        for k in range(cycles):
+            tick = Tick(k, k * DT, DT)
+            hw.read(tick)
+            hw.write(Command(5.0), tick)
+        elapsed = time.perf_counter() - t0
+        frames = []
+        while (m := spy.recv(0.0)) is not None:
+            frames.append(len(m.data))
+    finally:
+        spy.shutdown()
+        hw.close()
+    nominal = sum(frame_bits(n)[0] for n in frames) / cycles
+    worst = sum(frame_bits(n)[1] for n in frames) / cycles
+    return {"frames": len(frames) / cycles, "bytes": sum(frames) / cycles,
+            "bits_nominal": nominal, "bits_worst": worst,
+            "load_nominal": nominal / (BITRATE * DT), "load_worst": worst / (BITRATE * DT),
+            "cycle_us": elapsed / cycles * 1e6, "rtf": cycles * DT / elapsed}
+
+
+def driver_cost(cycles: int) -> dict[str, float]:
+    cfg = load(["configs/site/simulated-can.yaml"], ["loop.clock=lockstep", "log.enabled=false"])
+    hw: Cia402Hardware = build_hardware(cfg)
+    tpdos = [can.Message(arbitration_id=0x185, data=bytes.fromhex("3712e8030000c800"), is_extended_id=False),
+             can.Message(arbitration_id=0x186, data=(82_060_000).to_bytes(4, "little"), is_extended_id=False),
+             can.Message(arbitration_id=0x187, data=bytes.fromhex("40420f0020a10700"), is_extended_id=False)]
+    hw._bus = NullBus(tpdos)  # noqa: SLF001 - timing the cycle path alone
+    hw.configured, hw._want_enabled, hw.mode = True, True, OpMode.CYCLIC_SYNC_VELOCITY  # noqa: SLF001
+    perf = time.perf_counter_ns
+    reads, writes = [], []
+    for k in range(cycles):
+        tick = Tick(k, k * DT, DT)
+        a = perf()
+        hw.read(tick)
+        b = perf()
+        hw.write(Command(12.5), tick)
+        c = perf()
+        reads.append(b - a)
+        writes.append(c - b)
+    hw._bus.shutdown()  # noqa: SLF001
+    hw._bus = None  # noqa: SLF001
+    skip = cycles // 10  # warm-up
+    r = [x / 1e3 for x in reads[skip:]]
+    w = [x / 1e3 for x in writes[skip:]]
+    total = [a + b for a, b in zip(r, w)]
+    return {"read_p50": statistics.median(r), "write_p50": statistics.median(w),
+            "total_p50": statistics.median(total), "total_p99": sorted(total)[int(0.99 * len(total))],
+            "total_mean": statistics.fmean(total)}
+
+
+def codec_ratio(n: int = 20000) -> tuple[float, float]:
+    """(struct decode us, canopen PdoMap decode us) of the drive TPDO."""
+    import canopen
+
+    from drivers.layout import EDS_DIR
+    from drivers.canopen.pdo import PdoCodec, PdoField
+
+    codec = PdoCodec(0x185, [PdoField(0x6041, 0, 0x6), PdoField(0x606C, 0, 0x4), PdoField(0x6077, 0, 0x3)])
+    data = bytes.fromhex("3712e8030000c800")
+    t0 = time.perf_counter()
+    for _ in range(n):
+        codec.decode(data)
+    t_struct = (time.perf_counter() - t0) / n * 1e6
+    node = canopen.Network().add_node(5, str(EDS_DIR / "agc_drive.eds"))  # no bus: decode only
+    pdo = node.tpdo[1]
+    pdo.read(from_od=True)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        pdo.on_message(0x185, bytearray(data), 0.0)
+        (pdo[0].raw, pdo[1].raw, pdo[2].raw)
+    t_canopen = (time.perf_counter() - t0) / n * 1e6
+    return t_struct, t_canopen
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cycles", type=int, default=5000)
+    args = ap.parse_args()
+    tr = traffic(args.cycles)
+    cost = driver_cost(args.cycles)
+    t_struct, t_canopen = codec_ratio()
+    print(f"traffic per 1 ms cycle ({args.cycles} cycles, lockstep, heartbeats included):")
+    print(f"  frames {tr['frames']:.2f}   data bytes {tr['bytes']:.2f}")
+    print(f"  bits {tr['bits_nominal']:.1f} nominal / {tr['bits_worst']:.1f} worst-case stuffing")
+    print(f"  bus load at 1 Mbit/s: {100 * tr['load_nominal']:.1f} % nominal, "
+          f"{100 * tr['load_worst']:.1f} % worst case")
+    print("driver CPU per cycle on a null bus (encode, decode, bookkeeping):")
+    print(f"  read p50 {cost['read_p50']:.1f} us   write p50 {cost['write_p50']:.1f} us   "
+          f"total p50 {cost['total_p50']:.1f} us  p99 {cost['total_p99']:.1f} us  "
+          f"mean {cost['total_mean']:.1f} us   (target <= 50 us: "
+          f"{'met' if cost['total_p50'] <= 50 else 'NOT met'})")
+    print("alternatives (same run):")
+    print(f"  TPDO decode: struct {t_struct:.2f} us vs canopen PdoMap {t_canopen:.2f} us "
+          f"= {t_canopen / t_struct:.0f}x")
+    print(f"  lockstep cycle over CAN (driver + SimulatedMill + plant + virtual bus): "
+          f"{tr['cycle_us']:.0f} us = real-time factor {tr['rtf']:.1f}; driver share "
+          f"{100 * cost['total_p50'] / tr['cycle_us']:.0f} %")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
