@@ -10,6 +10,7 @@ SYNC, so no thread competes with the control loop for the GIL. Every failure bec
 from __future__ import annotations
 
 import math
+import struct
 from typing import Any, Mapping
 
 import can
@@ -58,51 +59,45 @@ class SdoSession:
         return f"node {self.nodes[name].id} ({name})"
 
     # ---- SDO -------------------------------------------------------------------------------------
-    def read(self, name: str, index: int, subindex: int = 0) -> Any:
-        """Upload one object. :raises CommTimeout, SdoAbort, HardwareError:"""
+    def _call(self, name: str, index: int, subindex: int, verb: str, action: Any) -> Any:
+        """Run one SDO transfer; every failure becomes an error naming node and object."""
         node = self.nodes[name]
+        what = od.describe(index, subindex)
         try:
-            var = _var(node, index, subindex)
+            return action()
+        except SdoAbortedError as err:
+            raise SdoAbort(node.id, index, subindex, err.code, f"{what} on {name} ({verb}): {err}") from err
+        except SdoCommunicationError as err:
+            raise CommTimeout(f"{self.who(name)}: no SDO answer {verb} {what} within "
+                              f"{self.timeout * 1e3:.0f} ms ({err})") from err
+        except (can.CanError, OSError) as err:
+            raise HardwareError(f"{self.who(name)}: CAN error {verb} {what}: {err}") from err
+
+    def _od_var(self, name: str, index: int, subindex: int) -> Any:
+        try:
+            return _var(self.nodes[name], index, subindex)
         except KeyError:
             raise HardwareError(f"{self.who(name)}: {od.describe(index, subindex)} is not in its "
                                 "EDS") from None
-        try:
-            return var.decode_raw(node.sdo.upload(index, subindex))
-        except SdoAbortedError as err:
-            raise SdoAbort(node.id, index, subindex, err.code,
-                           f"{od.describe(index, subindex)} on {name}: {err}") from err
-        except SdoCommunicationError as err:
-            raise CommTimeout(f"{self.who(name)}: no SDO answer reading "
-                              f"{od.describe(index, subindex)} within {self.timeout * 1e3:.0f} ms "
-                              f"({err})") from err
-        except (can.CanError, OSError) as err:
-            raise HardwareError(f"{self.who(name)}: CAN error reading {od.describe(index, subindex)}: "
-                                f"{err}") from err
+
+    def read(self, name: str, index: int, subindex: int = 0) -> Any:
+        """Upload one object. :raises CommTimeout, SdoAbort, HardwareError:"""
+        var = self._od_var(name, index, subindex)
+        sdo = self.nodes[name].sdo
+        return var.decode_raw(self._call(name, index, subindex, "reading",
+                                         lambda: sdo.upload(index, subindex)))
 
     def write(self, name: str, index: int, subindex: int, value: Any, check: bool = True) -> None:
         """Download one object and, with ``check``, read it back and compare."""
-        node = self.nodes[name]
+        var = self._od_var(name, index, subindex)
         try:
-            var = _var(node, index, subindex)
             data = var.encode_raw(value)
-        except KeyError:
-            raise HardwareError(f"{self.who(name)}: {od.describe(index, subindex)} is not in its "
-                                "EDS") from None
-        except (ValueError, TypeError, OverflowError) as err:
+        except (ValueError, TypeError, OverflowError, struct.error) as err:
             raise HardwareError(f"{self.who(name)}: value {value!r} does not fit "
                                 f"{od.describe(index, subindex)}: {err}") from err
-        try:
-            node.sdo.download(index, subindex, data)
-        except SdoAbortedError as err:
-            raise SdoAbort(node.id, index, subindex, err.code,
-                           f"{od.describe(index, subindex)} on {name} (writing {value!r}): {err}") from err
-        except SdoCommunicationError as err:
-            raise CommTimeout(f"{self.who(name)}: no SDO answer writing "
-                              f"{od.describe(index, subindex)} within {self.timeout * 1e3:.0f} ms "
-                              f"({err})") from err
-        except (can.CanError, OSError) as err:
-            raise HardwareError(f"{self.who(name)}: CAN error writing {od.describe(index, subindex)}: "
-                                f"{err}") from err
+        sdo = self.nodes[name].sdo
+        self._call(name, index, subindex, f"writing {value!r} to",
+                   lambda: sdo.download(index, subindex, data))
         if check:
             self.expect(name, index, subindex, value, wrote=True)
 
