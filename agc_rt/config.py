@@ -315,8 +315,24 @@ class AppConfig:
         return kind
 
     def options(self, section: str) -> dict[str, Any]:
-        """A plugin section without its ``kind`` key, ready for :func:`build`."""
-        return {k: v for k, v in getattr(self, section).items() if k != "kind"}
+        """The selected plugin's options, ready for :func:`build`.
+
+        A plugin section may hold options for several kinds side by side, so that switching
+        ``kind`` (``--controller``, ``--set hardware.kind=sim``) never leaves another kind's keys
+        behind: ``{kind: K, <flat options of K>, K: {...}, OTHER: {...}}``. The ``K`` sub-mapping
+        holds the shipped defaults (base.yaml); flat keys, as site files and ``--set`` write
+        them, override it; other kinds' sub-mappings are ignored.
+        """
+        from agc_rt.registry import TABLES  # the kind names; registry imports nothing of ours
+
+        data = getattr(self, section)
+        kind = self.kind(section)
+        kinds = set(TABLES.get(section, {}))
+        flat = {k: v for k, v in data.items() if k != "kind" and k not in kinds}
+        nested = data.get(kind) or {}
+        if not isinstance(nested, Mapping):
+            raise ConfigError(f"{section}.{kind}: expected a mapping, got {nested!r}")
+        return deep_merge(nested, flat)
 
 
 _SECTIONS = {"loop", "limits", "safety", "plant", "model", "run", "metrics", "scenario", "controller",

@@ -29,7 +29,15 @@ controller:
 reference:
   kind: hold               # hold | scurve | sine; hold defaults to run.x0
 hardware:
-  kind: sim                # sim (in-process plant) | cia402 (CANopen drive + sensor nodes)
+  # cia402: the CANopen driver (drivers/) talking to a SimulatedMill on an in-process virtual bus,
+  # the same driver code as on the stand. sim: the plant in-process, no CAN (fast studies).
+  # Options per kind live side by side, so `--set hardware.kind=sim` just works.
+  kind: cia402
+  cia402:
+    simulate: true         # start a SimulatedMill behind the virtual bus (configs/site/stand1.yaml: a real bus)
+    bus: {interface: virtual, channel: agc0}
+    layout: mill           # configs/bus/mill.yaml
+  sim: {}
 log:
   enabled: false
 control: {}

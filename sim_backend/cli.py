@@ -70,7 +70,7 @@ def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None, 
     try:
         mill = SimulatedMill(cfg.plant, bus, sensors=sensors, x0=cfg.run.x0, nodes=nodes,
                              period=cfg.loop.dt, clock=clock,  # type: ignore[arg-type]
-                             substeps=cfg.hardware.get("substeps"), own_bus=True)
+                             substeps=cfg.options("hardware").get("substeps"), own_bus=True)
     except (ConfigError, ValueError) as err:
         bus.shutdown()
         click.echo(f"agc-sim: error: {err}", err=True)

@@ -113,7 +113,7 @@ def build_hardware(cfg: Any) -> SimHardware:
     from agc_rt.config import build
 
     sensor_params = build(SensorParams, {"seed": cfg.run.seed, **cfg.sensors}, "sensors")
-    options = build(SimOptions, {k: v for k, v in cfg.hardware.items() if k != "kind"}, "hardware")
+    options = build(SimOptions, cfg.options("hardware"), "hardware")
     plant = PumpCylinderPlant(cfg.plant, substeps=options.substeps)
     return SimHardware(plant, Sensors(sensor_params), cfg.loop.dt, cfg.run.x0,
                        options.sensor_faults)

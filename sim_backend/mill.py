@@ -479,7 +479,7 @@ def serve_virtual_bus(cfg: Any, channel: str, nodes: Mapping[str, int]) -> Simul
                     pressure=nodes.get("pressure"))
     return SimulatedMill.virtual(cfg.plant, channel, sensors=sensor_params, x0=cfg.run.x0,
                                  nodes=ids, period=cfg.loop.dt,
-                                 substeps=cfg.hardware.get("substeps"))
+                                 substeps=cfg.options("hardware").get("substeps"))
 
 
 __all__ = ["SimulatedMill", "MillNodes", "LockstepBus", "SyncRecord", "serve_virtual_bus", "Fault",

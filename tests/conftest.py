@@ -11,9 +11,11 @@ from agc_rt.config import AppConfig, load
 
 @pytest.fixture
 def cfg_factory() -> Callable[..., AppConfig]:
-    """``cfg_factory(scenario=None, *sets)``: a resolved config in lockstep with logging off."""
+    """``cfg_factory(scenario=None, *sets)``: a resolved config in lockstep with logging off, on the
+    in-process simulated mill (``hardware.kind=sim``; pass ``"hardware.kind=cia402"`` for CAN)."""
 
     def make(scenario: str | None = None, *sets: str, files: tuple[Any, ...] = ()) -> AppConfig:
-        return load(files, ["loop.clock=lockstep", "log.enabled=false", *sets], scenario)
+        base = ["loop.clock=lockstep", "log.enabled=false", "hardware.kind=sim"]
+        return load(files, [*base, *sets], scenario)
 
     return make

@@ -39,7 +39,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     cfg = load([], [f"controller.kind={args.controller}", f"loop.duration={args.seconds}",
-                    "loop.clock=lockstep", "log.enabled=false"], args.scenario)
+                    "loop.clock=lockstep", "log.enabled=false", "hardware.kind=sim"], args.scenario)
 
     rtf = []
     for _ in range(args.repeat):

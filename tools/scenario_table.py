@@ -42,7 +42,7 @@ def main() -> None:
         for variant in variants:
             label, _, overrides = variant.partition("=")
             sets = [s for s in overrides.split(",") if s] + list(args.sets)
-            cfg = load([], ["log.enabled=false", *sets], scenario)
+            cfg = load([], ["log.enabled=false", "hardware.kind=sim", *sets], scenario)
             s = bringup.run_lockstep(cfg).summary
             row = " | ".join(fmt(s[key]) for key, _ in COLUMNS)
             print(f"| {scenario} | {label} | {row} |", flush=True)

@@ -34,7 +34,7 @@ def _run(cfg: AppConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
 
 
 def test_lockstep_over_can_traces_the_in_process_trajectory(can_cfg: Callable[..., AppConfig]) -> None:
-    sim_cfg = load([], ["loop.clock=lockstep", "log.enabled=false", *SETS], "step-10um")
+    sim_cfg = load([], ["loop.clock=lockstep", "log.enabled=false", "hardware.kind=sim", *SETS], "step-10um")
     x_s, xt_s, u_s, sum_s = _run(sim_cfg)
     x_c, xt_c, u_c, sum_c = _run(can_cfg(*SETS, scenario="step-10um"))
     assert sum_s["stopped_by"] == sum_c["stopped_by"] == "duration"
@@ -54,7 +54,7 @@ def test_lockstep_over_can_traces_the_in_process_trajectory(can_cfg: Callable[..
 
 def test_closed_loop_step_over_can_meets_the_in_process_accuracy(
         can_cfg: Callable[..., AppConfig]) -> None:
-    sim_cfg = load([], ["loop.clock=lockstep", "log.enabled=false", *SETS], "step-10um")
+    sim_cfg = load([], ["loop.clock=lockstep", "log.enabled=false", "hardware.kind=sim", *SETS], "step-10um")
     *_, sum_s = _run(sim_cfg)
     *_, sum_c = _run(can_cfg(*SETS, scenario="step-10um"))
     for key in ("max_abs_error_um", "rms_error_um", "max_tracking_error_um"):
@@ -76,6 +76,6 @@ def test_threaded_mill_on_a_plain_bus_gives_the_same_run(can_cfg: Callable[..., 
     sensors = build(SensorParams, {"seed": cfg.run.seed, **cfg.sensors}, "sensors")
     with SimulatedMill.virtual(cfg.plant, channel, sensors=sensors, x0=cfg.run.x0).start():
         x_c, *_, sum_c = _run(cfg)
-    x_s, *_ = _run(load([], ["loop.clock=lockstep", "log.enabled=false", *sets]))
+    x_s, *_ = _run(load([], ["loop.clock=lockstep", "log.enabled=false", "hardware.kind=sim", *sets]))
     assert sum_c["trips"] == [] and len(x_c) == 300
     assert np.max(np.abs(x_c - x_s)) <= 1e-7 + 1e-12  # at most one sensor quantum

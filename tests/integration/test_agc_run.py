@@ -15,7 +15,8 @@ from agc_rt.types import Verdict
 
 
 def invoke(*args: str) -> tuple[int, str, str]:
-    result = CliRunner().invoke(agc_run, list(args))
+    """agc-run on the in-process simulated mill (the CAN default is tested in tests/hil)."""
+    result = CliRunner().invoke(agc_run, ["--set", "hardware.kind=sim", *args])
     return result.exit_code, result.stdout, result.stderr
 
 

@@ -82,3 +82,21 @@ def test_nominal_model_applies_mismatch() -> None:
     assert cfg.nominal_model.beta_e == pytest.approx(0.8 * cfg.plant.beta_e)
     assert cfg.nominal_model.C_t == pytest.approx(1.3 * cfg.plant.C_t)
     assert cfg.plant.beta_e == 1.0e9  # the truth is untouched
+
+
+def test_plugin_options_per_kind_side_by_side() -> None:
+    """Switching kind never leaves another kind's keys behind; flat keys override the
+    kind's sub-mapping (the shipped defaults)."""
+    tree = {"hardware": {"kind": "cia402", "cia402": {"simulate": True, "bus": {"channel": "a"}},
+                         "sim": {"substeps": 8}}}
+    cfg = load([], ["hardware.kind=sim"])
+    assert cfg.kind("hardware") == "sim" and "simulate" not in cfg.options("hardware")
+    from agc_rt.config import deep_merge, load_tree, resolve
+
+    cfg = resolve(deep_merge(load_tree(), tree))
+    assert cfg.options("hardware")["bus"] == {"interface": "virtual", "channel": "a"}
+    cfg = resolve(deep_merge(deep_merge(load_tree(), tree), {"hardware": {"bus": {"channel": "b"}}}))
+    assert cfg.options("hardware")["bus"]["channel"] == "b"
+    assert cfg.options("hardware")["simulate"] is True
+    cfg = resolve(deep_merge(deep_merge(load_tree(), tree), {"hardware": {"kind": "sim"}}))
+    assert cfg.options("hardware") == {"substeps": 8}
