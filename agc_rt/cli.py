@@ -114,12 +114,6 @@ def _not_built(name: str, issue: str) -> None:
 
 
 @click.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-def agc_sim() -> None:
-    """The simulated mill as its own process on a named CAN bus."""
-    _not_built("agc-sim", "the CAN link, issue 4")
-
-
-@click.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
 def agc_replay() -> None:
     """Re-run a controller on a logged run."""
     _not_built("agc-replay", "MCAP logging and replay, issue 5")
