@@ -31,7 +31,7 @@ from agc_rt import limits as limits_mod
 from agc_rt.config import LimitsConfig, SafetyConfig
 from agc_rt.interfaces import Controller, CycleSink, Hardware, Pacer, ReferenceSource
 from agc_rt.lifecycle import Lifecycle, Refused, State, StopLatch, Transition
-from agc_rt.safety import Counters, Finding, Reaction, Supervisor
+from agc_rt.safety import Counters, Finding, Reaction, Rule, Supervisor
 from agc_rt.setpoint import Move, SetpointReference
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick, Verdict
 
@@ -109,6 +109,7 @@ class ControlLoop:
         self._handled_stops = 0
         self._hook_stopped = False
         self._errors_seen: set[str] = set()
+        self._deactivate_failed = False
 
     # ---- the run ---------------------------------------------------------------------------
     def run(self, duration: float | None = None) -> LoopResult:
@@ -377,19 +378,22 @@ class ControlLoop:
         self.hw.activate()
         self.hw_enabled = True
 
-    def _deactivate(self) -> None:
-        if not self.hw_enabled:
+    def _deactivate(self, when: str = "") -> None:
+        if not (self.hw_enabled or (when == "shutdown" and self._deactivate_failed)):
             return
         self.hw_enabled = False
         try:
             self.hw.deactivate()
-        except Exception as err:
-            self.event("error", f"deactivate failed: {type(err).__name__}: {err}")
+            self._deactivate_failed = False
+        except Exception as err:  # e.g. bus-off: the drive's heartbeat watchdog stops it
+            self._deactivate_failed = True  # try once more at shutdown
+            where = f" during {when}" if when else f" ({self.lifecycle.state.value})"
+            self.event("error", f"deactivate{where} failed: {type(err).__name__}: {err}")
 
     def _shutdown(self) -> None:
         if self.hw_enabled:
             self._try_write(SAFE_COMMAND, self.tick)
-            self._deactivate()
+        self._deactivate("shutdown")
         try:
             self.hw.close()
         except Exception as err:
@@ -456,10 +460,23 @@ class ControlLoop:
     def reset(self) -> None:
         """TRIPPED -> CONFIGURED: clear the trip; the drive is (left) disabled.
 
+        A drive in FAULT is asked for its fault reset (``Hardware.request_fault_reset`` where
+        the driver has it); ``start`` then waits for the drive to leave FAULT.
+
         :raises Refused: not TRIPPED, or the cause is still present.
         """
         self.lifecycle.check(Transition.RESET)
-        self._fault_free("reset")
+        try:
+            self._fault_free("reset")
+        except Refused:
+            meas = self.last_meas
+            finding = None if meas is None else self.supervisor.check_measurement(
+                meas, enabled=False)
+            fault_reset = getattr(self.hw, "request_fault_reset", None)
+            if finding is None or finding.rule is not Rule.DRIVE_FAULT or fault_reset is None:
+                raise
+            fault_reset()
+            self.event("operator", "drive fault reset requested")
         self._deactivate()
         self.last_applied = 0.0
         self.trip = None

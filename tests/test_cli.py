@@ -17,7 +17,8 @@ from agc_rt.ctl import format_status, main as agc_ctl, parse_position
 
 
 def run(*args: str) -> click.testing.Result:
-    return CliRunner().invoke(agc_run, list(args))
+    """agc-run on the in-process simulated mill (the CAN default is tested in tests/hil)."""
+    return CliRunner().invoke(agc_run, ["--set", "hardware.kind=sim", *args])
 
 
 def test_options_reach_the_daemon_as_config() -> None:
@@ -36,7 +37,7 @@ def test_exit_codes_clean_stop_and_trip(tmp_path: Path) -> None:
     ok = run("--clock", "lockstep", "--duration", "0.2", "--no-log", "-q")
     assert ok.exit_code == 0, ok.output
     trip = run("--clock", "lockstep", "--duration", "1", "--no-log",
-               "--set", "hardware.sensor_faults=[{signal: x, value: nan, start: 0.1}]")
+               "--set", "hardware.sim.sensor_faults=[{signal: x, value: nan, start: 0.1}]")
     assert trip.exit_code == 1
     assert "TRIP at 0.100 s: non-finite measurement x=nan" in trip.stdout
 

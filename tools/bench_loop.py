@@ -1,14 +1,16 @@
 """Benchmark: agc-run's real-time loop against a bare reference loop, in the same run.
 
-    python tools/bench_loop.py [--seconds 60] [--block 10] [--rates 1000 2000] [--writer process]
+    python tools/bench_loop.py [--seconds 60] [--block 10] [--rates 1000 2000] [--hardware sim]
+                               [--writer process|thread] [--set key=value ...]
 
 For each rate, alternating blocks of ``--block`` seconds until each variant has ``--seconds``:
 
 * ``bare``: the same PeriodicPacer (absolute deadlines, sleep then spin) with no work at all,
   the floor this host gives any loop;
-* ``agc-run``: the daemon itself (``agc_rt.daemon.serve``): the simulated mill, the PID, the
-  supervisor, the metrics, the MCAP log (``log.writer``), the control socket and the
-  housekeeping, at real time.
+* ``agc-run``: the daemon itself (``agc_rt.daemon.serve``) on its embedded default: the CiA 402
+  driver against a SimulatedMill on a virtual CAN bus (``--hardware sim``: the plant in-process,
+  no CAN), the PID, the supervisor, the metrics, the MCAP log (``log.writer``), the control
+  socket and the housekeeping, at real time.
 
 Both run after the same real-time setup (``loop.rt``: SCHED_FIFO, mlockall, gc freeze, timer
 slack, switch interval, cpu_dma_latency; whatever the OS refuses is printed). Printed per rate
@@ -151,12 +153,15 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0, help="per variant and rate")
     ap.add_argument("--block", type=float, default=10.0, help="length of one alternating block")
     ap.add_argument("--rates", type=float, nargs="+", default=[1000.0, 2000.0])
+    ap.add_argument("--hardware", default=None,
+                    help="hardware.kind (default: the config's, the CAN driver on a SimulatedMill)")
     ap.add_argument("--writer", choices=["process", "thread"], default=None,
                     help="log.writer (default: the config's)")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                     help="extra config overrides for agc-run (e.g. loop.spin=2e-4)")
     args = ap.parse_args()
-    sets = list(args.sets) + ([f"log.writer={args.writer}"] if args.writer else [])
+    sets = list(args.sets) + ([f"log.writer={args.writer}"] if args.writer else []) \
+        + ([f"hardware.kind={args.hardware}"] if args.hardware else [])
 
     base = load([], ["loop.clock=realtime", *sets])
     report = rt.apply(base.loop.rt)  # the same setup for both variants, once

@@ -479,3 +479,39 @@ def test_a_trip_during_the_stop_ramp_ends_the_run_even_when_waiting_for_reset() 
     assert [r.reason for r in sink.records[41:43]] == ["stopping", "stopping"]
     assert sink.records[-1].tick.seq == 43 and sink.records[-1].verdict is Verdict.TRIP
     assert result.trip == "bus-off" and ("deactivate", 43) in rig.calls
+
+
+class ResettableRig(Rig):
+    """A drive that stays in FAULT until it is asked for a fault reset (controlword bit 7)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.fault_resets: list[int] = []
+
+    def request_fault_reset(self) -> None:
+        self.fault_resets.append(self.seq)
+        self.faults = [(a, min(b, self.seq + 5) if b else self.seq + 5, kw)
+                       for a, b, kw in self.faults]  # the drive leaves FAULT 5 cycles later
+
+
+def test_reset_asks_a_faulted_drive_for_its_fault_reset() -> None:
+    plain, resettable = Rig(), ResettableRig()
+    outcomes = []
+    for rig in (plain, resettable):
+        rig.faults.append((50, None, {"drive": DriveState.FAULT, "emcy_code": 0x7500}))
+        ref: list[ControlLoop] = []
+        log: list[Any] = []
+        hooks = [at(60, lambda lp: lp.reset(), ref, log), at(61, lambda lp: lp.start(), ref, log),
+                 at(70, lambda lp: lp.start(), ref, log)]
+        loop, sink = make_loop(rig, X0, stay_tripped=True,
+                               on_tick=lambda rec: [h(rec) for h in hooks])
+        ref.append(loop)
+        loop.run(0.2)
+        outcomes.append((log, sink))
+    log, _ = outcomes[0]  # no fault reset in this driver: the trip stays
+    assert isinstance(log[0], Refused) and "cannot reset: drive in FAULT (error 0x7500)" in str(log[0])
+    log, sink = outcomes[1]
+    assert log[0] is None and resettable.fault_resets == [60]
+    assert isinstance(log[1], Refused) and "cannot start: drive in FAULT" in str(log[1])
+    assert log[2] is None and sink.records[-1].verdict is Verdict.OK
+    assert ("activate", 70) in resettable.calls
