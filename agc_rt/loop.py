@@ -62,7 +62,9 @@ class LoopResult:
 class ControlLoop:
     """Runs ``controller`` on ``hw`` at the pace of ``pacer``, logging every cycle to ``sink``.
 
-    :param should_stop: polled every cycle; its first True is a graceful stop request.
+    :param should_stop: polled every cycle; True ends the run after this cycle (replay, tools,
+        tests), through the shutdown path (safe command, deactivate). Signals and the operator
+        use the graceful path instead (:attr:`latch`, :meth:`stop`).
     :param on_tick: housekeeping, called with each cycle's record (operator requests, status,
         watchdog); an exception in it is logged, never fatal.
     :param on_ready: called once after bring-up, before the first cycle (real-time setup,
@@ -107,7 +109,6 @@ class ControlLoop:
         self._stage = "read"
         self._exit_after_stop = False
         self._handled_stops = 0
-        self._hook_stopped = False
         self._errors_seen: set[str] = set()
         self._deactivate_failed = False
 
@@ -155,9 +156,10 @@ class ControlLoop:
     def _finished(self, tick: Tick, n_max: int | None) -> bool:
         """Handle stop requests and decide whether the run ends after this cycle."""
         result, state = self.result, self.lifecycle.state
-        if self.should_stop is not None and not self._hook_stopped and self.should_stop():
-            self._hook_stopped = True
-            self.latch.request("stop request")
+        if self.should_stop is not None and self.should_stop():
+            result.stopped_by = "stop request"
+            self.event("lifecycle", "stop requested")
+            return True
         requests = self.latch.count
         if requests > self._handled_stops:
             self._handled_stops = requests
