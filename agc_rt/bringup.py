@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from agc_rt import registry
-from agc_rt.config import CONFIG_DIR, AppConfig, ConfigError, build, read_yaml
+from agc_rt.config import CONFIG_DIR, AppConfig, ConfigError, build, deep_merge, read_yaml
 from agc_rt.interfaces import Controller, CycleSink, Hardware, Pacer, ReferenceSource
 from agc_rt.loop import ControlLoop, LoopResult
 from agc_rt.metrics import MetricsAccumulator
@@ -23,17 +23,22 @@ def make_controller(cfg: AppConfig) -> Controller[Any]:
 
 
 def controller_factory(cfg: AppConfig) -> Callable[[str], Controller[Any]]:
-    """``kind -> Controller`` for choosing the controller at run time: the configured options
-    for the configured kind, else ``configs/controller/<kind>.yaml`` if it exists, else defaults."""
+    """``kind -> Controller`` for choosing the controller at run time. The configured kind gets
+    its configured options; another kind gets ``configs/controller/<kind>.yaml`` if it exists,
+    under its own sub-mapping of the ``controller`` section (``controller.<kind>``) if the config
+    has one; the flat keys, which belong to the configured kind, are left out."""
 
     def make(kind: str) -> Controller[Any]:
         if kind == cfg.kind("controller"):
             return make_controller(cfg)
         preset = CONFIG_DIR / "controller" / f"{kind}.yaml"
-        options = read_yaml(preset) if preset.exists() else {}
+        options: dict[str, Any] = read_yaml(preset) if preset.exists() else {}
         options = dict(options.get("controller", options))
-        options["kind"] = kind
-        return make_controller(dataclasses.replace(cfg, controller=options))
+        options.pop("kind", None)
+        own = cfg.controller.get(kind)
+        if isinstance(own, dict):
+            options = deep_merge(options, own)
+        return make_controller(dataclasses.replace(cfg, controller={"kind": kind, kind: options}))
 
     return make
 

@@ -213,7 +213,7 @@ class RtConfig:
 
     enabled: bool = True  #: apply any of this at all
     priority: int | None = 50  #: SCHED_FIFO priority of the loop thread (None: keep the policy)
-    cpus: tuple[int, ...] | None = None  #: CPU affinity of the loop thread (None: leave it)
+    cpus: tuple[int, ...] | None = None  #: pin the loop thread here, helpers elsewhere (None: leave)
     mlockall: bool = True  #: lock current and future memory (no page faults in the loop)
     gc: typing.Literal["default", "freeze", "manual"] = "freeze"  #: see docs/daemon.md
     switch_interval: float | None = 5.0e-4  #: [s] GIL switch interval (None: keep 5 ms)

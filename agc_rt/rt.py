@@ -6,7 +6,9 @@ refuses (no CAP_SYS_NICE, no memlock limit, not Linux) is reported as a warning 
 goes on: a slower loop is better than none, and the benchmark and the per-cycle log show the cost.
 
 Scheduling calls use pid 0, which on Linux means the calling *thread*: threads started before
-this (the log writer) keep the normal policy, threads started after inherit it.
+this (the log writer) keep the normal policy, threads started after inherit it. With ``cpus``
+set, the loop thread is pinned there and the process's other threads and child processes are
+moved to the remaining CPUs, so the loop's CPU is its own.
 """
 
 from __future__ import annotations
@@ -18,7 +20,9 @@ import os
 import platform
 import struct
 import sys
+import threading
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import IO, Callable
 
 from agc_rt.config import RtConfig
@@ -86,8 +90,11 @@ def apply(cfg: RtConfig) -> RtReport:
     if cfg.cpus is not None:
         def pin() -> str:
             cpus = set(cfg.cpus or ())
+            others = set(os.sched_getaffinity(0)) - cpus
             os.sched_setaffinity(0, cpus)
-            return f"CPUs {sorted(cpus)}"
+            moved = move_helpers(others) if others else 0
+            return f"CPUs {sorted(cpus)}" + (f"; {moved} helper threads/processes moved to "
+                                             f"CPUs {sorted(others)}" if moved else "")
         _step(report, "affinity", pin)
 
     if cfg.timer_slack_ns is not None:
@@ -122,6 +129,37 @@ def apply(cfg: RtConfig) -> RtReport:
             return f"{gc.get_freeze_count()} objects frozen"
         _step(report, "gc", freeze)
     return report
+
+
+def move_helpers(cpus: set[int]) -> int:
+    """Move this process's other threads and its child processes (the log writer) to ``cpus``,
+    so the loop's CPU is its own. Returns how many were moved; tasks that vanished are skipped."""
+    me = threading.get_native_id()
+    tasks: list[int] = []
+    try:
+        own = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return 0
+    for tid in own:
+        if tid != me:
+            tasks.append(tid)
+        try:
+            children = Path(f"/proc/self/task/{tid}/children").read_text().split()
+        except OSError:
+            continue
+        for child in children:
+            try:
+                tasks += [int(t) for t in os.listdir(f"/proc/{child}/task")]
+            except OSError:
+                continue
+    moved = 0
+    for tid in tasks:
+        try:
+            os.sched_setaffinity(tid, cpus)
+            moved += 1
+        except OSError:
+            pass
+    return moved
 
 
 def describe() -> dict[str, str]:

@@ -515,3 +515,15 @@ def test_reset_asks_a_faulted_drive_for_its_fault_reset() -> None:
     assert isinstance(log[1], Refused) and "cannot start: drive in FAULT" in str(log[1])
     assert log[2] is None and sink.records[-1].verdict is Verdict.OK
     assert ("activate", 70) in resettable.calls
+
+
+def test_choosing_another_controller_takes_its_own_options_only(
+        cfg_factory: Callable[..., AppConfig]) -> None:
+    from agc_rt.bringup import controller_factory
+
+    # configured: a (not yet built) law with a flat option of its own, and pid options nested
+    cfg = cfg_factory(None, "controller.kind=fuzzy_imc", "controller.lam=3", "controller.pid.wc=25")
+    pid = controller_factory(cfg)("pid")  # "lam" would be an unknown key for the PID
+    assert pid.kp == pytest.approx(25.0 / KQ)
+    same = controller_factory(cfg_factory(None, "controller.wc=30"))("pid")
+    assert same.kp == pytest.approx(30.0 / KQ)
