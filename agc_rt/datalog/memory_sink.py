@@ -1,31 +1,53 @@
-"""``MemorySink``: keeps every record, event and frame in lists (tests, tuning, summaries)."""
+"""``MemorySink``: keeps every record, event and CAN frame in lists (tests, tuning, replay)."""
 
 from __future__ import annotations
 
-from typing import Any
+from pathlib import Path
+from typing import Any, NamedTuple
 
 from agc_rt.types import CycleRecord
 
 
+class Event(NamedTuple):
+    """A low-rate event as the loop reported it (a tuple: ``t, kind, message, fields``)."""
+
+    t: float  #: [s] cycle time of the event
+    kind: str  #: lifecycle, trip, error, overrun, log, ...
+    message: str
+    fields: dict[str, Any]
+
+
+class Frame(NamedTuple):
+    """One CAN frame seen or sent by the driver."""
+
+    t: float  #: [s] on the cycle timebase
+    can_id: int
+    data: bytes
+    is_tx: bool
+
+
 class MemorySink:
+    """A :class:`~agc_rt.interfaces.CycleSink` that holds everything in memory. Never drops."""
+
     def __init__(self) -> None:
         self.records: list[CycleRecord] = []
-        self.events: list[tuple[float, str, str, dict[str, object]]] = []
-        self.frames: list[tuple[float, int, bytes, bool]] = []
+        self.events: list[Event] = []
+        self.frames: list[Frame] = []
         self.closed = False
 
     def put(self, rec: CycleRecord) -> None:
         self.records.append(rec)
 
     def event(self, t: float, kind: str, message: str, **fields: object) -> None:
-        self.events.append((t, kind, message, fields))
+        self.events.append(Event(t, kind, message, dict(fields)))
 
     def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:
-        self.frames.append((t, can_id, bytes(data), is_tx))
+        self.frames.append(Frame(t, can_id, bytes(data), is_tx))
 
     def close(self) -> None:
         self.closed = True
 
 
-def build_sink(cfg: Any, path: Any = None) -> MemorySink:
+def build_sink(cfg: Any, path: Path | str | None = None) -> MemorySink:
+    """Registry factory (``sink: memory``); the config and path are not needed."""
     return MemorySink()

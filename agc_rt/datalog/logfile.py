@@ -1,0 +1,216 @@
+"""``LogFile``: one run's MCAP file(s), written by the writer thread or the writer process.
+
+Never called on the control thread. Per part file: the header, metadata ``run`` and ``config``,
+the schemas and channels (``/agc/cycle``, ``/agc/events``, and ``/can/frames`` from the first
+frame on), then zstd chunks of at most ``chunk_size`` bytes, flushed to the OS every
+``flush_every_s`` of log time (or of wall time when the loop is idle), fsync'd every
+``fsync_every_s``. A part is finished (summary, index, footer) at rotation and on ``close``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from pathlib import Path
+from typing import IO, Any, Callable, Mapping, Sequence
+
+from mcap.writer import CompressionType, Writer
+
+from agc_rt.datalog import schema
+from agc_rt.datalog.options import LogConfig
+from agc_rt.types import CycleRecord
+
+CYCLE_TOPIC = "/agc/cycle"
+EVENT_TOPIC = "/agc/events"
+FRAME_TOPIC = "/can/frames"
+PROFILE = ""  #: no well-known MCAP profile fits; readers key on the schema names
+ENCODING = "json"
+SCHEMA_ENCODING = "jsonschema"
+
+
+def part_path(first: Path, part: int) -> Path:
+    """``run.mcap`` for part 0, then ``run.1.mcap``, ``run.2.mcap``, ..."""
+    return first if part == 0 else first.with_name(f"{first.stem}.{part}{first.suffix}")
+
+
+def _ns(t: float) -> int:
+    return round(t * 1e9) if math.isfinite(t) and t >= 0.0 else 0
+
+
+@dataclasses.dataclass
+class LogStats:
+    """Counters of the writer side (published to the sink's ``stats()``)."""
+
+    cycles: int = 0  #: cycle messages written (into the current chunk or earlier)
+    flushed: int = 0  #: cycle messages handed to the OS at the last flush
+    flushes: int = 0
+    events: int = 0
+    frames: int = 0
+    parts: int = 1
+    bytes: int = 0  #: bytes in finished parts plus the current part's size at the last flush
+
+
+class LogFile:
+    """Writes cycles, events and frames into rotating MCAP parts.
+
+    :param path: the first part's file name (its folder is created).
+    :param cfg: chunking, flushing and rotation options.
+    :param meta: the ``run`` metadata (string values), copied into every part.
+    :param config_yaml: the resolved config, stored as metadata ``config`` in every part.
+    :param diag_fields: the controller's diag keys; None to learn them from the first record.
+    :param clock: wall clock for the idle flush (a parameter so tests can drive it).
+    :raises OSError: the file cannot be created.
+    """
+
+    def __init__(self, path: Path | str, cfg: LogConfig, meta: Mapping[str, str],
+                 config_yaml: str | None, diag_fields: Sequence[str] | None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.first = Path(path)
+        self.cfg, self.meta, self.config_yaml, self.clock = cfg, dict(meta), config_yaml, clock
+        self.codec = schema.CycleCodec(diag_fields) if diag_fields is not None else None
+        self.stats = LogStats(parts=0)
+        self.paths: list[Path] = []
+        self._stream: IO[bytes] | None = None
+        self._writer: Writer | None = None
+        self.first.parent.mkdir(parents=True, exist_ok=True)
+        self._open_part()
+
+    # ---- parts
+    def _open_part(self) -> None:
+        part = self.stats.parts
+        path = part_path(self.first, part)
+        stream = open(path, "wb")  # noqa: SIM115 - closed in _finish_part
+        w = Writer(stream, chunk_size=self.cfg.chunk_size, compression=CompressionType.ZSTD)
+        w.start(profile=PROFILE, library=f"agc_rt {self.meta.get('agc_rt_version', '')}".strip())
+        run = {**self.meta, "part": str(part), "first_part": self.first.name,
+               "schema_version": str(schema.SCHEMA_VERSION)}
+        if self.codec is not None:
+            run["diag_fields"] = ",".join(self.codec.diag_fields)
+        w.add_metadata("run", run)
+        if self.config_yaml is not None:
+            w.add_metadata("config", {"yaml": self.config_yaml})
+        self._writer, self._stream = w, stream
+        self.paths.append(path)
+        self.stats.parts = part + 1
+        self._events_ch = self._register(EVENT_TOPIC, schema.EVENT_SCHEMA_NAME, schema.event_schema())
+        self._frames_ch: int | None = None
+        self._cycle_ch: int | None = None
+        if self.codec is not None:
+            self._register_cycle()
+        self._part_t0: float | None = None
+        self._part_bytes0 = self.stats.bytes
+        self._last_flush_t: float | None = None
+        self._last_flush_wall = self._last_fsync_wall = self.clock()
+        self.flush()  # header, metadata and schemas reach the disk before any cycle
+
+    def _register(self, topic: str, name: str, json_schema: dict[str, Any]) -> int:
+        assert self._writer is not None
+        sid = self._writer.register_schema(name=name, encoding=SCHEMA_ENCODING,
+                                           data=schema.STDLIB.dumps(json_schema))
+        return int(self._writer.register_channel(topic=topic, message_encoding=ENCODING,
+                                                 schema_id=sid))
+
+    def _register_cycle(self) -> None:
+        assert self.codec is not None
+        self._cycle_ch = self._register(CYCLE_TOPIC, schema.CYCLE_SCHEMA_NAME, self.codec.json_schema())
+
+    def _finish_part(self) -> None:
+        if self._writer is None or self._stream is None:
+            return
+        self._writer.finish()
+        self._stream.flush()
+        if self.cfg.fsync_every_s > 0:
+            os.fsync(self._stream.fileno())
+        self.stats.bytes = self._part_bytes0 + self._stream.tell()
+        self._stream.close()
+        self._writer = self._stream = None
+        self.stats.flushed = self.stats.cycles
+
+    def _maybe_rotate(self, t: float) -> None:
+        assert self._stream is not None
+        cfg = self.cfg
+        too_big = cfg.rotate_mb is not None and self._stream.tell() >= cfg.rotate_mb * 1e6
+        too_long = (cfg.rotate_s is not None and self._part_t0 is not None
+                    and t - self._part_t0 >= cfg.rotate_s)
+        if too_big or too_long:
+            self._finish_part()
+            self._open_part()
+
+    # ---- messages
+    def set_diag_fields(self, keys: Sequence[str]) -> None:
+        """Fix the cycle layout (when the sink had to learn the diag keys from a record)."""
+        if self.codec is None:
+            self.codec = schema.CycleCodec(keys)
+            self._register_cycle()
+
+    def cycle(self, rec: CycleRecord) -> None:
+        if self.codec is None:  # learn the diag keys from the first record
+            self.set_diag_fields(tuple(rec.diag))
+        assert self.codec is not None
+        self.cycle_values(self.codec.flatten(rec))
+
+    def cycle_values(self, values: Sequence[Any]) -> None:
+        """One cycle from its flat values (``CycleCodec.keys`` order: seq and t first)."""
+        assert self._writer is not None and self.codec is not None and self._cycle_ch is not None
+        seq, t = int(values[0]), float(values[1])
+        if self._part_t0 is None:
+            self._part_t0 = t
+        ns = _ns(t)
+        self._writer.add_message(self._cycle_ch, ns, self.codec.encode_values(values), ns,
+                                 seq & 0xFFFFFFFF)
+        self.stats.cycles += 1
+        if self._last_flush_t is None:
+            self._last_flush_t = t
+        elif t - self._last_flush_t >= self.cfg.flush_every_s:
+            self._last_flush_t = t
+            self.flush()
+            self._maybe_rotate(t)
+
+    def event(self, t: float, kind: str, message: str, fields: Mapping[str, Any]) -> None:
+        assert self._writer is not None
+        data = schema.DEFAULT_BACKEND.dumps(schema.event_dict(t, kind, message, fields))
+        ns = _ns(t)
+        self._writer.add_message(self._events_ch, ns, data, ns, self.stats.events & 0xFFFFFFFF)
+        self.stats.events += 1
+
+    def frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:
+        assert self._writer is not None
+        if self._frames_ch is None:
+            self._frames_ch = self._register(FRAME_TOPIC, schema.FRAME_SCHEMA_NAME,
+                                             schema.frame_schema())
+        payload = schema.DEFAULT_BACKEND.dumps(schema.frame_dict(t, can_id, data, is_tx))
+        ns = _ns(t)
+        self._writer.add_message(self._frames_ch, ns, payload, ns, self.stats.frames & 0xFFFFFFFF)
+        self.stats.frames += 1
+
+    # ---- durability
+    def flush(self) -> None:
+        """Close the open chunk and hand everything to the OS (fsync on its own cadence)."""
+        assert self._writer is not None and self._stream is not None
+        self._writer.flush()
+        now = self.clock()
+        self._last_flush_wall = now
+        if self.cfg.fsync_every_s > 0 and now - self._last_fsync_wall >= self.cfg.fsync_every_s:
+            os.fsync(self._stream.fileno())
+            self._last_fsync_wall = now
+        self.stats.flushed = self.stats.cycles
+        self._n_at_flush = self.stats.cycles + self.stats.events + self.stats.frames
+        self.stats.flushes += 1
+        self.stats.bytes = self._part_bytes0 + self._stream.tell()
+
+    def poll(self) -> None:
+        """Called when the writer is idle: flush what waits if the wall-clock interval passed."""
+        if self._writer is None:
+            return
+        if self.clock() - self._last_flush_wall >= self.cfg.flush_every_s and self._unflushed():
+            self.flush()
+
+    def _unflushed(self) -> bool:
+        s = self.stats
+        return s.cycles + s.events + s.frames != self._n_at_flush
+
+    def close(self) -> None:
+        """Finish the current part (summary, index, footer). Idempotent."""
+        self._finish_part()

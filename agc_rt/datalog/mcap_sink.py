@@ -1,0 +1,475 @@
+"""``McapSink``: the run's log. ``put`` is a hand-off; encoding and writing happen elsewhere.
+
+Two writers, chosen by ``log.writer`` (``tools/bench_log.py`` measures both):
+
+* ``process`` (default): a child process (:mod:`agc_rt.datalog.writer_process`) owns the file.
+  ``put`` packs the record's flat values into a shared-memory ring with one precompiled
+  ``struct`` call (no system call, no lock, no thread in the control process). Events go to the
+  child's stdin. The child ignores SIGINT/SIGTERM and finishes the file when its stdin closes,
+  which also happens when the control process is killed, so even ``kill -9`` of ``agc-run``
+  leaves a finished log.
+* ``thread``: a writer thread in the control process fed by a ``queue.SimpleQueue``. ``put``
+  enqueues the frozen record itself (~0.2 us), but encoding then runs in the same interpreter
+  and competes for the GIL with the loop.
+
+Both bound the hand-off at ``log.queue_size`` records: when it is full ``put`` drops the record,
+counts it, and the writer records the count as a ``log`` event on ``/agc/events``. Nothing on
+the control thread blocks, raises, or touches the disk.
+"""
+
+from __future__ import annotations
+
+import atexit
+import dataclasses
+import datetime
+import logging
+import mmap
+import os
+import pickle
+import queue
+import select
+import socket
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import agc_rt
+from agc_rt.datalog.logfile import LogFile, part_path
+from agc_rt.datalog.options import LogConfig
+from agc_rt.datalog.ring import Ring
+from agc_rt.datalog.schema import CycleCodec, json_safe
+from agc_rt.errors import ConfigError
+from agc_rt.types import CycleRecord
+
+log = logging.getLogger("agc_rt.datalog")
+
+#: t, can_id, is_tx, length, data (CAN FD payloads up to 64 bytes)
+FRAME_RECORD = struct.Struct("<dI?B64s")
+#: a Pascal string holds at most this many bytes of ``reason`` (the trip event has it in full)
+REASON_BYTES = 255
+#: diag keys the process writer's ring slots can hold when they are learnt from the first record
+MAX_LEARNT_DIAG = 64
+#: the child's largest pipe message; events beyond it are shortened
+PIPE_MESSAGE_MAX = 4096
+_CLOSE = object()
+
+#: stat words the writer process publishes in the frame ring's header
+STAT_CYCLES, STAT_FLUSHED, STAT_FLUSHES, STAT_BYTES, STAT_PARTS, STAT_EVENTS, STAT_FRAMES, \
+    STAT_FAILED, STAT_DONE = range(9)
+
+
+@dataclasses.dataclass(frozen=True)
+class SinkStats:
+    """What the sink and its writer have done so far."""
+
+    writer: str  #: thread or process
+    drops: int  #: cycle records refused because the hand-off was full
+    frame_drops: int  #: CAN frames refused
+    cycles: int  #: cycle messages written by the writer
+    flushed: int  #: cycle messages handed to the OS at the writer's last flush
+    flushes: int
+    parts: int  #: files of this run (rotation)
+    bytes: int  #: bytes on disk at the last flush
+    failed: bool  #: the writer hit an error (see the log)
+    paths: tuple[Path, ...]  #: the part files known to the control side
+
+
+def run_metadata(cfg: Any | None, writer: str) -> dict[str, str]:
+    """The ``run`` metadata: version, git describe, host, seed, clock, wall-clock start."""
+    now = time.time()
+    meta = {
+        "agc_rt_version": agc_rt.__version__,
+        "git_describe": git_describe(),
+        "host": socket.gethostname(),
+        "python": sys.version.split()[0],
+        "pid": str(os.getpid()),
+        "writer": writer,
+        "started_unix": repr(now),
+        "started_utc": datetime.datetime.fromtimestamp(now, datetime.timezone.utc)
+        .isoformat(timespec="milliseconds"),
+    }
+    if cfg is not None:
+        meta.update({
+            "seed": str(cfg.run.seed),
+            "clock": cfg.loop.clock,
+            "rate_hz": repr(cfg.loop.rate_hz),
+            "controller": str(cfg.controller.get("kind", "")),
+            "hardware": str(cfg.hardware.get("kind", "")),
+            "scenario": cfg.scenario.name,
+        })
+    return meta
+
+
+def git_describe() -> str:
+    """``git describe --always --dirty`` of the source tree agc_rt runs from, or ``unknown``."""
+    src = Path(agc_rt.__file__).resolve().parent.parent
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty", "--tags"], cwd=src,
+                             capture_output=True, text=True, timeout=5.0, check=False)
+    except (OSError, subprocess.TimeoutExpired):
+        return "unknown"
+    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else "unknown"
+
+
+class McapSink:
+    """The MCAP :class:`~agc_rt.interfaces.CycleSink`.
+
+    :param path: the first part's file name.
+    :param cfg: the ``log`` options.
+    :param meta: ``run`` metadata (see :func:`run_metadata`); strings.
+    :param config_yaml: the resolved config to embed (metadata ``config``).
+    :param diag_fields: the controller's diag keys (learnt from the first record if None).
+    :raises OSError: the log file cannot be created (or the writer process did not start).
+    """
+
+    def __init__(self, path: Path | str, cfg: LogConfig | None = None, *,
+                 meta: dict[str, str] | None = None, config_yaml: str | None = None,
+                 diag_fields: Sequence[str] | None = None) -> None:
+        self.cfg = cfg = cfg or LogConfig()
+        self.path = Path(path)
+        meta = dict(meta if meta is not None else run_metadata(None, cfg.writer))
+        meta["writer"] = cfg.writer
+        diag = tuple(diag_fields) if diag_fields is not None else None
+        self._writer: _ThreadWriter | _ProcessWriter
+        if cfg.writer == "thread":
+            self._writer = _ThreadWriter(LogFile(self.path, cfg, meta, config_yaml, diag), cfg)
+        else:
+            self._writer = _ProcessWriter(self.path, cfg, meta, config_yaml, diag)
+        #: O(1) hand-offs, bound once so the control thread pays one call
+        self.put: Callable[[CycleRecord], None] = self._writer.put  # type: ignore[method-assign]
+        self.put_frame: Callable[[float, int, bytes, bool], None] = (  # type: ignore[method-assign]
+            self._writer.put_frame if cfg.frames else _ignore_frame)
+        self.closed = False
+        atexit.register(self.close)
+
+    def put(self, rec: CycleRecord) -> None:  # replaced per instance in __init__
+        """Hand one record to the writer; O(1), never blocks, drops and counts when full."""
+
+    def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:  # replaced
+        """Hand one CAN frame to the writer (the driver calls this for every frame)."""
+
+    def event(self, t: float, kind: str, message: str, **fields: object) -> None:
+        """A low-rate event on ``/agc/events``; never raises."""
+        if not self.closed:
+            self._writer.event(float(t), str(kind), str(message), fields)
+
+    def stats(self) -> SinkStats:
+        return self._writer.stats()
+
+    @property
+    def writer_pid(self) -> int | None:
+        """The writer process's pid (None for the thread writer)."""
+        return self._writer.pid
+
+    def close(self) -> None:
+        """Finish the file (waits for the writer to drain). Idempotent; never raises."""
+        if self.closed:
+            return
+        self.closed = True
+        atexit.unregister(self.close)
+        try:
+            self._writer.close()
+        except Exception as err:  # the loop's shutdown path must go on
+            log.error("log writer did not close cleanly: %s", err)
+        s = self._writer.stats()
+        if s.drops or s.frame_drops:
+            log.warning("log: %d cycle records and %d frames were dropped (queue full)",
+                        s.drops, s.frame_drops)
+
+
+def _ignore_frame(t: float, can_id: int, data: bytes, is_tx: bool) -> None:
+    pass
+
+
+# ---- the thread writer ---------------------------------------------------------------------------
+class _ThreadWriter:
+    pid = None
+
+    def __init__(self, logfile: LogFile, cfg: LogConfig) -> None:
+        self.lf, self.cfg = logfile, cfg
+        self.q: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self.drops = [0, 0]  #: cycles, frames (mutated by the control thread only)
+        self.failed = False
+        cap, q, drops = cfg.queue_size, self.q, self.drops
+        qsize, qput = q.qsize, q.put
+
+        def put(rec: CycleRecord) -> None:
+            if qsize() < cap:
+                qput(rec)
+            else:
+                drops[0] += 1
+
+        def put_frame(t: float, can_id: int, data: bytes, is_tx: bool) -> None:
+            if qsize() < cap:
+                qput((1, t, can_id, bytes(data), is_tx))
+            else:
+                drops[1] += 1
+
+        self.put, self.put_frame = put, put_frame
+        self.thread = threading.Thread(target=self._run, name="agc-log-writer", daemon=True)
+        self.thread.start()
+
+    def event(self, t: float, kind: str, message: str, fields: dict[str, Any]) -> None:
+        self.q.put((0, t, kind, message, fields))  # events are rare: never dropped
+
+    def _run(self) -> None:
+        lf, q = self.lf, self.q
+        poll = min(0.05, self.cfg.flush_every_s / 2)
+        reported = [0, 0]
+        sleep = time.sleep
+        while True:
+            try:
+                item = q.get(timeout=poll)
+            except queue.Empty:
+                if not self.failed:
+                    self._guard(lf.poll)
+                continue
+            if item is _CLOSE:
+                break
+            if self.failed:
+                continue  # keep draining so memory stays bounded; the error is reported
+            self._guard(self._write, item, reported)
+            sleep(0)  # hand the GIL to the control thread if it is waiting for it
+        if not self.failed:
+            self._guard(lf.close)
+
+    def _write(self, item: Any, reported: list[int]) -> None:
+        lf = self.lf
+        if item.__class__ is CycleRecord:
+            if self.drops != reported:
+                _report_drops(lf, item.tick.t, self.drops, reported)
+            lf.cycle(item)
+        elif item[0] == 0:
+            lf.event(item[1], item[2], item[3], item[4])
+        else:
+            lf.frame(item[1], item[2], item[3], item[4])
+
+    def _guard(self, fn: Callable[..., None], *args: Any) -> None:
+        try:
+            fn(*args)
+        except Exception as err:  # disk full, permissions: stop writing, keep the loop alive
+            self.failed = True
+            log.error("log writer failed, the log ends here: %s: %s", type(err).__name__, err)
+
+    def stats(self) -> SinkStats:
+        s = self.lf.stats
+        return SinkStats("thread", self.drops[0], self.drops[1], s.cycles, s.flushed, s.flushes,
+                         s.parts, s.bytes, self.failed, tuple(self.lf.paths))
+
+    def close(self) -> None:
+        self.q.put(_CLOSE)
+        self.thread.join(timeout=60.0)
+        if self.thread.is_alive():
+            raise TimeoutError("the log writer thread did not finish within 60 s")
+
+
+def _report_drops(lf: LogFile, t: float, drops: list[int], reported: list[int]) -> None:
+    new = [d - r for d, r in zip(drops, reported)]
+    reported[:] = drops
+    lf.event(t, "log", f"dropped {new[0]} cycle records and {new[1]} CAN frames: the log "
+             f"queue was full", dropped_cycles=new[0], dropped_frames=new[1],
+             total_dropped_cycles=drops[0], total_dropped_frames=drops[1])
+
+
+# ---- the process writer --------------------------------------------------------------------------
+def _shared_fd(size: int) -> int:
+    """An anonymous shared-memory file of ``size`` bytes (memfd on Linux, else an unlinked file)."""
+    if hasattr(os, "memfd_create"):
+        fd = os.memfd_create("agc-log-ring", 0)
+    else:  # pragma: no cover - other POSIX systems
+        with tempfile.TemporaryFile() as f:
+            fd = os.dup(f.fileno())
+    os.ftruncate(fd, size)
+    return fd
+
+
+def _prefault(mm: mmap.mmap, step: int = 1 << 20) -> None:
+    """Touch every page now, so no ``put`` takes a page fault on a fresh slot."""
+    zeros = bytes(min(step, len(mm)))
+    for start in range(0, len(mm), step):
+        end = min(start + step, len(mm))
+        mm[start:end] = zeros[:end - start]
+
+
+def send_message(fd: int, obj: Any) -> None:
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    os.write(fd, struct.pack("<I", len(data)) + data)
+
+
+class _ProcessWriter:
+    def __init__(self, path: Path, cfg: LogConfig, meta: dict[str, str], config_yaml: str | None,
+                 diag_fields: tuple[str, ...] | None) -> None:
+        self.cfg = cfg
+        self.paths = [path]
+        # the cycle ring's slot layout follows the diag keys; unknown keys get room for the most
+        n_diag = len(diag_fields) if diag_fields is not None else MAX_LEARNT_DIAG
+        widest = struct.Struct(CycleCodec([f"d{i}" for i in range(n_diag)]).pack_format(REASON_BYTES))
+        self.cap, fcap = cfg.queue_size, cfg.queue_size * 4
+        cyc_bytes = Ring.nbytes(widest, self.cap)
+        size = cyc_bytes + Ring.nbytes(FRAME_RECORD, fcap)
+        self.fd = _shared_fd(size)
+        self.mm = mmap.mmap(self.fd, size)
+        _prefault(self.mm)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "agc_rt.datalog.writer_process", str(self.fd)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(self.fd,), close_fds=True)
+        self.pid = self.proc.pid
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.pipe = self.proc.stdin.fileno()
+        send_message(self.pipe, {
+            "path": str(path), "cfg": dataclasses.asdict(cfg), "meta": meta,
+            "config_yaml": config_yaml, "diag_fields": diag_fields, "size": size,
+            "cycle_ring": (0, self.cap), "frame_ring": (cyc_bytes, fcap, FRAME_RECORD.format),
+            "reason_bytes": REASON_BYTES,
+        })
+        reply = self._reply(timeout=30.0)
+        if reply != "ok":
+            self._abandon()
+            raise OSError(f"log writer process failed to start: {reply}")
+        os.set_blocking(self.pipe, False)  # an event never blocks the loop (<= PIPE_BUF: atomic)
+        self.frames = Ring(self.mm, cyc_bytes, FRAME_RECORD, fcap)
+        self.cycles: Ring | None = None
+        self._learnt: Callable[[CycleRecord], None] | None = None
+        self.put = self._first_put if diag_fields is None else self._make_put(diag_fields)
+        push_frame = self.frames.push
+
+        def put_frame(t: float, can_id: int, data: bytes, is_tx: bool) -> None:
+            push_frame((t, can_id, is_tx, len(data), data))
+
+        self.put_frame = put_frame
+
+    def _make_put(self, diag_fields: Sequence[str]) -> Callable[[CycleRecord], None]:
+        codec = CycleCodec(diag_fields)
+        self.cycles = Ring(self.mm, 0, struct.Struct(codec.pack_format(REASON_BYTES)), self.cap)
+        flatten, push = codec.make_flatten(text_as_bytes=True), self.cycles.push
+
+        def put(rec: CycleRecord) -> None:
+            push(flatten(rec))
+
+        return put
+
+    def _first_put(self, rec: CycleRecord) -> None:
+        """Learn the diag keys from the first record (a one-time cost on the control thread;
+        give the sink its ``diag_fields`` to avoid it)."""
+        if self._learnt is None:
+            keys = tuple(str(k) for k in rec.diag)[:MAX_LEARNT_DIAG]
+            self._send(("diag", keys))  # reaches the writer before the first slot is read
+            self._learnt = self._make_put(keys)
+        self._learnt(rec)
+
+    def _reply(self, timeout: float) -> str:
+        assert self.proc.stdout is not None
+        ready, _, _ = select.select([self.proc.stdout], [], [], timeout)
+        if not ready:
+            return f"no answer within {timeout:.0f} s"
+        line = self.proc.stdout.readline().decode(errors="replace").strip()
+        return line or f"it exited with code {self.proc.wait(timeout=5.0)}"
+
+    def _abandon(self) -> None:
+        self.proc.kill()
+        self.proc.wait(timeout=5.0)
+        self.mm.close()
+        os.close(self.fd)
+
+    def _send(self, obj: Any) -> None:
+        try:
+            data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+            if len(data) + 4 > PIPE_MESSAGE_MAX:  # keep the write atomic: shorten the event
+                obj = (obj[0], obj[1], obj[2], obj[3][:1000], {"truncated": True})
+                data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+            os.write(self.pipe, struct.pack("<I", len(data)) + data)
+        except (BlockingIOError, BrokenPipeError, OSError) as err:
+            log.error("log: event lost (%s): %s", type(err).__name__, obj[:4])
+
+    def event(self, t: float, kind: str, message: str, fields: dict[str, Any]) -> None:
+        self._send(("event", t, kind, message, json_safe(fields)))
+
+    def stats(self) -> SinkStats:
+        r = self.frames  # the writer publishes its counters in the frame ring's header
+        st = [r.stat(i) for i in range(STAT_DONE + 1)]
+        paths = tuple(part_path(self.paths[0], i) for i in range(max(1, st[STAT_PARTS])))
+        drops = self.cycles.drops if self.cycles is not None else 0
+        return SinkStats("process", drops, self.frames.drops, st[STAT_CYCLES],
+                         st[STAT_FLUSHED], st[STAT_FLUSHES], st[STAT_PARTS], st[STAT_BYTES],
+                         bool(st[STAT_FAILED]) or self.proc.poll() not in (None, 0), paths)
+
+    def close(self) -> None:
+        if self.cycles is not None:
+            self.cycles.close()
+        self.frames.close()
+        try:
+            os.set_blocking(self.pipe, True)
+            self.proc.stdin.close()  # type: ignore[union-attr] - EOF: drain, finish, exit
+        except OSError:
+            pass
+        try:
+            code = self.proc.wait(timeout=120.0)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            code = self.proc.wait(timeout=5.0)
+            log.error("log writer process did not finish within 120 s and was killed")
+        if code != 0:
+            log.error("log writer process exited with code %s; the log may be unfinished "
+                      "(agc-log recover)", code)
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+        self.final = self.stats()
+        self.stats = lambda: self.final  # type: ignore[method-assign]
+        self.mm.close()
+        os.close(self.fd)
+
+
+# ---- registry factory ----------------------------------------------------------------------------
+def log_config(cfg: Any) -> LogConfig:
+    """The ``log`` section as a :class:`LogConfig`. :raises ConfigError:"""
+    from agc_rt.config import build
+
+    return build(LogConfig, dict(cfg.log), "log")  # type: ignore[no-any-return]
+
+
+def start_time_name(folder: Path, now: float | None = None) -> Path:
+    """``folder/agc-YYYYmmdd-HHMMSS.mcap`` (local time), with -2, -3 ... if it exists."""
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(time.time() if now is None else now))
+    path = folder / f"agc-{stamp}.mcap"
+    n = 2
+    while path.exists():
+        path = folder / f"agc-{stamp}-{n}.mcap"
+        n += 1
+    return path
+
+
+def diag_fields_of(cfg: Any) -> tuple[str, ...] | None:
+    """The configured controller's ``diag_fields`` when its class declares them."""
+    from agc_rt import registry
+
+    try:
+        cls = registry.load("controller", cfg.kind("controller"))
+    except Exception:
+        return None
+    fields = getattr(cls, "diag_fields", None)
+    return tuple(fields) if isinstance(fields, tuple) else None
+
+
+def build_sink(cfg: Any, path: Path | str | None = None) -> McapSink:
+    """Registry factory (``sink: mcap``): the log of the run ``cfg`` describes.
+
+    ``path`` (agc-run ``--log``) wins over ``log.path``; without either the file is named after
+    the start time in ``log.dir``.
+
+    :raises ConfigError: a bad ``log`` section, or the file cannot be created.
+    """
+    from agc_rt.config import yaml_dump
+
+    opts = log_config(cfg)
+    if path is None:
+        path = Path(opts.path) if opts.path else start_time_name(Path(opts.dir))
+    try:
+        return McapSink(path, opts, meta=run_metadata(cfg, opts.writer),
+                        config_yaml=yaml_dump(cfg.tree), diag_fields=diag_fields_of(cfg))
+    except OSError as err:
+        raise ConfigError(f"log.path: cannot write the log {path}: {err}") from err

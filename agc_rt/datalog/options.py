@@ -1,0 +1,42 @@
+"""The ``log`` config section: where and how the MCAP log is written."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from agc_rt.errors import ConfigError
+
+
+@dataclass(frozen=True, slots=True)
+class LogConfig:
+    """Built strictly from the ``log`` section with :func:`agc_rt.config.build`."""
+
+    enabled: bool = True  #: agc-run writes a log unless --no-log or false here
+    dir: str = "logs"  #: folder of the start-time named files (relative to the working dir)
+    path: str | None = None  #: an explicit file name instead (rotated parts get .1, .2, ...)
+    chunk_size: int = 65536  #: [B] uncompressed chunk size before zstd (64 KiB: short stalls)
+    flush_every_s: float = 0.1  #: [s] a killed writer loses at most this much of the log
+    fsync_every_s: float = 1.0  #: [s] fsync cadence against power loss (0 = never)
+    rotate_mb: float | None = 1024.0  #: [MB] start a new part past this size (None = never)
+    rotate_s: float | None = None  #: [s] of log time per part (None = never)
+    queue_size: int = 16384  #: cycle records the hand-off holds (16 s at 1 kHz) before dropping
+    writer: Literal["thread", "process"] = "process"  #: where encoding runs (tools/bench_log.py)
+    frames: bool = True  #: log every CAN frame on /can/frames when the hardware has a bus
+
+    def __post_init__(self) -> None:
+        if not 1024 <= self.chunk_size <= 64 * 2**20:
+            raise ConfigError(f"log.chunk_size: must be within [1 KiB, 64 MiB], got {self.chunk_size}")
+        if not 0.0 < self.flush_every_s <= 60.0:
+            raise ConfigError(f"log.flush_every_s: must be within (0, 60] s, got {self.flush_every_s}")
+        if self.fsync_every_s < 0.0:
+            raise ConfigError(f"log.fsync_every_s: must be >= 0, got {self.fsync_every_s}")
+        for name in ("rotate_mb", "rotate_s"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"log.{name}: must be > 0 or null, got {value}")
+        if not 16 <= self.queue_size <= 2**22:
+            raise ConfigError(f"log.queue_size: must be within [16, 4194304], got {self.queue_size}")
+        if self.path is not None and not self.path.strip():
+            raise ConfigError("log.path: must not be empty (use null for a start-time name)")

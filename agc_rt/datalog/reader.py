@@ -1,0 +1,304 @@
+"""Read agc_rt MCAP logs, finished or not, record by record, without ever raising on bad bytes.
+
+``mcap.reader.make_reader`` needs the footer and summary, which a killed writer never wrote, and
+the stream reader stops with an exception at the first bad byte. This reader walks the records
+itself (using the ``mcap`` package's record classes), so it can tell a cleanly finished file from
+one that ends mid-record (a killed writer) or has a damaged chunk in the middle, skip what is
+damaged and go on, and report each problem with its byte offset. Every tool (``agc-log``,
+``agc-replay``) reads through it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import struct
+import zlib
+from pathlib import Path
+from typing import Any, Iterator, NamedTuple
+
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import (Attachment, Channel, Chunk, DataEnd, Footer, Header, Metadata, Schema,
+                          Statistics)
+
+from agc_rt.datalog import schema
+from agc_rt.datalog.logfile import CYCLE_TOPIC, EVENT_TOPIC, FRAME_TOPIC
+from agc_rt.datalog.memory_sink import Event, Frame
+from agc_rt.datalog.schema import CycleCodec, LogFormatError, to_float
+
+MAGIC = b"\x89MCAP0\r\n"
+_HEAD = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_OPCODES = {int(o) for o in Opcode}
+
+
+class RawMessage(NamedTuple):
+    channel_id: int
+    sequence: int
+    log_time: int  #: [ns]
+    publish_time: int  #: [ns]
+    data: bytes
+    offset: int  #: byte offset of the record (of its chunk, for chunked messages)
+
+
+class Problem(NamedTuple):
+    offset: int  #: byte offset in the file
+    text: str
+    fatal: bool  #: nothing after it could be read
+
+
+@dataclasses.dataclass
+class ChunkInfo:
+    offset: int
+    compression: str
+    compressed: int
+    uncompressed: int
+    messages: int
+    start_ns: int
+    end_ns: int
+
+
+def _name(opcode: int) -> str:
+    try:
+        return Opcode(opcode).name.lower()
+    except ValueError:
+        return f"opcode 0x{opcode:02x}"
+
+
+class LogScan:
+    """One forward pass over a log file. Iterate :meth:`messages`; the other attributes fill in
+    as the pass goes (metadata, schemas and channels come before the messages that use them).
+
+    :raises LogFormatError: the file cannot be opened or is not an MCAP file at all.
+    """
+
+    def __init__(self, path: Path | str, *, validate_crcs: bool = True) -> None:
+        self.path = Path(path)
+        try:
+            self._f = open(self.path, "rb")  # noqa: SIM115 - closed at the end of the pass
+        except OSError as err:
+            raise LogFormatError(f"{self.path}: cannot open ({err.strerror})") from None
+        self.size = self.path.stat().st_size
+        magic = self._f.read(len(MAGIC))
+        if magic != MAGIC:
+            self._f.close()
+            what = "an empty file" if not magic else f"starts with {magic[:8]!r}"
+            raise LogFormatError(f"{self.path}: not an MCAP file ({what})")
+        self.validate_crcs = validate_crcs
+        self.header: Header | None = None
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.attachments: list[Attachment] = []
+        self.statistics: Statistics | None = None
+        self.chunks: list[ChunkInfo] = []
+        self.problems: list[Problem] = []
+        self.finished = False  #: the footer and the closing magic were read
+        self.data_end = False
+        self.summary_records = 0
+        self.end_offset = len(MAGIC)  #: where the last good record ended
+
+    # ---- topics
+    def topic(self, channel_id: int) -> str:
+        ch = self.channels.get(channel_id)
+        return ch.topic if ch is not None else f"<channel {channel_id}>"
+
+    def channel_id(self, topic: str) -> int | None:
+        for cid, ch in self.channels.items():
+            if ch.topic == topic:
+                return cid
+        return None
+
+    # ---- the pass
+    def messages(self) -> Iterator[RawMessage]:
+        """Every readable message in file order. Damage becomes a :class:`Problem`."""
+        f, size = self._f, self.size
+        off = len(MAGIC)
+        try:
+            while True:
+                head = f.read(9)
+                if len(head) < 9:
+                    if self.finished:
+                        break
+                    self._problem(off, "the file ends without a footer: the writer did not "
+                                  "finish it (killed?)" if not head else
+                                  f"the file ends inside a record header ({len(head)} of 9 bytes)",
+                                  fatal=True)
+                    break
+                opcode, length = _HEAD.unpack(head)
+                if length > size - off - 9:
+                    self._problem(off, f"the file ends inside a {_name(opcode)} record: it needs "
+                                  f"{length} bytes, {size - off - 9} remain (killed writer?)",
+                                  fatal=True)
+                    break
+                body = f.read(length)
+                if opcode == Opcode.CHUNK:
+                    yield from self._chunk(off, body)
+                elif opcode == Opcode.MESSAGE:
+                    m = self._message(off, body)
+                    if m is not None:
+                        yield m
+                elif opcode == Opcode.FOOTER:
+                    self._record(off, opcode, body)
+                    tail = f.read(len(MAGIC))
+                    if tail != MAGIC:
+                        self._problem(off, "the footer is not followed by the closing magic",
+                                      fatal=True)
+                    else:
+                        self.finished = True
+                    self.end_offset = off + 9 + length + len(tail)
+                    break
+                else:
+                    self._record(off, opcode, body)
+                off += 9 + length
+                self.end_offset = off
+        finally:
+            f.close()
+
+    def _problem(self, offset: int, text: str, fatal: bool = False) -> None:
+        self.problems.append(Problem(offset, text, fatal))
+
+    def _record(self, off: int, opcode: int, body: bytes) -> None:
+        """A top-level or in-chunk record other than a message or chunk."""
+        if opcode not in _OPCODES:
+            if opcode < 0x80:  # 0x80-0xff are private extensions any reader must skip
+                self._problem(off, f"unknown record opcode 0x{opcode:02x} ({len(body)} bytes)")
+            return
+        stream = ReadDataStream(io.BytesIO(body))
+        try:
+            if opcode == Opcode.HEADER:
+                self.header = Header.read(stream)
+            elif opcode == Opcode.SCHEMA:
+                s = Schema.read(stream)
+                self.schemas[s.id] = s
+            elif opcode == Opcode.CHANNEL:
+                c = Channel.read(stream)
+                self.channels[c.id] = c
+            elif opcode == Opcode.METADATA:
+                md = Metadata.read(stream)
+                self.metadata[md.name] = dict(md.metadata)
+            elif opcode == Opcode.ATTACHMENT:
+                self.attachments.append(Attachment.read(stream))
+            elif opcode == Opcode.STATISTICS:
+                self.statistics = Statistics.read(stream)
+            elif opcode == Opcode.DATA_END:
+                DataEnd.read(stream)
+                self.data_end = True
+            elif opcode == Opcode.FOOTER:
+                Footer.read(stream)
+            else:  # indexes and summary offsets: rebuilt by any writer, only counted here
+                self.summary_records += 1
+        except Exception as err:  # noqa: BLE001 - any parse failure is damage, reported
+            self._problem(off, f"damaged {_name(opcode)} record ({type(err).__name__}: {err})")
+
+    def _message(self, off: int, body: bytes) -> RawMessage | None:
+        if len(body) < _MSG.size:
+            self._problem(off, f"damaged message record ({len(body)} bytes)")
+            return None
+        cid, seq, lt, pt = _MSG.unpack_from(body)
+        return RawMessage(cid, seq, lt, pt, body[_MSG.size:], off)
+
+    def _chunk(self, off: int, body: bytes) -> Iterator[RawMessage]:
+        try:
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+            if chunk.compression == "zstd":
+                data = zstandard.ZstdDecompressor().decompress(
+                    chunk.data, max_output_size=chunk.uncompressed_size)
+            elif chunk.compression == "lz4":
+                import lz4.frame  # an optional dependency of mcap
+
+                data = lz4.frame.decompress(chunk.data)
+            elif chunk.compression == "":
+                data = chunk.data
+            else:
+                raise LogFormatError(f"unknown compression {chunk.compression!r}")
+        except Exception as err:  # noqa: BLE001 - zstd, struct, unicode errors alike
+            self._problem(off, f"damaged chunk skipped ({len(body)} bytes; "
+                          f"{type(err).__name__}: {err})")
+            return
+        if len(data) != chunk.uncompressed_size:
+            self._problem(off, f"damaged chunk skipped: {len(data)} bytes after decompression, "
+                          f"{chunk.uncompressed_size} expected")
+            return
+        if self.validate_crcs and chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+            self._problem(off, "damaged chunk skipped: its CRC does not match")
+            return
+        info = ChunkInfo(off, chunk.compression, len(chunk.data), len(data), 0,
+                         chunk.message_start_time, chunk.message_end_time)
+        self.chunks.append(info)
+        pos, end = 0, len(data)
+        unpack_head, unpack_msg, msize = _HEAD.unpack_from, _MSG.unpack_from, _MSG.size
+        while pos < end:
+            if end - pos < 9:
+                self._problem(off, "damaged chunk: it ends inside a record header")
+                return
+            opcode, length = unpack_head(data, pos)
+            start = pos + 9
+            pos = start + length
+            if pos > end:
+                self._problem(off, f"damaged chunk: a {_name(opcode)} record runs past its end")
+                return
+            if opcode == Opcode.MESSAGE and length >= msize:
+                cid, seq, lt, pt = unpack_msg(data, start)
+                info.messages += 1
+                yield RawMessage(cid, seq, lt, pt, data[start + msize:pos], off)
+            else:
+                self._record(off, opcode, data[start:pos])
+
+
+# ---- decoding agc_rt's topics ---------------------------------------------------------------------
+def codec_for(scan: LogScan, channel_id: int) -> CycleCodec:
+    """The cycle codec for the log's ``/agc/cycle`` channel, from its JSON Schema's keys.
+
+    :raises LogFormatError: the channel has no agc.Cycle schema, or one of another version.
+    """
+    ch = scan.channels.get(channel_id)
+    s = scan.schemas.get(ch.schema_id) if ch is not None else None
+    if s is None or s.name != schema.CYCLE_SCHEMA_NAME:
+        raise LogFormatError(f"{scan.path}: /agc/cycle has no {schema.CYCLE_SCHEMA_NAME} schema")
+    try:
+        keys = list(schema.STDLIB.loads(s.data)["properties"])
+    except (ValueError, KeyError, TypeError) as err:
+        raise LogFormatError(f"{scan.path}: the {s.name} schema is not valid JSON Schema: {err}") from None
+    version = scan.metadata.get("run", {}).get("schema_version", str(schema.SCHEMA_VERSION))
+    if version != str(schema.SCHEMA_VERSION):
+        raise LogFormatError(f"{scan.path}: log schema version {version}, this agc_rt reads "
+                             f"{schema.SCHEMA_VERSION}")
+    diag = [k[len("diag_"):] for k in keys if k.startswith("diag_")]
+    codec = CycleCodec(diag)
+    if list(codec.keys) != keys:
+        missing = sorted(set(codec.keys) - set(keys))
+        extra = sorted(set(keys) - set(codec.keys))
+        raise LogFormatError(f"{scan.path}: the /agc/cycle keys do not match this agc_rt's "
+                             f"records (missing {missing}, unknown {extra})")
+    return codec
+
+
+def decode_event(data: bytes) -> Event:
+    try:
+        d = schema.DEFAULT_BACKEND.loads(data)
+        return Event(to_float(d["t"]), str(d["kind"]), str(d["message"]), dict(d["fields"]))
+    except (ValueError, KeyError, TypeError) as err:
+        raise LogFormatError(f"bad event message: {err}") from None
+
+
+def decode_frame(data: bytes) -> Frame:
+    try:
+        d = schema.DEFAULT_BACKEND.loads(data)
+        return Frame(to_float(d["t"]), int(d["id"]), bytes.fromhex(d["data"]), bool(d["tx"]))
+    except (ValueError, KeyError, TypeError) as err:
+        raise LogFormatError(f"bad CAN frame message: {err}") from None
+
+
+def decode_json(data: bytes) -> Any:
+    """Any message of the log as JSON (for ``agc-log cat``)."""
+    try:
+        return schema.DEFAULT_BACKEND.loads(data)
+    except ValueError as err:
+        raise LogFormatError(f"message is not valid JSON: {err}") from None
+
+
+__all__ = ["LogScan", "RawMessage", "Problem", "ChunkInfo", "codec_for", "decode_event",
+           "decode_frame", "decode_json", "CYCLE_TOPIC", "EVENT_TOPIC", "FRAME_TOPIC", "MAGIC"]
