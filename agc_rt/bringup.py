@@ -54,6 +54,9 @@ def validate(cfg: AppConfig) -> None:
     """Build every plugin's config (no bus opened, nothing run). :raises ConfigError:"""
     make_controller(cfg)
     make_reference(cfg)
+    from agc_rt.datalog.options import LogConfig
+
+    build(LogConfig, dict(cfg.log), "log")
     make_hardware(cfg).close()
 
 

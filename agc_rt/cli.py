@@ -119,13 +119,160 @@ def agc_sim() -> None:
     _not_built("agc-sim", "the CAN link, issue 4")
 
 
-@click.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-def agc_replay() -> None:
-    """Re-run a controller on a logged run."""
-    _not_built("agc-replay", "MCAP logging and replay, issue 5")
+EXIT_MISMATCH = 1  #: agc-replay: the logged controller did not reproduce the log; doctor: problems
+EXIT_UNREADABLE = 3  #: agc-replay / agc-log: the file cannot be read as an agc_rt log
 
 
-@click.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
+def _tool_fail(tool: str, message: str, code: int = EXIT_UNREADABLE) -> None:
+    click.echo(f"{tool}: error: {message}", err=True)
+    sys.exit(code)
+
+
+def _warn(tool: str) -> Any:
+    return lambda note: click.echo(f"{tool}: warning: {note}", err=True)
+
+
+@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.argument("logs", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("--controller", default=None,
+              help="Replay another controller kind (its default config) instead of the logged one.")
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
+              help="Override one value of the logged config, e.g. --set controller.wc=30.")
+@click.option("--summary", "summary_path", type=click.Path(dir_okay=False), default=None,
+              help="Write the comparison and the logged run's metrics as JSON to this file.")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None,
+              help="Draw position, reference, error and command to this PNG file.")
+@click.option("-q", "--quiet", is_flag=True, help="No report on stdout.")
+def agc_replay(logs: tuple[str, ...], controller: str | None, sets: tuple[str, ...],
+               summary_path: str | None, plot_path: str | None, quiet: bool) -> None:
+    """Re-run a controller on the measurements and references of LOGS (the parts of one run).
+
+    With no override the logged controller and config must reproduce every logged command bit
+    for bit (exit 1 if not); with --controller or --set the commands are compared.
+    """
+    from agc_rt import replay as replay_mod
+    from agc_rt.datalog.schema import LogFormatError
+
+    try:
+        result = replay_mod.replay(list(logs), controller=controller, sets=sets,
+                                   keep_series=plot_path is not None,
+                                   log_metrics=summary_path is not None)
+        if plot_path:
+            replay_mod.plot(result, plot_path)
+        if summary_path:
+            Path(summary_path).write_text(json.dumps(result.summary(), indent=2) + "\n")
+    except (LogFormatError, ConfigError, NotBuilt) as err:
+        _tool_fail("agc-replay", str(err))
+    except OSError as err:
+        _tool_fail("agc-replay", f"{err.filename or ''}: {err.strerror or err}".lstrip(": "))
+    if not quiet:
+        click.echo(result.text())
+    if result.same_controller and not result.comparison.bit_exact:
+        sys.exit(EXIT_MISMATCH)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
 def agc_log() -> None:
-    """Inspect, check, recover and export MCAP logs."""
-    _not_built("agc-log", "MCAP logging and replay, issue 5")
+    """Inspect, check, recover and export agc_rt MCAP logs (finished or not)."""
+
+
+def _log_command(fn: Any) -> Any:
+    """Runs a subcommand body, turning unreadable files into a one-line error (exit 3)."""
+    import functools
+
+    from agc_rt.datalog.schema import LogFormatError
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> None:
+        try:
+            fn(*args, **kwargs)
+        except LogFormatError as err:
+            _tool_fail("agc-log", str(err))
+        except OSError as err:
+            _tool_fail("agc-log", f"{err.filename or ''}: {err.strerror or err}".lstrip(": "))
+        except BrokenPipeError:  # agc-log cat ... | head
+            sys.exit(0)
+
+    return wrapper
+
+
+_LOG_ARG = click.argument("log", type=click.Path(dir_okay=False))
+
+
+@agc_log.command("info")
+@_LOG_ARG
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@click.option("--no-config", is_flag=True, help="Do not print the embedded config.")
+@_log_command
+def log_info(log: str, as_json: bool, no_config: bool) -> None:
+    """Channels, message counts, duration, run metadata and the embedded config."""
+    from agc_rt import logtools
+
+    i = logtools.info(log)
+    click.echo(json.dumps(i.as_dict(), indent=2) if as_json else i.text(with_config=not no_config))
+    if i.damage and not as_json:
+        _warn("agc-log")(i.damage)
+
+
+@agc_log.command("cat")
+@_LOG_ARG
+@click.option("--topic", "topics", multiple=True, help="Only this topic (repeatable).")
+@click.option("--start", type=float, default=None, help="From this log time [s].")
+@click.option("--end", type=float, default=None, help="Up to this log time [s] (exclusive).")
+@_log_command
+def log_cat(log: str, topics: tuple[str, ...], start: float | None, end: float | None) -> None:
+    """Messages as JSON lines: topic, sequence, log_time [ns], data."""
+    from agc_rt import logtools
+
+    logtools.cat(log, topics, start, end, out=sys.stdout, on_damage=_warn("agc-log"))
+
+
+@agc_log.command("doctor")
+@_LOG_ARG
+@_log_command
+def log_doctor(log: str) -> None:
+    """Check structure, CRCs, schemas and cycle sequence numbers (exit 1 on problems)."""
+    from agc_rt import logtools
+
+    rep = logtools.doctor(log)
+    click.echo(rep.text())
+    if not rep.ok:
+        sys.exit(EXIT_MISMATCH)
+
+
+@agc_log.command("recover")
+@_LOG_ARG
+@click.option("-o", "--out", type=click.Path(dir_okay=False), default=None,
+              help="Output file (default: NAME.recovered.mcap beside the input).")
+@_log_command
+def log_recover(log: str, out: str | None) -> None:
+    """Rewrite every readable record of a killed writer's file into a valid, finished file."""
+    from agc_rt import logtools
+
+    click.echo(logtools.recover(log, out).text())
+
+
+@agc_log.command("export")
+@_LOG_ARG
+@click.option("-o", "--out", type=click.Path(dir_okay=False), default=None,
+              help="Output .csv or .npz file.")
+@click.option("--fields", default="", help="Comma-separated cycle keys (default: all).")
+@click.option("--start", type=float, default=None, help="From this log time [s].")
+@click.option("--end", type=float, default=None, help="Up to this log time [s] (exclusive).")
+@click.option("--list", "list_fields", is_flag=True, help="List the cycle keys and exit.")
+@_log_command
+def log_export(log: str, out: str | None, fields: str, start: float | None, end: float | None,
+               list_fields: bool) -> None:
+    """Chosen /agc/cycle fields as CSV or NumPy .npz columns."""
+    from agc_rt import logtools
+
+    if list_fields:
+        click.echo("\n".join(logtools.cycle_keys(log)))
+        return
+    if not out:
+        raise click.UsageError("give the output file with -o/--out (.csv or .npz)")
+    keys = [k.strip() for k in fields.split(",") if k.strip()]
+    n, keys, note = logtools.export(log, out, keys, start, end)
+    click.echo(f"wrote {n} rows x {len(keys)} fields to {out}")
+    if note:
+        _warn("agc-log")(note)

@@ -31,7 +31,9 @@ reference:
 hardware:
   kind: sim                # sim (in-process plant) | cia402 (CANopen drive + sensor nodes)
 log:
-  enabled: false
+  enabled: true            # agc-run logs every cycle to MCAP; --no-log (or false) turns it off
+  dir: logs                # files named after the start time: logs/agc-YYYYmmdd-HHMMSS.mcap
+  writer: process          # process | thread: where encoding runs (docs/logging.md, tools/bench_log.py)
 control: {}
 metrics:
   window: [2.0, null]
