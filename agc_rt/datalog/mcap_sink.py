@@ -272,8 +272,8 @@ def _report_drops(lf: LogFile, t: float, drops: list[int], reported: list[int]) 
     new = [d - r for d, r in zip(drops, reported)]
     reported[:] = drops
     lf.event(t, "log", f"dropped {new[0]} cycle records and {new[1]} CAN frames: the log "
-             f"queue was full", dropped_cycles=new[0], dropped_frames=new[1],
-             total_dropped_cycles=drops[0], total_dropped_frames=drops[1])
+             f"queue was full", {"dropped_cycles": new[0], "dropped_frames": new[1],
+                                 "total_dropped_cycles": drops[0], "total_dropped_frames": drops[1]})
 
 
 # ---- the process writer --------------------------------------------------------------------------
@@ -373,6 +373,9 @@ class _ProcessWriter:
     def _abandon(self) -> None:
         self.proc.kill()
         self.proc.wait(timeout=5.0)
+        for pipe in (self.proc.stdin, self.proc.stdout):
+            if pipe is not None:
+                pipe.close()
         self.mm.close()
         os.close(self.fd)
 

@@ -239,7 +239,7 @@ class CycleCodec:
         out = list(values)
         for i, f in enumerate(self.fields):
             if f.kind is str:
-                out[i] = bytes(out[i]).decode("utf-8", "replace")
+                out[i] = bytes(out[i]).decode("utf-8", "ignore")  # a cut character goes
         return out
 
     def _make_unflatten(self) -> Callable[[dict[str, Any]], CycleRecord]:

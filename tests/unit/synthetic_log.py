@@ -1,0 +1,63 @@
+"""Synthetic cycle records for the log tests, and a writer that runs until it is killed.
+
+    python tests/unit/synthetic_log.py PATH thread|process
+
+prints ``writer PID`` (process writer) and then ``flushed N`` each time the writer reports that
+the first N cycles reached the OS, and keeps writing until it is killed.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+from agc_rt.types import Command, CycleRecord, DriveState, Health, Measurement, Reference, Tick, Verdict
+
+DIAG = ("e", "u", "integral")
+DT = 1e-3
+FLUSH_EVERY = 0.05  #: [s] of log time: a flush each 50 cycles
+
+
+def record(k: int, missed: int = 0) -> CycleRecord:
+    """Cycle ``k``: a sine reference and a lagging position, all fields exercised."""
+    t = k * DT
+    x = 0.0820 + 1e-5 * math.sin(2.0 * t)
+    xd = 0.0820 + 1e-5 * math.sin(2.0 * (t + 0.01))
+    u = 4000.0 * (xd - x)
+    health = Health.STALE_DRIVE if k % 97 == 5 else Health.OK
+    verdict = Verdict.HOLD if health else Verdict.OK
+    return CycleRecord(
+        Tick(k, t, DT * (1 + missed), 1.5e-6 * (k % 7), missed),
+        Measurement(t, x, 2.0e6 + k, 1.0e6 - k, u, DriveState.OPERATION_ENABLED, 0.0, health, 0,
+                    math.nan if k % 2 else x),
+        Reference(xd, 2e-5 * math.cos(2.0 * t), -4e-5 * math.sin(2.0 * t), 0.0),
+        Command(u), Command(u if verdict is Verdict.OK else 0.0), 0, verdict,
+        "stale data (1 cycle)" if verdict is Verdict.HOLD else "",
+        {"e": xd - x, "u": u, "integral": -0.0 if k == 0 else k * 1e-9}, 1e-6, 2e-6, 3e-7)
+
+
+def main(path: str, writer: str) -> None:
+    from agc_rt.datalog.mcap_sink import McapSink
+    from agc_rt.datalog.options import LogConfig
+
+    sink = McapSink(Path(path), LogConfig(writer=writer, flush_every_s=FLUSH_EVERY,  # type: ignore[arg-type]
+                                          fsync_every_s=0.0), diag_fields=DIAG,
+                    config_yaml="loop: {rate_hz: 1000.0}\n")
+    if sink.writer_pid is not None:
+        print(f"writer {sink.writer_pid}", flush=True)
+    k = flushed = 0
+    while True:
+        for _ in range(60):  # more than one flush interval of log time
+            sink.put(record(k))
+            k += 1
+        deadline = time.monotonic() + 20.0
+        while sink.stats().flushed <= flushed and time.monotonic() < deadline:
+            time.sleep(0.002)  # waiting for the writer, not timing anything
+        flushed = sink.stats().flushed
+        print(f"flushed {flushed}", flush=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2])

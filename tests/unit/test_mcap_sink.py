@@ -1,0 +1,277 @@
+"""McapSink with both writers: what reaches the file (checked with mcap's own seeking reader and
+the JSON Schemas stored in the file), drops, rotation, and what a SIGKILL leaves behind."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import jsonschema
+import pytest
+from mcap.reader import make_reader
+
+from agc_rt.config import ConfigError, load, yaml_dump, yaml_load
+from agc_rt.datalog.mcap_sink import McapSink, build_sink
+from agc_rt.datalog.options import LogConfig
+from agc_rt.datalog.reader import LogScan
+from agc_rt.logtools import doctor, recover
+from synthetic_log import DIAG, record
+
+HERE = Path(__file__).resolve().parent
+WRITERS = ["thread", "process"]
+
+
+def wait_until(pred: Callable[[], bool], timeout: float = 20.0) -> None:
+    """Wait for another process or thread to get somewhere (bounded; asserts nothing on time)."""
+    deadline = time.monotonic() + timeout
+    while not pred():
+        if time.monotonic() > deadline:
+            raise AssertionError("gave up waiting")
+        time.sleep(0.002)
+
+
+def read_back(path: Path) -> dict[str, list[tuple[Any, Any]]]:
+    """Messages per topic through mcap's seeking reader (needs a finished, indexed file),
+    each validated against the JSON Schema stored beside it in the file."""
+    out: dict[str, list[tuple[Any, Any]]] = {}
+    validators: dict[int, Any] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for sch, ch, msg in reader.iter_messages(log_time_order=False):
+            data = json.loads(msg.data)
+            if sch.id not in validators:
+                validators[sch.id] = jsonschema.Draft202012Validator(json.loads(sch.data))
+            validators[sch.id].validate(data)
+            out.setdefault(ch.topic, []).append((msg, data))
+    return out
+
+
+def bits(x: float) -> bytes:
+    return struct.pack("<d", x)
+
+
+@pytest.mark.parametrize("writer", WRITERS)
+def test_every_record_event_and_frame_reaches_the_file(tmp_path: Path, writer: str) -> None:
+    path = tmp_path / "run.mcap"
+    tree = load([], ["loop.clock=lockstep"]).tree
+    sink = McapSink(path, LogConfig(writer=writer), config_yaml=yaml_dump(tree),  # type: ignore[arg-type]
+                    meta={"seed": "7"}, diag_fields=DIAG)
+    sink.event(0.0, "lifecycle", "active", detail={"a": 1})
+    recs = [record(k) for k in range(2500)]
+    for k, r in enumerate(recs):
+        sink.put(r)
+        if k % 10 == 0:
+            sink.put_frame(r.tick.t, 0x181, bytes([k % 256, 1, 2]), k % 20 == 0)
+    sink.event(2.5, "trip", "stale data for 4 cycles", cycles=4)
+    sink.close()
+    sink.close()  # idempotent
+    sink.event(3.0, "ignored", "after close")
+
+    got = read_back(path)
+    cycles = got["/agc/cycle"]
+    assert [d["tick_seq"] for _, d in cycles] == list(range(2500))
+    for (msg, d), r in zip(cycles, recs):
+        assert msg.log_time == round(r.tick.t * 1e9)
+        assert bits(d["meas_x"]) == bits(r.meas.x) and bits(d["raw_omega"]) == bits(r.raw.omega)
+        assert (d["meas_x_true"] is None) == math.isnan(r.meas.x_true)
+    assert [d["kind"] for _, d in got["/agc/events"]] == ["lifecycle", "trip"]
+    assert got["/agc/events"][1][1]["fields"] == {"cycles": 4}
+    frames = got["/can/frames"]
+    assert len(frames) == 250 and frames[1][1] == {"t": 0.01, "id": 0x181, "data": "0a0102",
+                                                   "tx": False}
+    with open(path, "rb") as f:
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert meta["run"]["seed"] == "7" and meta["run"]["writer"] == writer
+    assert yaml_load(meta["config"]["yaml"]) == tree
+    s = sink.stats()
+    assert (s.drops, s.cycles, s.flushed, s.parts) == (0, 2500, 2500, 1)
+
+
+@pytest.mark.parametrize("writer", WRITERS)
+def test_a_full_queue_drops_counts_and_logs_the_drops(tmp_path: Path, writer: str) -> None:
+    path = tmp_path / "drops.mcap"
+    cap = 64
+    sink = McapSink(path, LogConfig(writer=writer, queue_size=cap), diag_fields=DIAG)  # type: ignore[arg-type]
+    release, k0 = stall_writer(sink)
+    for k in range(k0, k0 + cap + 10):  # the last 10 find the hand-off full
+        sink.put(record(k))
+    release()
+    wait_until(lambda: sink.stats().cycles >= k0 + cap)
+    for k in range(k0 + cap + 10, k0 + cap + 20):
+        sink.put(record(k))
+    sink.close()
+    assert sink.stats().drops == 10
+    got = read_back(path)
+    seqs = [d["tick_seq"] for _, d in got["/agc/cycle"]]
+    assert seqs == list(range(k0 + cap)) + list(range(k0 + cap + 10, k0 + cap + 20))
+    (ev,) = [d for _, d in got["/agc/events"] if d["kind"] == "log"]
+    assert ev["fields"]["dropped_cycles"] == 10
+    rep = doctor(path)
+    assert any("gap" in e and "10 cycle" in e for e in rep.errors)
+
+
+def stall_writer(sink: McapSink) -> tuple[Callable[[], None], int]:
+    """Hold the writer still so the hand-off fills up; the release and the next cycle number."""
+    w = sink._writer
+    if sink.cfg.writer == "process":
+        os.kill(w.pid, signal.SIGSTOP)  # type: ignore[arg-type]
+        return (lambda: os.kill(w.pid, signal.SIGCONT)), 0  # type: ignore[arg-type]
+    gate, entered = threading.Event(), threading.Event()
+    inner = w.lf.cycle  # type: ignore[union-attr]
+
+    def cycle(rec: Any) -> None:
+        entered.set()
+        gate.wait(20.0)
+        inner(rec)
+
+    w.lf.cycle = cycle  # type: ignore[union-attr]
+    sink.put(record(0))  # taken by the writer, which then waits at the gate
+    entered.wait(20.0)
+    return gate.set, 1
+
+
+@pytest.mark.parametrize("writer", WRITERS)
+def test_rotation_finishes_each_part_and_loses_nothing(tmp_path: Path, writer: str) -> None:
+    path = tmp_path / "rot.mcap"
+    sink = McapSink(path, LogConfig(writer=writer, rotate_mb=0.03), diag_fields=DIAG,  # type: ignore[arg-type]
+                    config_yaml="a: 1\n")
+    for k in range(3000):
+        sink.put(record(k))
+    sink.close()
+    parts = sorted(tmp_path.glob("rot*.mcap"), key=lambda p: (len(p.name), p.name))
+    assert len(parts) >= 3 and sink.stats().parts == len(parts)
+    seqs: list[int] = []
+    for i, p in enumerate(parts):
+        assert p.name == ("rot.mcap" if i == 0 else f"rot.{i}.mcap")
+        with open(p, "rb") as f:
+            r = make_reader(f)
+            meta = {m.name: m.metadata for m in r.iter_metadata()}
+        assert meta["run"]["part"] == str(i) and meta["config"]["yaml"] == "a: 1\n"
+        seqs += [d["tick_seq"] for _, d in read_back(p)["/agc/cycle"]]
+    assert seqs == list(range(3000))
+
+
+@pytest.mark.parametrize("writer", WRITERS)
+def test_diag_keys_are_learnt_from_the_first_record(tmp_path: Path, writer: str) -> None:
+    path = tmp_path / "learn.mcap"
+    sink = McapSink(path, LogConfig(writer=writer))  # type: ignore[arg-type]
+    for k in range(20):
+        sink.put(record(k))
+    sink.close()
+    (msg, d), *_ = read_back(path)["/agc/cycle"]
+    assert [k for k in d if k.startswith("diag_")] == [f"diag_{k}" for k in DIAG]
+
+
+@pytest.mark.parametrize("writer", WRITERS)
+def test_an_unwritable_path_is_a_clear_error(tmp_path: Path, writer: str) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(OSError):
+        McapSink(blocker / "x.mcap", LogConfig(writer=writer))  # type: ignore[arg-type]
+    cfg = load([], ["loop.clock=lockstep", f"log.writer={writer}"])
+    with pytest.raises(ConfigError, match="log.path"):
+        build_sink(cfg, blocker / "y.mcap")
+
+
+def test_build_sink_names_the_file_after_the_start_time(tmp_path: Path) -> None:
+    cfg = load([], ["loop.clock=lockstep", f"log.dir={tmp_path / 'logs'}"])
+    sink = build_sink(cfg)
+    sink.put(record(0))
+    sink.close()
+    (f,) = (tmp_path / "logs").glob("agc-*.mcap")
+    assert len(f.stem) == len("agc-20260101-120000")
+    with open(f, "rb") as fh:
+        run = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}["run"]
+    assert run["controller"] == "pid" and run["seed"] == "1" and run["clock"] == "lockstep"
+    assert run["diag_fields"].split(",")[0] == "e" and run["git_describe"]
+    with pytest.raises(ConfigError, match="log.queue_size"):
+        build_sink(load([], ["log.queue_size=3"]))
+    with pytest.raises(ConfigError, match="log.writr"):
+        build_sink(load([], ["log.writr=thread"]))
+
+
+# ---- crash survival ------------------------------------------------------------------------------
+def start_writer(path: Path, writer: str) -> tuple[subprocess.Popen[str], int | None]:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE.parent.parent), str(HERE)])}
+    proc = subprocess.Popen([sys.executable, str(HERE / "synthetic_log.py"), str(path), writer],
+                            stdout=subprocess.PIPE, text=True, env=env)
+    child = None
+    if writer == "process":
+        line = proc.stdout.readline()  # type: ignore[union-attr]
+        assert line.startswith("writer "), line
+        child = int(line.split()[1])
+    return proc, child
+
+
+def stop(proc: subprocess.Popen[str]) -> None:
+    proc.kill()
+    proc.wait(timeout=20)
+    proc.stdout.close()  # type: ignore[union-attr]
+
+
+def flushed_after(proc: subprocess.Popen[str], n_flushes: int) -> int:
+    """Read the helper's reports until ``n_flushes`` flushes happened; the last count."""
+    last = 0
+    for _ in range(n_flushes):
+        line = proc.stdout.readline()  # type: ignore[union-attr]
+        assert line.startswith("flushed "), line
+        last = int(line.split()[1])
+    return last
+
+
+def recovered_seqs(path: Path, tmp_path: Path) -> list[int]:
+    out = tmp_path / "recovered.mcap"
+    rep = recover(path, out)
+    assert rep.kept["/agc/cycle"] > 0
+    assert doctor(out).ok, doctor(out).text()
+    return [d["tick_seq"] for _, d in read_back(out)["/agc/cycle"]]
+
+
+@pytest.mark.parametrize("victim", ["thread-writer process", "writer child process"])
+def test_sigkill_of_the_writer_loses_at_most_the_last_flush_interval(tmp_path: Path,
+                                                                    victim: str) -> None:
+    path = tmp_path / "killed.mcap"
+    proc, child = start_writer(path, "thread" if victim.startswith("thread") else "process")
+    try:
+        flushed = flushed_after(proc, 5)
+        os.kill(child if child is not None else proc.pid, signal.SIGKILL)
+    finally:
+        stop(proc)
+    scan = LogScan(path)
+    list(scan.messages())
+    assert not scan.finished and scan.problems[-1].fatal
+    seqs = recovered_seqs(path, tmp_path)
+    assert seqs == list(range(len(seqs)))  # nothing lost in the middle
+    assert len(seqs) >= flushed  # everything flushed before the kill is kept
+
+
+def test_sigkill_of_the_control_process_leaves_a_finished_log(tmp_path: Path) -> None:
+    """The writer child notices its stdin close and finishes the file itself."""
+    path = tmp_path / "parent-killed.mcap"
+    proc, child = start_writer(path, "process")
+    try:
+        flushed = flushed_after(proc, 3)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=20)
+
+        def finished() -> bool:
+            scan = LogScan(path)
+            list(scan.messages())
+            return scan.finished
+
+        wait_until(finished)
+    finally:
+        stop(proc)
+    rep = doctor(path)
+    assert rep.ok, rep.text()
+    seqs = [d["tick_seq"] for _, d in read_back(path)["/agc/cycle"]]
+    assert seqs == list(range(len(seqs))) and len(seqs) >= flushed
