@@ -118,7 +118,11 @@ def info(path: Path | str) -> LogInfo:
 
     :raises LogFormatError: not an MCAP file.
     """
-    scan = LogScan(path)
+    with LogScan(path) as scan:
+        return _info(scan)
+
+
+def _info(scan: LogScan) -> LogInfo:
     per: dict[int, ChannelInfo] = {}
     for m in scan.messages():
         c = per.get(m.channel_id)
@@ -152,7 +156,12 @@ def cat(path: Path | str, topics: Sequence[str] = (), start: float | None = None
     :param topics: only these topics (all when empty).
     :param start: [s] log time from (inclusive); :param end: up to (exclusive).
     """
-    scan = LogScan(path)
+    with LogScan(path) as scan:
+        return _cat(scan, topics, start, end, out, on_damage)
+
+
+def _cat(scan: LogScan, topics: Sequence[str], start: float | None, end: float | None,
+         out: IO[str] | None, on_damage: Callable[[str], None] | None) -> int:
     lo = None if start is None else round(start * 1e9)
     hi = None if end is None else round(end * 1e9)
     wanted = set(topics)
@@ -209,7 +218,11 @@ def doctor(path: Path | str) -> DoctorReport:
 
     :raises LogFormatError: not an MCAP file.
     """
-    scan = LogScan(path)
+    with LogScan(path) as scan:
+        return _doctor(scan)
+
+
+def _doctor(scan: LogScan) -> DoctorReport:
     rep = DoctorReport(scan.path)
     listed: Counter[str] = Counter()
 
@@ -258,11 +271,16 @@ def doctor(path: Path | str) -> DoctorReport:
         problems = codec.check(d)
         if problems:
             error("cycle", f"cycle message at byte {m.offset}: {'; '.join(problems[:3])}")
-            continue
         rep.cycles += 1
-        seq, missed = d["tick_seq"], d["tick_missed"]
+        seq, missed = d.get("tick_seq"), d.get("tick_missed")
+        if not (isinstance(seq, int) and isinstance(missed, int)):
+            continue  # reported above; the sequence check goes on from the next good one
         rep.missed += missed
-        if m.log_time != round(schema.to_float(d["tick_t"]) * 1e9):
+        try:
+            t_ns = round(schema.to_float(d.get("tick_t")) * 1e9)
+        except (LogFormatError, ValueError, OverflowError):
+            t_ns = m.log_time  # a bad tick_t is reported by check()
+        if m.log_time != t_ns:
             error("time", f"seq {seq}: log_time {m.log_time} ns is not tick_t {d['tick_t']} s")
         if prev_seq is not None:
             gap = seq - prev_seq - 1 - missed
@@ -274,7 +292,8 @@ def doctor(path: Path | str) -> DoctorReport:
         prev_seq = seq
 
     for p in scan.problems:
-        error("damage", f"byte {p.offset}: {p.text}")
+        error("damage", f"truncated at byte {p.offset} of {scan.size}: {p.text}; "
+              f"'agc-log recover' writes a finished copy" if p.fatal else f"byte {p.offset}: {p.text}")
     for kind, n in listed.items():
         if n > MAX_LISTED:
             rep.errors.append(f"... and {n - MAX_LISTED} more {kind} problem(s)")
@@ -304,7 +323,8 @@ def doctor(path: Path | str) -> DoctorReport:
                             f"tick_missed)")
     if rep.ok:
         rep.notes.append(f"framing, chunk CRCs and footer; {len(scan.chunks)} chunks")
-        rep.notes.append(f"{rep.cycles} cycle messages match the schema; sequence contiguous")
+        rep.notes.append(f"{rep.cycles} cycle messages match the schema; sequence contiguous "
+                         f"(overruns apart)")
     return rep
 
 
@@ -338,7 +358,11 @@ def recover(path: Path | str, out: Path | str | None = None,
     dst = Path(out) if out is not None else src.with_name(f"{src.stem}.recovered{src.suffix}")
     if dst.resolve() == src.resolve():
         raise LogFormatError(f"{dst}: recover writes a new file; give another output name")
-    scan = LogScan(src)
+    with LogScan(src) as scan:
+        return _recover(scan, src, dst, chunk_size)
+
+
+def _recover(scan: LogScan, src: Path, dst: Path, chunk_size: int) -> RecoverReport:
     kept: Counter[str] = Counter()
     lost = 0
     tmp = dst.with_name(dst.name + ".part")
@@ -385,6 +409,9 @@ def recover(path: Path | str, out: Path | str | None = None,
                                                            dict(ch.metadata))
                 w.add_message(ids[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)
                 kept[scan.topic(m.channel_id)] += 1
+            if scan.header is None and not kept:
+                raise LogFormatError(f"{src}: nothing readable to recover "
+                                     f"({damage_note(scan) or 'no records'})")
             sync_side_records()
             for cid, ch in scan.channels.items():  # channels that never got a message
                 if cid not in ids and (not ch.schema_id or ch.schema_id in scan.schemas):
@@ -402,6 +429,9 @@ def recover(path: Path | str, out: Path | str | None = None,
     except OSError as err:
         tmp.unlink(missing_ok=True)
         raise LogFormatError(f"{dst}: cannot write ({err.strerror})") from None
+    except LogFormatError:
+        tmp.unlink(missing_ok=True)
+        raise
     return RecoverReport(src, dst, kept, lost, damage_note(scan))
 
 
@@ -446,20 +476,24 @@ def export(path: Path | str, out: Path | str, fields: Sequence[str] = (),
     fmt = fmt or out.suffix.lstrip(".").lower()
     if fmt not in ("csv", "npz"):
         raise LogFormatError(f"{out}: export writes .csv or .npz, not {fmt!r}")
-    scan = LogScan(path)
     columns: dict[str, list[Any]] = {}
     keys: list[str] = []
-    for codec, d in cycle_dicts(scan, start, end):
-        if not keys:
-            keys = list(fields) or list(codec.keys)
-            unknown = [k for k in keys if k not in codec.keys]
-            if unknown:
-                raise LogFormatError(f"unknown field(s) {unknown}; the log has: "
-                                     f"{', '.join(codec.keys)}")
-            columns = {k: [] for k in keys}
-        for k in keys:
-            columns[k].append(d[k])
-    n = len(next(iter(columns.values()))) if columns else 0
+    with LogScan(path) as scan:
+        for codec, d in cycle_dicts(scan, start, end):
+            if not keys:
+                keys = list(fields) or list(codec.keys)
+                unknown = [k for k in keys if k not in codec.keys]
+                if unknown:
+                    raise LogFormatError(f"unknown field(s) {unknown}; the log has: "
+                                         f"{', '.join(codec.keys)}")
+                columns = {k: [] for k in keys}
+            for k in keys:
+                columns[k].append(d[k])
+    if not keys:
+        note = damage_note(scan)
+        raise LogFormatError(f"{path}: no {CYCLE_TOPIC} messages to export"
+                             + (f" ({note})" if note else ""))
+    n = len(next(iter(columns.values())))
     try:
         if fmt == "csv":
             with open(out, "w", newline="") as f:
@@ -477,10 +511,10 @@ def export(path: Path | str, out: Path | str, fields: Sequence[str] = (),
 
 def cycle_keys(path: Path | str) -> list[str]:
     """The flat keys of a log's cycle messages (for ``agc-log export --list``)."""
-    scan = LogScan(path)
-    for m in scan.messages():
-        if scan.topic(m.channel_id) == CYCLE_TOPIC:
-            return list(codec_for(scan, m.channel_id).keys)
+    with LogScan(path) as scan:
+        for m in scan.messages():
+            if scan.topic(m.channel_id) == CYCLE_TOPIC:
+                return list(codec_for(scan, m.channel_id).keys)
     raise LogFormatError(f"{path}: no {CYCLE_TOPIC} messages")
 
 

@@ -82,6 +82,16 @@ def open_run(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[CycleReco
     first = LogScan(paths[0])
     notes: list[str] = []
     it = _cycles(first, paths[1:], notes)
+    try:
+        return _open_run(first, it, paths, notes)
+    except BaseException:
+        it.close()  # type: ignore[attr-defined]
+        first.close()
+        raise
+
+
+def _open_run(first: LogScan, it: Iterator[CycleRecord], paths: list[Path],
+              notes: list[str]) -> tuple[LoggedRun, Iterator[CycleRecord], list[str]]:
     head = next(it, None)  # metadata precedes the first cycle message
     if "config" not in first.metadata or "yaml" not in first.metadata["config"]:
         raise LogFormatError(f"{paths[0]}: the log has no metadata 'config' (not written by "
@@ -98,26 +108,31 @@ def open_run(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[CycleReco
     def all_cycles() -> Iterator[CycleRecord]:
         if head is not None:
             yield head
-        yield from it
+        yield from it  # closing this generator closes the file being read
 
     return run, all_cycles(), notes
 
 
 def _cycles(first: LogScan, rest: Sequence[Path], notes: list[str]) -> Iterator[CycleRecord]:
     for scan in (first, *(LogScan(p) for p in rest)):
-        codec = None
-        cid = None
-        for m in scan.messages():
-            if cid is None:
-                if scan.topic(m.channel_id) != CYCLE_TOPIC:
-                    continue
-                codec, cid = codec_for(scan, m.channel_id), m.channel_id
-            if m.channel_id == cid:
-                assert codec is not None
-                yield codec.decode(m.data)
+        with scan:
+            yield from _scan_cycles(scan)
         note = damage_note(scan)
         if note:
             notes.append(f"{scan.path}: {note}")
+
+
+def _scan_cycles(scan: LogScan) -> Iterator[CycleRecord]:
+    codec = None
+    cid = None
+    for m in scan.messages():
+        if cid is None:
+            if scan.topic(m.channel_id) != CYCLE_TOPIC:
+                continue
+            codec, cid = codec_for(scan, m.channel_id), m.channel_id
+        if m.channel_id == cid:
+            assert codec is not None
+            yield codec.decode(m.data)
 
 
 def replay_config(tree: dict[str, Any], controller: str | None = None,
@@ -362,6 +377,15 @@ def replay(paths: Sequence[Path | str], *, controller: str | None = None,
     :raises ConfigError: the logged config or an override does not resolve.
     """
     run, cycles, notes = open_run(paths)
+    try:
+        return _replay(run, cycles, notes, controller, sets, keep_series, log_metrics)
+    finally:
+        cycles.close()  # type: ignore[attr-defined] - a generator: releases the open file
+
+
+def _replay(run: LoggedRun, cycles: Iterator[CycleRecord], notes: list[str],
+            controller: str | None, sets: Sequence[str], keep_series: bool,
+            log_metrics: bool) -> ReplayResult:
     cfg = replay_config(run.tree, controller, sets)
     same = controller is None and not sets
     ctrl = bringup.make_controller(cfg)
@@ -382,8 +406,7 @@ def replay(paths: Sequence[Path | str], *, controller: str | None = None,
     stopped = "end of log" if feed.at_end and result.trip is None else result.stopped_by
     return ReplayResult(run, cfg.kind("controller"), same, sink.cmp, counted.n, stopped,
                         result.trip, logged_metrics.summary() if logged_metrics else {},
-                        duration, elapsed, notes,
-                        sink.series)
+                        duration, elapsed, notes, sink.series)
 
 
 def _logged_metrics(run: LoggedRun) -> MetricsAccumulator:

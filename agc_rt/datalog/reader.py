@@ -100,6 +100,16 @@ class LogScan:
         self.summary_records = 0
         self.end_offset = len(MAGIC)  #: where the last good record ended
 
+    def close(self) -> None:
+        """Release the file (a pass that was not read to its end keeps it open until then)."""
+        self._f.close()
+
+    def __enter__(self) -> LogScan:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     # ---- topics
     def topic(self, channel_id: int) -> str:
         ch = self.channels.get(channel_id)

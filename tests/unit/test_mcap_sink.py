@@ -24,9 +24,9 @@ from agc_rt.datalog.mcap_sink import McapSink, build_sink
 from agc_rt.datalog.options import LogConfig
 from agc_rt.datalog.reader import LogScan
 from agc_rt.logtools import doctor, recover
-from synthetic_log import DIAG, record
+from tests.replay.logkit import DIAG, record
 
-HERE = Path(__file__).resolve().parent
+ROOT = Path(__file__).resolve().parent.parent.parent
 WRITERS = ["thread", "process"]
 
 
@@ -201,8 +201,8 @@ def test_build_sink_names_the_file_after_the_start_time(tmp_path: Path) -> None:
 
 # ---- crash survival ------------------------------------------------------------------------------
 def start_writer(path: Path, writer: str) -> tuple[subprocess.Popen[str], int | None]:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE.parent.parent), str(HERE)])}
-    proc = subprocess.Popen([sys.executable, str(HERE / "synthetic_log.py"), str(path), writer],
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "tests.replay.logkit", str(path), writer],
                             stdout=subprocess.PIPE, text=True, env=env)
     child = None
     if writer == "process":

@@ -1,6 +1,7 @@
-"""Synthetic cycle records for the log tests, and a writer that runs until it is killed.
+"""Helpers of the log tests: synthetic cycle records, a log rewriter that tampers with cycle
+messages, and a writer that runs until it is killed::
 
-    python tests/unit/synthetic_log.py PATH thread|process
+    python tests/replay/logkit.py PATH thread|process
 
 prints ``writer PID`` (process writer) and then ``flushed N`` each time the writer reports that
 the first N cycles reached the OS, and keeps writing until it is killed.
@@ -8,10 +9,12 @@ the first N cycles reached the OS, and keeps writing until it is killed.
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from agc_rt.types import Command, CycleRecord, DriveState, Health, Measurement, Reference, Tick, Verdict
 
@@ -36,6 +39,37 @@ def record(k: int, missed: int = 0) -> CycleRecord:
         Command(u), Command(u if verdict is Verdict.OK else 0.0), 0, verdict,
         "stale data (1 cycle)" if verdict is Verdict.HOLD else "",
         {"e": xd - x, "u": u, "integral": -0.0 if k == 0 else k * 1e-9}, 1e-6, 2e-6, 3e-7)
+
+
+def rewrite(src: Path, dst: Path, skip_seq: set[int] | None = None,
+            patch: dict[int, dict[str, Any]] | None = None) -> Path:
+    """Copy ``src`` message by message through mcap's own reader and writer, leaving out or
+    changing some ``/agc/cycle`` messages (by ``tick_seq``)."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with open(src, "rb") as f, open(dst, "wb") as g:
+        r = make_reader(f)
+        w = Writer(g)
+        w.start(library="tests/replay/logkit.py")
+        for m in r.iter_metadata():
+            w.add_metadata(m.name, m.metadata)
+        ids: dict[int, int] = {}
+        for sch, ch, msg in r.iter_messages(log_time_order=False):
+            if ch.id not in ids:
+                sid = w.register_schema(sch.name, sch.encoding, sch.data)
+                ids[ch.id] = w.register_channel(ch.topic, ch.message_encoding, sid)
+            data = msg.data
+            if ch.topic == "/agc/cycle":
+                d = json.loads(data)
+                if skip_seq and d["tick_seq"] in skip_seq:
+                    continue
+                if patch and d["tick_seq"] in patch:
+                    d.update(patch[d["tick_seq"]])
+                    data = json.dumps(d).encode()
+            w.add_message(ids[ch.id], msg.log_time, data, msg.publish_time, msg.sequence)
+        w.finish()
+    return dst
 
 
 def main(path: str, writer: str) -> None:
