@@ -23,6 +23,9 @@ class LogConfig:
     rotate_s: float | None = None  #: [s] of log time per part (None = never)
     queue_size: int = 16384  #: cycle records the hand-off holds (16 s at 1 kHz) before dropping
     writer: Literal["thread", "process"] = "process"  #: where encoding runs (tools/bench_log.py)
+    #: the writer process's scheduling: idle = SCHED_IDLE (runs only on otherwise idle CPU
+    #: time, never delays the loop's wake-up), normal = inherited from the control process
+    writer_priority: Literal["idle", "normal"] = "idle"
     frames: bool = True  #: log every CAN frame on /can/frames when the hardware has a bus
 
     def __post_init__(self) -> None:

@@ -138,9 +138,25 @@ class WriterProcess:
             r.set_stat(word, value)
 
 
+def lower_priority() -> str:
+    """Run only when a CPU would otherwise idle (SCHED_IDLE), so a waking control loop never
+    waits behind the writer; a control process under SCHED_FIFO would also hand that policy
+    down to a child it starts. Falls back to the highest nice value."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))  # type: ignore[attr-defined]
+        return "SCHED_IDLE"
+    except (AttributeError, OSError):
+        try:
+            os.nice(19)
+        except OSError:
+            return "unchanged"
+        return "nice 19"
+
+
 def main(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
     pipe = _Pipe(sys.stdin.fileno())
     try:
         start = pipe.read_blocking()
@@ -149,6 +165,8 @@ def main(argv: list[str]) -> int:
     except Exception as err:  # noqa: BLE001 - reported to the parent, which raises it
         print(f"error: {type(err).__name__}: {err}", flush=True)
         return 1
+    if writer.cfg.writer_priority == "idle":
+        lower_priority()
     print("ok", flush=True)
     os.set_blocking(pipe.fd, False)
     poll_s = min(0.005, writer.cfg.flush_every_s / 4)
