@@ -19,6 +19,7 @@ compared on the same inputs, which is what "try a change on yesterday's data" me
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import math
@@ -32,7 +33,7 @@ from agc_rt import bringup
 from agc_rt.config import AppConfig, apply_set, resolve, yaml_load
 from agc_rt.datalog.logfile import CYCLE_TOPIC
 from agc_rt.datalog.reader import LogScan, codec_for
-from agc_rt.datalog.schema import LogFormatError
+from agc_rt.datalog.schema import CycleCodec, LogFormatError
 from agc_rt.errors import ConfigError
 from agc_rt.logtools import damage_note
 from agc_rt.loop import ControlLoop
@@ -40,22 +41,12 @@ from agc_rt.metrics import MetricsAccumulator
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick
 
 _D = struct.Struct("<d")
+Values = tuple  # flat cycle values in CycleCodec.keys order
 
 
 def same_float(a: float, b: float) -> bool:
     """Bit-identical, except that any NaN equals any NaN (the log keeps no NaN payload)."""
     return _D.pack(a) == _D.pack(b) or (a != a and b != b)
-
-
-def _same_diag(new: Any, old: Any) -> bool:
-    if new == old:  # the common case; == alone would let 0.0 match -0.0, so check the bits too
-        try:
-            n = len(old)
-            return struct.pack(f"<{n}d", *new.values()) == struct.pack(f"<{n}d", *old.values())
-        except (struct.error, TypeError):
-            pass
-    return bool(new.keys() == old.keys() and all(same_float(float(v), old[k])
-                                                   for k, v in new.items()))
 
 
 # ---- the logged run -------------------------------------------------------------------------------
@@ -67,12 +58,13 @@ class LoggedRun:
     meta: dict[str, str]  #: metadata ``run``
     config_yaml: str  #: metadata ``config``
     tree: dict[str, Any]  #: the config tree parsed from it
+    codec: CycleCodec  #: the cycle layout of the log
 
 
-def open_run(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[CycleRecord], list[str]]:
-    """The run's metadata and a lazy iterator over its logged cycles, part after part.
-
-    The third value collects damage notes as the parts are read (filled while iterating).
+def open_run(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[Values], list[str]]:
+    """The run's metadata and a lazy iterator over its logged cycles (flat values, see
+    :meth:`CycleCodec.values`), part after part. The third value collects damage notes as the
+    parts are read. Close the iterator (a generator) if it is not read to its end.
 
     :raises LogFormatError: not an agc_rt log, or no config in it.
     """
@@ -81,31 +73,17 @@ def open_run(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[CycleReco
     paths = [Path(p) for p in paths]
     first = LogScan(paths[0])
     notes: list[str] = []
-    it = _cycles(first, paths[1:], notes)
+    codecs: list[CycleCodec] = []
+    it = _cycle_values(first, paths[1:], notes, codecs)
     try:
-        return _open_run(first, it, paths, notes)
+        head = next(it, None)  # metadata precedes the first cycle message
+        run = _logged_run(first, paths, codecs)
     except BaseException:
-        it.close()  # type: ignore[attr-defined]
+        it.close()
         first.close()
         raise
 
-
-def _open_run(first: LogScan, it: Iterator[CycleRecord], paths: list[Path],
-              notes: list[str]) -> tuple[LoggedRun, Iterator[CycleRecord], list[str]]:
-    head = next(it, None)  # metadata precedes the first cycle message
-    if "config" not in first.metadata or "yaml" not in first.metadata["config"]:
-        raise LogFormatError(f"{paths[0]}: the log has no metadata 'config' (not written by "
-                             f"agc_rt's McapSink?)")
-    text = first.metadata["config"]["yaml"]
-    try:
-        tree = yaml_load(text)
-    except Exception as err:  # noqa: BLE001 - yaml errors of all kinds
-        raise LogFormatError(f"{paths[0]}: the logged config is not valid YAML: {err}") from None
-    if not isinstance(tree, dict):
-        raise LogFormatError(f"{paths[0]}: the logged config is not a mapping")
-    run = LoggedRun(paths, dict(first.metadata.get("run", {})), text, tree)
-
-    def all_cycles() -> Iterator[CycleRecord]:
+    def all_cycles() -> Iterator[Values]:
         if head is not None:
             yield head
         yield from it  # closing this generator closes the file being read
@@ -113,26 +91,50 @@ def _open_run(first: LogScan, it: Iterator[CycleRecord], paths: list[Path],
     return run, all_cycles(), notes
 
 
-def _cycles(first: LogScan, rest: Sequence[Path], notes: list[str]) -> Iterator[CycleRecord]:
+def iter_records(paths: Sequence[Path | str]) -> Iterator[CycleRecord]:
+    """The logged cycles as records (slower than the flat values; for tools and tests)."""
+    run, cycles, _ = open_run(paths)
+    with contextlib.closing(cycles):  # type: ignore[type-var]
+        for values in cycles:
+            yield run.codec.record_of(values)
+
+
+def _logged_run(first: LogScan, paths: list[Path], codecs: list[CycleCodec]) -> LoggedRun:
+    if "config" not in first.metadata or "yaml" not in first.metadata["config"]:
+        raise LogFormatError(f"{paths[0]}: the log has no metadata 'config' (not written by "
+                             f"agc_rt's McapSink?)")
+    if not codecs:
+        raise LogFormatError(f"{paths[0]}: the log holds no cycle")
+    text = first.metadata["config"]["yaml"]
+    try:
+        tree = yaml_load(text)
+    except Exception as err:  # noqa: BLE001 - yaml errors of all kinds
+        raise LogFormatError(f"{paths[0]}: the logged config is not valid YAML: {err}") from None
+    if not isinstance(tree, dict):
+        raise LogFormatError(f"{paths[0]}: the logged config is not a mapping")
+    return LoggedRun(paths, dict(first.metadata.get("run", {})), text, tree, codecs[0])
+
+
+def _cycle_values(first: LogScan, rest: Sequence[Path], notes: list[str],
+                  codecs: list[CycleCodec]) -> Iterator[Values]:
     for scan in (first, *(LogScan(p) for p in rest)):
         with scan:
-            yield from _scan_cycles(scan)
+            cid = None
+            for m in scan.messages():
+                if cid is None:
+                    if scan.topic(m.channel_id) != CYCLE_TOPIC:
+                        continue
+                    codec, cid = codec_for(scan, m.channel_id), m.channel_id
+                    if codecs and codec.keys != codecs[0].keys:
+                        raise LogFormatError(f"{scan.path}: another cycle layout than "
+                                             f"{first.path}: not a part of the same run")
+                    codecs.append(codec)
+                    values = codec.values
+                if m.channel_id == cid:
+                    yield values(m.data)
         note = damage_note(scan)
         if note:
             notes.append(f"{scan.path}: {note}")
-
-
-def _scan_cycles(scan: LogScan) -> Iterator[CycleRecord]:
-    codec = None
-    cid = None
-    for m in scan.messages():
-        if cid is None:
-            if scan.topic(m.channel_id) != CYCLE_TOPIC:
-                continue
-            codec, cid = codec_for(scan, m.channel_id), m.channel_id
-        if m.channel_id == cid:
-            assert codec is not None
-            yield codec.decode(m.data)
 
 
 def replay_config(tree: dict[str, Any], controller: str | None = None,
@@ -152,18 +154,22 @@ def replay_config(tree: dict[str, Any], controller: str | None = None,
 
 # ---- the loop's collaborators ---------------------------------------------------------------------
 class _Feed:
-    """The logged cycle the loop is at, and a look-ahead to know when the log ends."""
+    """The logged cycle the loop is at (values and the loop's inputs), and a look-ahead."""
 
-    def __init__(self, cycles: Iterator[CycleRecord]) -> None:
-        self.it = cycles
-        self.cur: CycleRecord | None = None
-        self.nxt: CycleRecord | None = next(self.it, None)
+    def __init__(self, cycles: Iterator[Values], codec: CycleCodec) -> None:
+        self.it, self.inputs_of = cycles, codec.inputs_of
+        self.cur: Values | None = None
+        self.tick: Tick | None = None
+        self.meas: Measurement | None = None
+        self.ref: Reference | None = None
+        self.nxt: Values | None = next(self.it, None)
 
-    def advance(self) -> CycleRecord:
+    def advance(self) -> Tick:
         if self.nxt is None:
             raise LogFormatError("replay ran past the end of the log")
         self.cur, self.nxt = self.nxt, next(self.it, None)
-        return self.cur
+        self.tick, self.meas, self.ref = self.inputs_of(self.cur)
+        return self.tick
 
     @property
     def at_end(self) -> bool:
@@ -177,12 +183,13 @@ class ReplayPacer:
 
     def __init__(self, feed: _Feed, dt: float) -> None:
         self.feed, self.dt = feed, dt
+        self.start = self.next = feed.advance  # type: ignore[method-assign]
 
-    def start(self) -> Tick:
-        return self.feed.advance().tick
+    def start(self) -> Tick:  # replaced in __init__
+        return self.feed.advance()
 
-    def next(self) -> Tick:
-        return self.feed.advance().tick
+    def next(self) -> Tick:  # replaced in __init__
+        return self.feed.advance()
 
 
 class ReplayHardware:
@@ -200,9 +207,9 @@ class ReplayHardware:
         pass
 
     def read(self, tick: Tick) -> Measurement:
-        cur = self.feed.cur
-        assert cur is not None and cur.tick.seq == tick.seq
-        return cur.meas
+        meas = self.feed.meas
+        assert meas is not None and self.feed.tick is tick
+        return meas
 
     def write(self, cmd: Command, tick: Tick) -> None:
         self.writes += 1
@@ -222,8 +229,8 @@ class ReplayReference:
         self.feed = feed
 
     def __call__(self, t: float) -> Reference:
-        assert self.feed.cur is not None
-        return self.feed.cur.ref
+        assert self.feed.ref is not None
+        return self.feed.ref
 
 
 @dataclasses.dataclass
@@ -234,7 +241,7 @@ class CommandComparison:
     raw_equal: int = 0  #: raw commands bit-identical
     applied_equal: int = 0  #: applied speed and enable identical
     verdict_equal: int = 0
-    diag_equal: int = 0  #: every diag value bit-identical (same keys)
+    diag_equal: int = 0  #: every diag value bit-identical (0 when the keys differ)
     max_abs_raw_diff: float = 0.0  #: [rad/s] over the cycles where both are finite
     max_abs_applied_diff: float = 0.0  #: [rad/s]
     sum_sq_applied_diff: float = 0.0
@@ -256,53 +263,114 @@ class CommandComparison:
         return d
 
 
-class ReplayComparison:
-    """The replay loop's sink: compares each produced cycle with the logged one."""
+def _same_bits(a: Any, b: Any) -> Any:
+    """Element-wise: identical bits, or both NaN."""
+    import numpy as np
 
-    def __init__(self, feed: _Feed, keep_series: bool) -> None:
-        self.feed = feed
+    return (a.view(np.int64) == b.view(np.int64)) | (np.isnan(a) & np.isnan(b))
+
+
+class ReplayComparison:
+    """The replay loop's sink: collects the replayed and the logged commands side by side and
+    compares them every ``BLOCK`` cycles with numpy (bounded memory, little work per cycle)."""
+
+    BLOCK = 8192
+
+    def __init__(self, feed: _Feed, codec: CycleCodec, keep_series: bool,
+                 metrics: MetricsAccumulator | None) -> None:
+        self.feed, self.codec, self.metrics = feed, codec, metrics
         self.cmp = CommandComparison()
         self.events: list[tuple[float, str, str]] = []
         self.keep = keep_series
+        idx = {k: i for i, k in enumerate(codec.keys)}
+        self._i = [idx[k] for k in ("raw_omega", "applied_omega", "applied_enable", "verdict",
+                                    "tick_seq")]
+        self._diag = slice(idx[f"diag_{codec.diag_fields[0]}"],
+                           idx[f"diag_{codec.diag_fields[-1]}"] + 1) if codec.diag_fields else None
+        self._diag_same_keys: bool | None = None
+        self.cols: dict[str, array] = {k: array("d") for k in  # type: ignore[type-arg]
+                                       ("raw", "applied", "old_raw", "old_applied")}
+        self.ints: dict[str, array] = {k: array("q") for k in  # type: ignore[type-arg]
+                                       ("enable", "old_enable", "verdict", "old_verdict", "seq")}
+        self.diag_new, self.diag_old = array("d"), array("d")
         self.series = {k: array("d") for k in ("t", "x", "ref_x", "logged_raw", "logged_applied",
                                                "raw", "applied")}
 
     def put(self, rec: CycleRecord) -> None:
-        logged = self.feed.cur
-        assert logged is not None
-        c = self.cmp
-        c.cycles += 1
-        raw_ok = same_float(rec.raw.omega, logged.raw.omega)
-        app_ok = (same_float(rec.applied.omega, logged.applied.omega)
-                  and rec.applied.enable == logged.applied.enable)
-        c.raw_equal += raw_ok
-        c.applied_equal += app_ok
-        c.verdict_equal += rec.verdict == logged.verdict
-        c.diag_equal += _same_diag(rec.diag, logged.diag)
-        if not (raw_ok and app_ok) and c.first_mismatch_seq is None:
-            c.first_mismatch_seq = rec.tick.seq
-        d_raw = abs(rec.raw.omega - logged.raw.omega)
-        if d_raw > c.max_abs_raw_diff:  # NaN compares False and is left out
-            c.max_abs_raw_diff = d_raw
-        d_app = rec.applied.omega - logged.applied.omega
-        if math.isfinite(d_app):
-            c.max_abs_applied_diff = max(c.max_abs_applied_diff, abs(d_app))
-            c.sum_sq_applied_diff += d_app * d_app
+        v = self.feed.cur
+        assert v is not None
+        i_raw, i_app, i_en, i_ver, i_seq = self._i
+        c, n = self.cols, self.ints
+        c["raw"].append(rec.raw.omega)
+        c["applied"].append(rec.applied.omega)
+        c["old_raw"].append(v[i_raw])
+        c["old_applied"].append(v[i_app])
+        n["enable"].append(rec.applied.enable)
+        n["old_enable"].append(v[i_en])
+        n["verdict"].append(rec.verdict)
+        n["old_verdict"].append(v[i_ver])
+        n["seq"].append(v[i_seq])
+        if self._diag is not None:
+            if self._diag_same_keys is None:
+                self._diag_same_keys = tuple(rec.diag) == self.codec.diag_fields
+            if self._diag_same_keys:
+                self.diag_new.extend(rec.diag.values())
+                self.diag_old.extend(v[self._diag])
+        if self.metrics is not None:
+            self.metrics.add(self.codec.record_of(v))
         if self.keep:
             s = self.series
             s["t"].append(rec.tick.t)
-            s["x"].append(logged.meas.x)
-            s["ref_x"].append(logged.ref.x)
-            s["logged_raw"].append(logged.raw.omega)
-            s["logged_applied"].append(logged.applied.omega)
+            s["x"].append(rec.meas.x)
+            s["ref_x"].append(rec.ref.x)
+            s["logged_raw"].append(v[i_raw])
+            s["logged_applied"].append(v[i_app])
             s["raw"].append(rec.raw.omega)
             s["applied"].append(rec.applied.omega)
+        if len(n["seq"]) >= self.BLOCK:
+            self.compare_block()
+
+    def compare_block(self) -> None:
+        """Fold the collected cycles into the comparison and start a new block."""
+        import numpy as np
+
+        seq = np.array(self.ints["seq"], dtype=np.int64)
+        if not len(seq):
+            return
+        col = {k: np.array(a, dtype=np.float64) for k, a in self.cols.items()}
+        ints = {k: np.array(a, dtype=np.int64) for k, a in self.ints.items()}
+        raw_ok = _same_bits(col["raw"], col["old_raw"])
+        app_ok = _same_bits(col["applied"], col["old_applied"]) & (ints["enable"] == ints["old_enable"])
+        c = self.cmp
+        c.cycles += len(seq)
+        c.raw_equal += int(raw_ok.sum())
+        c.applied_equal += int(app_ok.sum())
+        c.verdict_equal += int((ints["verdict"] == ints["old_verdict"]).sum())
+        if self._diag_same_keys and len(self.diag_new):
+            k = len(self.codec.diag_fields)
+            same = _same_bits(np.array(self.diag_new).reshape(-1, k),
+                              np.array(self.diag_old).reshape(-1, k))
+            c.diag_equal += int(same.all(axis=1).sum())
+        bad = ~(raw_ok & app_ok)
+        if c.first_mismatch_seq is None and bad.any():
+            c.first_mismatch_seq = int(seq[np.argmax(bad)])
+        with np.errstate(invalid="ignore"):
+            d_raw = np.abs(col["raw"] - col["old_raw"])
+            d_app = col["applied"] - col["old_applied"]
+        d_raw, d_app = d_raw[np.isfinite(d_raw)], d_app[np.isfinite(d_app)]
+        if len(d_raw):
+            c.max_abs_raw_diff = max(c.max_abs_raw_diff, float(d_raw.max()))
+        if len(d_app):
+            c.max_abs_applied_diff = max(c.max_abs_applied_diff, float(np.abs(d_app).max()))
+            c.sum_sq_applied_diff += float((d_app * d_app).sum())
+        for a in (*self.cols.values(), *self.ints.values(), self.diag_new, self.diag_old):
+            del a[:]
 
     def event(self, t: float, kind: str, message: str, **fields: object) -> None:
         self.events.append((t, kind, message))
 
     def close(self) -> None:
-        pass
+        self.compare_block()
 
 
 # ---- the replay ---------------------------------------------------------------------------------
@@ -383,30 +451,32 @@ def replay(paths: Sequence[Path | str], *, controller: str | None = None,
         cycles.close()  # type: ignore[attr-defined] - a generator: releases the open file
 
 
-def _replay(run: LoggedRun, cycles: Iterator[CycleRecord], notes: list[str],
+def _replay(run: LoggedRun, cycles: Iterator[Values], notes: list[str],
             controller: str | None, sets: Sequence[str], keep_series: bool,
             log_metrics: bool) -> ReplayResult:
     cfg = replay_config(run.tree, controller, sets)
     same = controller is None and not sets
     ctrl = bringup.make_controller(cfg)
-    logged_metrics = _logged_metrics(run) if log_metrics else None
-    counted = _Counting(cycles, logged_metrics)
-    feed = _Feed(iter(counted))
-    if feed.at_end:
-        raise LogFormatError(f"{run.paths[0]}: the log holds no cycle")
-    sink = ReplayComparison(feed, keep_series)
+    metrics = _logged_metrics(run) if log_metrics else None
+    feed = _Feed(cycles, run.codec)
+    sink = ReplayComparison(feed, run.codec, keep_series, metrics)
     loop = ControlLoop(ReplayHardware(feed), ctrl, ReplayReference(feed), sink,
                        ReplayPacer(feed, cfg.loop.dt), cfg.limits, cfg.safety,
                        should_stop=lambda: feed.at_end)
     t0 = time.perf_counter()
-    result = loop.run(None)
+    result = loop.run(None)  # closes the sink: the last block is compared
     elapsed = time.perf_counter() - t0
-    last = feed.cur
-    duration = (last.tick.t + last.tick.dt) if last is not None else 0.0
+    last = feed.tick
+    duration = (last.t + last.dt) if last is not None else 0.0
     stopped = "end of log" if feed.at_end and result.trip is None else result.stopped_by
-    return ReplayResult(run, cfg.kind("controller"), same, sink.cmp, counted.n, stopped,
-                        result.trip, logged_metrics.summary() if logged_metrics else {},
-                        duration, elapsed, notes, sink.series)
+    logged = sink.cmp.cycles + (0 if feed.at_end else _count(cycles) + 1)
+    return ReplayResult(run, cfg.kind("controller"), same, sink.cmp, logged, stopped,
+                        result.trip, metrics.summary() if metrics else {}, duration, elapsed,
+                        notes, sink.series)
+
+
+def _count(it: Iterator[Any]) -> int:
+    return sum(1 for _ in it)
 
 
 def _logged_metrics(run: LoggedRun) -> MetricsAccumulator:
@@ -415,24 +485,9 @@ def _logged_metrics(run: LoggedRun) -> MetricsAccumulator:
     if logged_cfg.metrics.step:
         try:
             x_final = bringup.make_reference(logged_cfg)(1.0e9).x
-        except (ConfigError, Exception):  # noqa: BLE001 - metrics without overshoot then
+        except Exception:  # noqa: BLE001 - the metrics then go without overshoot
             x_final = None
     return MetricsAccumulator(logged_cfg.metrics, x_final)
-
-
-class _Counting:
-    """Passes the logged cycles through, counting them into the logged run's metrics."""
-
-    def __init__(self, cycles: Iterator[CycleRecord], metrics: MetricsAccumulator | None) -> None:
-        self.cycles, self.metrics, self.n = cycles, metrics, 0
-
-    def __iter__(self) -> Iterator[CycleRecord]:
-        add = self.metrics.add if self.metrics is not None else None
-        for rec in self.cycles:
-            self.n += 1
-            if add is not None:
-                add(rec)
-            yield rec
 
 
 # ---- the plot -----------------------------------------------------------------------------------

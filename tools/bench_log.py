@@ -40,7 +40,7 @@ from agc_rt.datalog import schema
 from agc_rt.datalog.mcap_sink import McapSink, run_metadata
 from agc_rt.datalog.options import LogConfig
 from agc_rt.loop import ControlLoop
-from agc_rt.replay import open_run, replay
+from agc_rt.replay import iter_records, replay
 from agc_rt.timing import PeriodicPacer
 from agc_rt.types import CycleRecord
 
@@ -135,9 +135,9 @@ def segment(cond: str, seconds: float, folder: Path, rep: int, sets: list[str]) 
 
 def codec_costs(path: Path, n: int = 3000) -> dict[str, float]:
     """Per-record encode and decode cost of the two JSON backends, on logged records."""
-    run, cycles, _ = open_run([path])
-    recs = [r for _, r in zip(range(n), cycles)]
-    cycles.close()  # type: ignore[attr-defined]
+    it = iter_records([path])
+    recs = [r for _, r in zip(range(n), it)]
+    it.close()  # type: ignore[attr-defined]
     diag = tuple(recs[0].diag)
     out = {}
     for backend in (schema.STDLIB, schema.ORJSON):
