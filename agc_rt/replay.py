@@ -29,6 +29,8 @@ from array import array
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
+import numpy as np
+
 from agc_rt import bringup
 from agc_rt.config import AppConfig, apply_set, resolve, yaml_load
 from agc_rt.datalog.logfile import CYCLE_TOPIC
@@ -41,7 +43,7 @@ from agc_rt.metrics import MetricsAccumulator
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick
 
 _D = struct.Struct("<d")
-Values = tuple  # flat cycle values in CycleCodec.keys order
+Cycle = dict  # one decoded /agc/cycle message, floats restored (CycleCodec.cycle)
 
 
 def same_float(a: float, b: float) -> bool:
@@ -61,10 +63,11 @@ class LoggedRun:
     codec: CycleCodec  #: the cycle layout of the log
 
 
-def open_run(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[Values], list[str]]:
-    """The run's metadata and a lazy iterator over its logged cycles (flat values, see
-    :meth:`CycleCodec.values`), part after part. The third value collects damage notes as the
-    parts are read. Close the iterator (a generator) if it is not read to its end.
+def open_run(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[Cycle], list[str]]:
+    """The run's metadata and a lazy iterator over its logged cycles (decoded JSON objects with
+    the floats restored, see :meth:`CycleCodec.cycle`), part after part. The third value
+    collects damage notes as the parts are read. Close the iterator (a generator) if it is not
+    read to its end.
 
     :raises LogFormatError: not an agc_rt log, or no config in it.
     """
@@ -83,7 +86,7 @@ def open_run(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[Values], 
         first.close()
         raise
 
-    def all_cycles() -> Iterator[Values]:
+    def all_cycles() -> Iterator[Cycle]:
         if head is not None:
             yield head
         yield from it  # closing this generator closes the file being read
@@ -95,8 +98,8 @@ def iter_records(paths: Sequence[Path | str]) -> Iterator[CycleRecord]:
     """The logged cycles as records (slower than the flat values; for tools and tests)."""
     run, cycles, _ = open_run(paths)
     with contextlib.closing(cycles):  # type: ignore[type-var]
-        for values in cycles:
-            yield run.codec.record_of(values)
+        for d in cycles:
+            yield run.codec.unflatten(d)
 
 
 def _logged_run(first: LogScan, paths: list[Path], codecs: list[CycleCodec]) -> LoggedRun:
@@ -116,7 +119,7 @@ def _logged_run(first: LogScan, paths: list[Path], codecs: list[CycleCodec]) -> 
 
 
 def _cycle_values(first: LogScan, rest: Sequence[Path], notes: list[str],
-                  codecs: list[CycleCodec]) -> Iterator[Values]:
+                  codecs: list[CycleCodec]) -> Iterator[Cycle]:
     for scan in (first, *(LogScan(p) for p in rest)):
         with scan:
             cid = None
@@ -129,9 +132,9 @@ def _cycle_values(first: LogScan, rest: Sequence[Path], notes: list[str],
                         raise LogFormatError(f"{scan.path}: another cycle layout than "
                                              f"{first.path}: not a part of the same run")
                     codecs.append(codec)
-                    values = codec.values
+                    cycle = codec.cycle
                 if m.channel_id == cid:
-                    yield values(m.data)
+                    yield cycle(m.data)
         note = damage_note(scan)
         if note:
             notes.append(f"{scan.path}: {note}")
@@ -156,13 +159,13 @@ def replay_config(tree: dict[str, Any], controller: str | None = None,
 class _Feed:
     """The logged cycle the loop is at (values and the loop's inputs), and a look-ahead."""
 
-    def __init__(self, cycles: Iterator[Values], codec: CycleCodec) -> None:
+    def __init__(self, cycles: Iterator[Cycle], codec: CycleCodec) -> None:
         self.it, self.inputs_of = cycles, codec.inputs_of
-        self.cur: Values | None = None
+        self.cur: Cycle | None = None
         self.tick: Tick | None = None
         self.meas: Measurement | None = None
         self.ref: Reference | None = None
-        self.nxt: Values | None = next(self.it, None)
+        self.nxt: Cycle | None = next(self.it, None)
 
     def advance(self) -> Tick:
         if self.nxt is None:
@@ -265,8 +268,6 @@ class CommandComparison:
 
 def _same_bits(a: Any, b: Any) -> Any:
     """Element-wise: identical bits, or both NaN."""
-    import numpy as np
-
     return (a.view(np.int64) == b.view(np.int64)) | (np.isnan(a) & np.isnan(b))
 
 
@@ -282,11 +283,7 @@ class ReplayComparison:
         self.cmp = CommandComparison()
         self.events: list[tuple[float, str, str]] = []
         self.keep = keep_series
-        idx = {k: i for i, k in enumerate(codec.keys)}
-        self._i = [idx[k] for k in ("raw_omega", "applied_omega", "applied_enable", "verdict",
-                                    "tick_seq")]
-        self._diag = slice(idx[f"diag_{codec.diag_fields[0]}"],
-                           idx[f"diag_{codec.diag_fields[-1]}"] + 1) if codec.diag_fields else None
+        self._diag_keys = [f"diag_{k}" for k in codec.diag_fields]
         self._diag_same_keys: bool | None = None
         self.cols: dict[str, array] = {k: array("d") for k in  # type: ignore[type-arg]
                                        ("raw", "applied", "old_raw", "old_applied")}
@@ -299,32 +296,31 @@ class ReplayComparison:
     def put(self, rec: CycleRecord) -> None:
         v = self.feed.cur
         assert v is not None
-        i_raw, i_app, i_en, i_ver, i_seq = self._i
         c, n = self.cols, self.ints
         c["raw"].append(rec.raw.omega)
         c["applied"].append(rec.applied.omega)
-        c["old_raw"].append(v[i_raw])
-        c["old_applied"].append(v[i_app])
+        c["old_raw"].append(v["raw_omega"])
+        c["old_applied"].append(v["applied_omega"])
         n["enable"].append(rec.applied.enable)
-        n["old_enable"].append(v[i_en])
+        n["old_enable"].append(v["applied_enable"])
         n["verdict"].append(rec.verdict)
-        n["old_verdict"].append(v[i_ver])
-        n["seq"].append(v[i_seq])
-        if self._diag is not None:
+        n["old_verdict"].append(v["verdict"])
+        n["seq"].append(rec.tick.seq)
+        if self._diag_keys:
             if self._diag_same_keys is None:
                 self._diag_same_keys = tuple(rec.diag) == self.codec.diag_fields
             if self._diag_same_keys:
                 self.diag_new.extend(rec.diag.values())
-                self.diag_old.extend(v[self._diag])
+                self.diag_old.extend([v[k] for k in self._diag_keys])
         if self.metrics is not None:
-            self.metrics.add(self.codec.record_of(v))
+            self.metrics.add(self.codec.unflatten(v))
         if self.keep:
             s = self.series
             s["t"].append(rec.tick.t)
             s["x"].append(rec.meas.x)
             s["ref_x"].append(rec.ref.x)
-            s["logged_raw"].append(v[i_raw])
-            s["logged_applied"].append(v[i_app])
+            s["logged_raw"].append(v["raw_omega"])
+            s["logged_applied"].append(v["applied_omega"])
             s["raw"].append(rec.raw.omega)
             s["applied"].append(rec.applied.omega)
         if len(n["seq"]) >= self.BLOCK:
@@ -332,8 +328,6 @@ class ReplayComparison:
 
     def compare_block(self) -> None:
         """Fold the collected cycles into the comparison and start a new block."""
-        import numpy as np
-
         seq = np.array(self.ints["seq"], dtype=np.int64)
         if not len(seq):
             return
@@ -451,7 +445,7 @@ def replay(paths: Sequence[Path | str], *, controller: str | None = None,
         cycles.close()  # type: ignore[attr-defined] - a generator: releases the open file
 
 
-def _replay(run: LoggedRun, cycles: Iterator[Values], notes: list[str],
+def _replay(run: LoggedRun, cycles: Iterator[Cycle], notes: list[str],
             controller: str | None, sets: Sequence[str], keep_series: bool,
             log_metrics: bool) -> ReplayResult:
     cfg = replay_config(run.tree, controller, sets)
@@ -501,7 +495,6 @@ def plot(result: ReplayResult, out: Path | str) -> Path:
         import matplotlib.pyplot as plt
     except ImportError as err:
         raise ConfigError("--plot needs matplotlib (pip install 'agc_rt[plot]')") from err
-    import numpy as np
 
     s = {k: np.frombuffer(v, dtype=float) if len(v) else np.zeros(0) for k, v in result.series.items()}
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8.0, 7.5))

@@ -10,7 +10,7 @@ drift hits them alike, each repetition in a rotated order:
 
 * ``off``           no log (a sink that does nothing, behind the same probe)
 * ``process``       McapSink, writer process fed by the shared-memory ring (the default),
-                    running under SCHED_IDLE
+                    at nice 10
 * ``process-normal`` the same with the writer at the control process's own priority
 * ``thread``        McapSink, writer thread in the control process (orjson)
 * ``thread-json``   the same with the standard library's json (what orjson replaced)
@@ -106,7 +106,7 @@ def segment(cond: str, seconds: float, folder: Path, rep: int, sets: list[str]) 
         if cond == "thread-json":
             schema.DEFAULT_BACKEND = schema.STDLIB  # the thread writer's codec picks it up
         opts = LogConfig(writer="process" if cond.startswith("process") else "thread",
-                         writer_priority="normal" if cond == "process-normal" else "idle")
+                         writer_priority="normal" if cond == "process-normal" else "low")
         inner = McapSink(path, opts, meta=run_metadata(cfg, opts.writer),
                          config_yaml=yaml_dump(cfg.tree), diag_fields=ctrl.diag_fields)
     probe = Probe(inner)
@@ -124,6 +124,7 @@ def segment(cond: str, seconds: float, folder: Path, rep: int, sets: list[str]) 
         "put_max_us": max(probe.put_ns[WARMUP:], default=0) / 1e3,
         "late_p50_us": pct(late, 50) * 1e6, "late_p99_us": pct(late, 99) * 1e6,
         "missed": sum(probe.missed[WARMUP:]),
+        "miss_events": sum(1 for m in probe.missed[WARMUP:] if m),
         "periods": n - WARMUP + sum(probe.missed[WARMUP:]),
     }
     if cond != "off":
@@ -174,6 +175,11 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "median_late_p99_us": statistics.median(r["late_p99_us"] for r in rs),
             "missed": sum(r["missed"] for r in rs),
             "missed_pct": 100.0 * sum(r["missed"] for r in rs) / max(1, sum(r["periods"] for r in rs)),
+            # a host stall of 300 ms is 300 missed periods but one event: the median over
+            # segments of events per 1000 cycles is what the host's noise disturbs least
+            "miss_events": sum(r["miss_events"] for r in rs),
+            "median_miss_events_per_1000": statistics.median(
+                1000.0 * r["miss_events"] / max(1, r["cycles"] - WARMUP) for r in rs),
             "drops": sum(r.get("drops", 0) for r in rs),
             "bytes_per_cycle": statistics.median(r["bytes_per_cycle"] for r in rs) if cond != "off" else None,
         }
@@ -182,6 +188,8 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         for cond, t in table.items():
             t["late_p50_minus_off_us"] = t["median_late_p50_us"] - off["median_late_p50_us"]
             t["missed_vs_off"] = t["missed"] / off["missed"] if off["missed"] else None
+            base = off["median_miss_events_per_1000"]
+            t["miss_events_vs_off"] = t["median_miss_events_per_1000"] / base if base else None
     return table
 
 
@@ -205,17 +213,20 @@ def main() -> None:
         for cond in order:
             row = segment(cond, args.seconds, folder, rep, args.sets)
             rows.append(row)
-            print(f"  rep {rep} {cond:<12} put p50/p99 {row['put_p50_us']:6.2f}/{row['put_p99_us']:6.2f} us"
-                  f"  late p50/p99 {row['late_p50_us']:7.1f}/{row['late_p99_us']:8.1f} us"
-                  f"  missed {row['missed']:4d}  drops {row.get('drops', '-')}", flush=True)
+            print(f"  rep {rep} {cond:<14} put p50/p99 {row['put_p50_us']:6.2f}/{row['put_p99_us']:6.2f} us"
+                  f"  late p50/p99 {row['late_p50_us']:6.2f}/{row['late_p99_us']:8.1f} us"
+                  f"  missed {row['missed']:4d} in {row['miss_events']:3d} events"
+                  f"  drops {row.get('drops', '-')}", flush=True)
     table = summarise(rows)
-    print("\ncondition       put p50   put p99  late p50  late p99  d(late p50)  missed (%)      vs off  drops  B/cycle")
+    print("\ncondition       put p50/p99 [us]  late p50/p99 [us]  d(late p50)  missed periods  "
+          "miss events/1000 (vs off)  drops  B/cycle")
     for cond, t in table.items():
-        ratio = f"{t['missed_vs_off']:.2f}" if t.get("missed_vs_off") is not None else "-"
+        ratio = f"{t['miss_events_vs_off']:.2f}" if t.get("miss_events_vs_off") is not None else "-"
         bpc = f"{t['bytes_per_cycle']:.0f}" if t["bytes_per_cycle"] is not None else "-"
-        print(f"{cond:<14} {t['put_p50_us']:7.2f}  {t['put_p99_us']:8.2f}  {t['median_late_p50_us']:8.1f}"
-              f"  {t['median_late_p99_us']:8.1f}  {t['late_p50_minus_off_us']:+10.2f}  "
-              f"{t['missed']:6d} ({t['missed_pct']:.2f})  {ratio:>6}  {t['drops']:5d}  {bpc:>7}")
+        print(f"{cond:<14} {t['put_p50_us']:7.2f}/{t['put_p99_us']:7.2f}  "
+              f"{t['median_late_p50_us']:7.2f}/{t['median_late_p99_us']:8.1f}  "
+              f"{t['late_p50_minus_off_us']:+10.2f}  {t['missed']:6d} ({t['missed_pct']:.2f} %)  "
+              f"{t['median_miss_events_per_1000']:8.2f} ({ratio:>5})  {t['drops']:5d}  {bpc:>7}")
     result: dict[str, Any] = {"segments": rows, "table": table}
     logs = [r["path"] for r in rows if r["cond"] == "process"]
     if logs:

@@ -134,12 +134,16 @@ class McapSink:
         self.path = Path(path)
         meta = dict(meta if meta is not None else run_metadata(None, cfg.writer))
         meta["writer"] = cfg.writer
+        #: wait for room instead of dropping (lockstep: virtual time has no deadline)
+        self.wait_when_full = cfg.when_full == "wait"
         diag = tuple(diag_fields) if diag_fields is not None else None
         self._writer: _ThreadWriter | _ProcessWriter
         if cfg.writer == "thread":
-            self._writer = _ThreadWriter(LogFile(self.path, cfg, meta, config_yaml, diag), cfg)
+            self._writer = _ThreadWriter(LogFile(self.path, cfg, meta, config_yaml, diag), cfg,
+                                         self.wait_when_full)
         else:
-            self._writer = _ProcessWriter(self.path, cfg, meta, config_yaml, diag)
+            self._writer = _ProcessWriter(self.path, cfg, meta, config_yaml, diag,
+                                          self.wait_when_full)
         #: O(1) hand-offs, bound once so the control thread pays one call
         self.put: Callable[[CycleRecord], None] = self._writer.put  # type: ignore[method-assign]
         self.put_frame: Callable[[float, int, bytes, bool], None] = (  # type: ignore[method-assign]
@@ -148,7 +152,8 @@ class McapSink:
         atexit.register(self.close)
 
     def put(self, rec: CycleRecord) -> None:  # replaced per instance in __init__
-        """Hand one record to the writer; O(1), never blocks, drops and counts when full."""
+        """Hand one record to the writer; O(1), never blocks, drops and counts when full
+        (``when_full: wait``, for lockstep runs only, waits for room instead)."""
 
     def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:  # replaced
         """Hand one CAN frame to the writer (the driver calls this for every frame)."""
@@ -190,7 +195,7 @@ def _ignore_frame(t: float, can_id: int, data: bytes, is_tx: bool) -> None:
 class _ThreadWriter:
     pid = None
 
-    def __init__(self, logfile: LogFile, cfg: LogConfig) -> None:
+    def __init__(self, logfile: LogFile, cfg: LogConfig, wait: bool) -> None:
         self.lf, self.cfg = logfile, cfg
         self.q: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self.drops = [0, 0]  #: cycles, frames (mutated by the control thread only)
@@ -199,13 +204,13 @@ class _ThreadWriter:
         qsize, qput = q.qsize, q.put
 
         def put(rec: CycleRecord) -> None:
-            if qsize() < cap:
+            if qsize() < cap or (wait and self._room()):
                 qput(rec)
             else:
                 drops[0] += 1
 
         def put_frame(t: float, can_id: int, data: bytes, is_tx: bool) -> None:
-            if qsize() < cap:
+            if qsize() < cap or (wait and self._room()):
                 qput((1, t, can_id, bytes(data), is_tx))
             else:
                 drops[1] += 1
@@ -213,6 +218,14 @@ class _ThreadWriter:
         self.put, self.put_frame = put, put_frame
         self.thread = threading.Thread(target=self._run, name="agc-log-writer", daemon=True)
         self.thread.start()
+
+    def _room(self) -> bool:
+        """Wait until the queue has room (False if the writer has failed or stopped)."""
+        while self.q.qsize() >= self.cfg.queue_size:
+            if self.failed or not self.thread.is_alive():
+                return False
+            time.sleep(0.0005)
+        return True
 
     def event(self, t: float, kind: str, message: str, fields: dict[str, Any]) -> None:
         self.q.put((0, t, kind, message, fields))  # events are rare: never dropped
@@ -303,8 +316,8 @@ def send_message(fd: int, obj: Any) -> None:
 
 class _ProcessWriter:
     def __init__(self, path: Path, cfg: LogConfig, meta: dict[str, str], config_yaml: str | None,
-                 diag_fields: tuple[str, ...] | None) -> None:
-        self.cfg = cfg
+                 diag_fields: tuple[str, ...] | None, wait: bool) -> None:
+        self.cfg, self.wait = cfg, wait
         self.paths = [path]
         # the cycle ring's slot layout follows the diag keys; unknown keys get room for the most
         n_diag = len(diag_fields) if diag_fields is not None else MAX_LEARNT_DIAG
@@ -332,7 +345,7 @@ class _ProcessWriter:
             self._abandon()
             raise OSError(f"log writer process failed to start: {reply}")
         os.set_blocking(self.pipe, False)  # an event never blocks the loop (<= PIPE_BUF: atomic)
-        self.frames = Ring(self.mm, cyc_bytes, FRAME_RECORD, fcap)
+        self.frames = Ring(self.mm, cyc_bytes, FRAME_RECORD, fcap, self._room if wait else None)
         self.cycles: Ring | None = None
         self._learnt: Callable[[CycleRecord], None] | None = None
         self.put = self._first_put if diag_fields is None else self._make_put(diag_fields)
@@ -345,7 +358,8 @@ class _ProcessWriter:
 
     def _make_put(self, diag_fields: Sequence[str]) -> Callable[[CycleRecord], None]:
         codec = CycleCodec(diag_fields)
-        self.cycles = Ring(self.mm, 0, struct.Struct(codec.pack_format(REASON_BYTES)), self.cap)
+        self.cycles = Ring(self.mm, 0, struct.Struct(codec.pack_format(REASON_BYTES)), self.cap,
+                           self._room if self.wait else None)
         flatten, push = codec.make_flatten(text_as_bytes=True), self.cycles.push
 
         def put(rec: CycleRecord) -> None:
@@ -361,6 +375,14 @@ class _ProcessWriter:
             self._send(("diag", keys))  # reaches the writer before the first slot is read
             self._learnt = self._make_put(keys)
         self._learnt(rec)
+
+    def _room(self, ring: Ring) -> bool:
+        """Wait until ``ring`` has room (False if the writer process is gone)."""
+        while ring.full():
+            if self.proc.poll() is not None:
+                return False
+            time.sleep(0.0005)
+        return True
 
     def _reply(self, timeout: float) -> str:
         assert self.proc.stdout is not None
@@ -469,6 +491,8 @@ def build_sink(cfg: Any, path: Path | str | None = None) -> McapSink:
     from agc_rt.config import yaml_dump
 
     opts = log_config(cfg)
+    if opts.when_full == "auto":
+        opts = dataclasses.replace(opts, when_full="wait" if cfg.loop.clock == "lockstep" else "drop")
     if path is None:
         path = Path(opts.path) if opts.path else start_time_name(Path(opts.dir))
     try:

@@ -23,9 +23,12 @@ class LogConfig:
     rotate_s: float | None = None  #: [s] of log time per part (None = never)
     queue_size: int = 16384  #: cycle records the hand-off holds (16 s at 1 kHz) before dropping
     writer: Literal["thread", "process"] = "process"  #: where encoding runs (tools/bench_log.py)
-    #: the writer process's scheduling: idle = SCHED_IDLE (runs only on otherwise idle CPU
-    #: time, never delays the loop's wake-up), normal = inherited from the control process
-    writer_priority: Literal["idle", "normal"] = "idle"
+    #: the writer process's scheduling: low = nice 10 and SCHED_OTHER (a waking loop goes
+    #: first; a policy like SCHED_FIFO is not handed down), normal = as the control process
+    writer_priority: Literal["low", "normal"] = "low"
+    #: a full hand-off: drop (and count) the record, or wait for room; auto waits in lockstep
+    #: (virtual time has no deadline to miss) and drops in real time
+    when_full: Literal["auto", "drop", "wait"] = "auto"
     frames: bool = True  #: log every CAN frame on /can/frames when the hardware has a bus
 
     def __post_init__(self) -> None:

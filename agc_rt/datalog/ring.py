@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import mmap
 import struct
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 _U64 = struct.Struct("<Q")
 HEADER = 192
@@ -35,8 +35,12 @@ N_STATS = 12
 class Ring:
     """One ring at ``offset`` in ``buf`` (an mmap shared by both processes)."""
 
-    def __init__(self, buf: mmap.mmap, offset: int, record: struct.Struct, capacity: int) -> None:
+    def __init__(self, buf: mmap.mmap, offset: int, record: struct.Struct, capacity: int,
+                 wait: Callable[[Ring], bool] | None = None) -> None:
+        """:param wait: called when the ring is full; returns True once there is room (the
+            producer then pushes), False to drop. None drops at once."""
         self.buf, self.base, self.record, self.capacity = buf, offset, record, capacity
+        self.wait = wait
         self.slots = offset + HEADER
         self.slot_size = record.size
         self._w = self._get(W_IDX)  #: producer's own copy of the write index
@@ -59,7 +63,7 @@ class Ring:
         w = self._w
         if w - self._r_seen >= self.capacity:
             self._r_seen = self._get(R_IDX)
-            if w - self._r_seen >= self.capacity:
+            if w - self._r_seen >= self.capacity and not (self.wait and self.wait(self)):
                 self.drops += 1
                 self._set(DROPS, self.drops)
                 return False
@@ -67,6 +71,10 @@ class Ring:
         self._w = w + 1
         _U64.pack_into(self.buf, self.base, w + 1)  # publish after the slot is written
         return True
+
+    def full(self) -> bool:
+        self._r_seen = self._get(R_IDX)
+        return self._w - self._r_seen >= self.capacity
 
     def close(self) -> None:
         self._set(CLOSED, 1)

@@ -204,9 +204,9 @@ class CycleCodec:
         #: record -> tuple in ``keys`` order (the writer thread's hand-off)
         self.flatten: Callable[[CycleRecord], tuple[Any, ...]] = self.make_flatten()
         self._unflatten: Callable[[dict[str, Any]], CycleRecord] = self._make_unflatten()
-        self._values_of: Callable[[dict[str, Any]], tuple[Any, ...]] = self._make_values_of()
-        #: flat values -> (Tick, Measurement, Reference): what a replay feeds the loop
-        self.inputs_of: Callable[[Sequence[Any]], tuple[Tick, Measurement, Reference]] = (
+        self._float_keys = tuple(f.key for f in self.fields if f.kind is float)
+        #: a :meth:`cycle` dict -> (Tick, Measurement, Reference): what a replay feeds the loop
+        self.inputs_of: Callable[[dict[str, Any]], tuple[Tick, Measurement, Reference]] = (
             self._make_inputs_of())
 
     # -- code generation: straight-line attribute access is ~5x faster than a loop over paths
@@ -273,46 +273,39 @@ class CycleCodec:
         exec(src, namespace)  # noqa: S102 - source built from dataclass field names only
         return namespace["unflatten"]  # type: ignore[no-any-return]
 
-    def _make_values_of(self) -> Callable[[dict[str, Any]], tuple[Any, ...]]:
-        parts = [f"(v if (v := d[{f.key!r}]).__class__ is float else F(v))" if f.kind is float
-                 else f"d[{f.key!r}]" for f in self.fields]
-        src = "def values_of(d):\n    return (" + ", ".join(parts) + ",)\n"
-        namespace: dict[str, Any] = {"F": to_float}
-        exec(src, namespace)  # noqa: S102 - source built from dataclass field names only
-        return namespace["values_of"]  # type: ignore[no-any-return]
-
-    def _make_inputs_of(self) -> Callable[[Sequence[Any]], tuple[Tick, Measurement, Reference]]:
-        index = {f.key: i for i, f in enumerate(self.fields)}
+    def _make_inputs_of(self) -> Callable[[dict[str, Any]], tuple[Tick, Measurement, Reference]]:
+        kinds = {f.key: f for f in self.fields}
 
         def args(prefix: str, cls: type) -> str:
             out = []
             for sub in dataclasses.fields(cls):
-                f = self.fields[index[f"{prefix}_{sub.name}"]]
-                v = f"v[{index[f.key]}]"
+                f = kinds[f"{prefix}_{sub.name}"]
+                v = f"d[{f.key!r}]"
                 out.append(f"{f.enum.__name__}[{v}]" if f.enum is not None else v)
             return ", ".join(out)
 
-        src = ("def inputs_of(v):\n    return (Tick(" + args("tick", Tick) + "), Measurement("
+        src = ("def inputs_of(d):\n    return (Tick(" + args("tick", Tick) + "), Measurement("
                + args("meas", Measurement) + "), Reference(" + args("ref", Reference) + "))\n")
         namespace: dict[str, Any] = {"Tick": Tick, "Measurement": Measurement,
                                      "Reference": Reference, **_ENUMS}
         exec(src, namespace)  # noqa: S102 - source built from dataclass field names only
         return namespace["inputs_of"]  # type: ignore[no-any-return]
 
-    def record_of(self, values: Sequence[Any]) -> CycleRecord:
-        """Flat values (as :meth:`values` gives them) back to a record."""
-        return self.unflatten(dict(zip(self.keys, values)))
-
-    def values(self, data: bytes | str) -> tuple[Any, ...]:
-        """A ``/agc/cycle`` message as flat values (floats restored, enums as integers).
+    def cycle(self, data: bytes | str) -> dict[str, Any]:
+        """A ``/agc/cycle`` message as its JSON object with every float restored (null -> NaN,
+        "Infinity" -> inf); enums stay integers.
 
         :raises LogFormatError: as :meth:`decode`.
         """
         d = self.loads(data)
+        fix = to_float
         try:
-            return self._values_of(d)
+            for k in self._float_keys:
+                if d[k].__class__ is not float:
+                    d[k] = fix(d[k])
         except KeyError as err:
             raise LogFormatError(f"cycle message lacks the key {err.args[0]!r}") from None
+        return d
 
     # -- values <-> JSON
     def to_dict(self, values: Sequence[Any]) -> dict[str, Any]:

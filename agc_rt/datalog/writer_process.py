@@ -138,19 +138,18 @@ class WriterProcess:
             r.set_stat(word, value)
 
 
-def lower_priority() -> str:
-    """Run only when a CPU would otherwise idle (SCHED_IDLE), so a waking control loop never
-    waits behind the writer; a control process under SCHED_FIFO would also hand that policy
-    down to a child it starts. Falls back to the highest nice value."""
+def lower_priority() -> None:
+    """nice 10 under SCHED_OTHER: a waking control loop preempts the writer at once, yet the
+    writer still gets its share when a CPU is contended (SCHED_IDLE starves it behind a busy
+    lockstep loop). A control process under SCHED_FIFO would also hand that policy down."""
     try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))  # type: ignore[attr-defined]
-        return "SCHED_IDLE"
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except (AttributeError, OSError):
-        try:
-            os.nice(19)
-        except OSError:
-            return "unchanged"
-        return "nice 19"
+        pass
+    try:
+        os.nice(10)
+    except OSError:
+        pass
 
 
 def main(argv: list[str]) -> int:
@@ -165,7 +164,7 @@ def main(argv: list[str]) -> int:
     except Exception as err:  # noqa: BLE001 - reported to the parent, which raises it
         print(f"error: {type(err).__name__}: {err}", flush=True)
         return 1
-    if writer.cfg.writer_priority == "idle":
+    if writer.cfg.writer_priority == "low":
         lower_priority()
     print("ok", flush=True)
     os.set_blocking(pipe.fd, False)

@@ -119,6 +119,36 @@ def test_a_full_queue_drops_counts_and_logs_the_drops(tmp_path: Path, writer: st
     assert any("gap" in e and "10 cycle" in e for e in rep.errors)
 
 
+@pytest.mark.parametrize("writer", WRITERS)
+def test_in_lockstep_a_full_queue_waits_and_loses_nothing(tmp_path: Path, writer: str) -> None:
+    path = tmp_path / "wait.mcap"
+    cap = 32
+    sink = McapSink(path, LogConfig(writer=writer, queue_size=cap, when_full="wait"),  # type: ignore[arg-type]
+                    diag_fields=DIAG)
+    release, k0 = stall_writer(sink)
+    producer = threading.Thread(target=lambda: [sink.put(record(k)) for k in range(k0, k0 + 3 * cap)])
+    producer.start()
+    wait_until(lambda: queued(sink) >= cap)  # the producer now waits for room
+    assert producer.is_alive()
+    release()
+    producer.join(timeout=20.0)
+    sink.close()
+    assert sink.stats().drops == 0
+    assert [d["tick_seq"] for _, d in read_back(path)["/agc/cycle"]] == list(range(3 * cap + k0))
+
+
+def queued(sink: McapSink) -> int:
+    w = sink._writer
+    return w.cycles.pending() if sink.cfg.writer == "process" else w.q.qsize()  # type: ignore[union-attr]
+
+
+def test_build_sink_waits_in_lockstep_and_drops_in_real_time(tmp_path: Path) -> None:
+    for clock, mode in (("lockstep", True), ("realtime", False)):
+        sink = build_sink(load([], [f"loop.clock={clock}", "log.writer=thread"]), tmp_path / f"{clock}.mcap")
+        assert sink.wait_when_full is mode
+        sink.close()
+
+
 def stall_writer(sink: McapSink) -> tuple[Callable[[], None], int]:
     """Hold the writer still so the hand-off fills up; the release and the next cycle number."""
     w = sink._writer
