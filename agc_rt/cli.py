@@ -113,12 +113,6 @@ def _not_built(name: str, issue: str) -> None:
     sys.exit(EXIT_USAGE)
 
 
-@click.command(context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
-def agc_sim() -> None:
-    """The simulated mill as its own process on a named CAN bus."""
-    _not_built("agc-sim", "the CAN link, issue 4")
-
-
 EXIT_MISMATCH = 1  #: agc-replay: the logged controller did not reproduce the log; doctor: problems
 EXIT_UNREADABLE = 3  #: agc-replay / agc-log: the file cannot be read as an agc_rt log
 
