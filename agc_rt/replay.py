@@ -35,6 +35,7 @@ from agc_rt import bringup
 from agc_rt.config import AppConfig, apply_set, resolve, yaml_load
 from agc_rt.datalog.logfile import CYCLE_TOPIC
 from agc_rt.datalog.reader import LogScan, codec_for
+from agc_rt.registry import CONTROLLERS
 from agc_rt.datalog.schema import CycleCodec, LogFormatError
 from agc_rt.errors import ConfigError
 from agc_rt.logtools import damage_note
@@ -148,7 +149,11 @@ def replay_config(tree: dict[str, Any], controller: str | None = None,
     """
     tree = copy.deepcopy(tree)
     if controller is not None:
-        tree["controller"] = {"kind": controller}
+        # keep each kind's own defaults (the side-by-side sub-mappings), not the flat keys that
+        # tuned the logged kind
+        logged = tree.get("controller") or {}
+        tree["controller"] = {"kind": controller, **{k: v for k, v in logged.items()
+                                                     if k in CONTROLLERS and isinstance(v, dict)}}
     for s in sets:
         tree = apply_set(tree, s)
     tree.setdefault("loop", {})

@@ -46,7 +46,7 @@ from agc_rt.types import CycleRecord
 
 CONDITIONS = ("off", "process", "process-normal", "thread", "thread-json")
 WARMUP = 200  #: cycles left out at the start of each segment
-SETTINGS = ["reference.kind=sine", "loop.clock=realtime"]
+SETTINGS = ["reference.kind=sine", "loop.clock=realtime", "hardware.kind=sim"]  # no bus: the log alone
 
 
 class NullSink:
