@@ -177,6 +177,7 @@ class McapSink:
             return
         self.closed = True
         atexit.unregister(self.close)
+        self.put, self.put_frame = _ignore_put, _ignore_frame  # type: ignore[method-assign]
         try:
             self._writer.close()
         except Exception as err:  # the loop's shutdown path must go on
@@ -191,6 +192,10 @@ def _ignore_frame(t: float, can_id: int, data: bytes, is_tx: bool) -> None:
     pass
 
 
+def _ignore_put(rec: CycleRecord) -> None:
+    pass
+
+
 # ---- the thread writer ---------------------------------------------------------------------------
 class _ThreadWriter:
     pid = None
@@ -200,6 +205,7 @@ class _ThreadWriter:
         self.q: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self.drops = [0, 0]  #: cycles, frames (mutated by the control thread only)
         self.failed = False
+        self.bad = 0  #: messages skipped because they could not be encoded
         cap, q, drops = cfg.queue_size, self.q, self.drops
         qsize, qput = q.qsize, q.put
 
@@ -265,9 +271,14 @@ class _ThreadWriter:
     def _guard(self, fn: Callable[..., None], *args: Any) -> None:
         try:
             fn(*args)
-        except Exception as err:  # disk full, permissions: stop writing, keep the loop alive
+        except OSError as err:  # disk full, permissions: stop writing, keep the loop alive
             self.failed = True
             log.error("log writer failed, the log ends here: %s: %s", type(err).__name__, err)
+        except Exception as err:  # one message that cannot be encoded: skip it, go on
+            self.bad += 1
+            if self.bad == 1:
+                log.error("log writer skipped a message it cannot encode: %s: %s",
+                          type(err).__name__, err)
 
     def stats(self) -> SinkStats:
         s = self.lf.stats
@@ -351,8 +362,13 @@ class _ProcessWriter:
         self.put = self._first_put if diag_fields is None else self._make_put(diag_fields)
         push_frame = self.frames.push
 
+        frames = self.frames
+
         def put_frame(t: float, can_id: int, data: bytes, is_tx: bool) -> None:
-            push_frame((t, can_id, is_tx, len(data), data))
+            try:
+                push_frame((t, can_id, is_tx, len(data), data))
+            except (struct.error, TypeError, ValueError, OverflowError):
+                frames.drops += 1
 
         self.put_frame = put_frame
 
@@ -360,10 +376,14 @@ class _ProcessWriter:
         codec = CycleCodec(diag_fields)
         self.cycles = Ring(self.mm, 0, struct.Struct(codec.pack_format(REASON_BYTES)), self.cap,
                            self._room if self.wait else None)
-        flatten, push = codec.make_flatten(text_as_bytes=True), self.cycles.push
+        ring = self.cycles
+        flatten, push = codec.make_flatten(text_as_bytes=True), ring.push
 
         def put(rec: CycleRecord) -> None:
-            push(flatten(rec))
+            try:
+                push(flatten(rec))
+            except (struct.error, TypeError, ValueError, OverflowError):
+                ring.drops += 1  # a value that fits no slot (e.g. seq >= 2**63): never raise
 
         return put
 

@@ -90,6 +90,7 @@ class WriterProcess:
         self.reason_bytes = int(start.get("reason_bytes", REASON_BYTES))
         self.reported = [0, 0]
         self.last_t = 0.0
+        self.bad = 0  #: records skipped because they could not be encoded
         if start["diag_fields"] is not None:
             self._set_diag(start["diag_fields"])
 
@@ -113,7 +114,12 @@ class WriterProcess:
         if self.cycles is not None and self.codec is not None:
             from_packed = self.codec.from_packed
             for values in self.cycles.drain(BATCH):
-                lf.cycle_values(from_packed(values))
+                try:
+                    lf.cycle_values(from_packed(values))
+                except (TypeError, ValueError, OverflowError) as err:  # skip it, go on
+                    self.bad += 1
+                    if self.bad == 1:
+                        print(f"agc_rt log writer: skipped a record: {err}", file=sys.stderr)
                 self.last_t = values[1]
                 n += 1
         for t, can_id, is_tx, length, data in self.frames.drain(BATCH * 4):

@@ -3,6 +3,7 @@ the JSON Schemas stored in the file), drops, rotation, and what a SIGKILL leaves
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -24,6 +25,7 @@ from agc_rt.datalog.mcap_sink import McapSink, build_sink
 from agc_rt.datalog.options import LogConfig
 from agc_rt.datalog.reader import LogScan
 from agc_rt.logtools import doctor, recover
+from agc_rt.types import Tick
 from tests.replay.logkit import DIAG, record
 
 ROOT = Path(__file__).resolve().parent.parent.parent
@@ -199,6 +201,20 @@ def test_diag_keys_are_learnt_from_the_first_record(tmp_path: Path, writer: str)
     sink.close()
     (msg, d), *_ = read_back(path)["/agc/cycle"]
     assert [k for k in d if k.startswith("diag_")] == [f"diag_{k}" for k in DIAG]
+
+
+@pytest.mark.parametrize("writer", WRITERS)
+def test_put_never_raises_and_is_ignored_after_close(tmp_path: Path, writer: str) -> None:
+    path = tmp_path / "odd.mcap"
+    sink = McapSink(path, LogConfig(writer=writer), diag_fields=DIAG)  # type: ignore[arg-type]
+    odd = dataclasses.replace(record(1), tick=Tick(2**70, 1e-3, 1e-3))  # fits no int64 slot
+    for rec in (record(0), odd, record(2)):
+        sink.put(rec)
+    sink.close()
+    sink.put(record(3))
+    sink.put_frame(0.0, 0x181, b"\x00", False)
+    seqs = [d["tick_seq"] for _, d in read_back(path)["/agc/cycle"]]
+    assert seqs[0] == 0 and seqs[-1] == 2 and 3 not in seqs
 
 
 @pytest.mark.parametrize("writer", WRITERS)
