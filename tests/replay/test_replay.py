@@ -134,3 +134,30 @@ def _has_matplotlib() -> bool:
     except ImportError:
         return False
     return True
+
+
+def test_the_parts_of_a_rotated_log_replay_as_one_run(tmp_path: Path) -> None:
+    path = tmp_path / "rot.mcap"
+    cfg = load([], ["loop.clock=lockstep", "loop.duration=1.0", "log.rotate_mb=0.05",
+                    "hardware.kind=sim"], "step-10um")
+    bringup.run(cfg, log_path=path)
+    parts = [path] + sorted(tmp_path.glob("rot.*.mcap"), key=lambda p: int(p.suffixes[0][1:]))
+    assert len(parts) >= 3
+    whole = replay(parts)
+    assert whole.comparison.cycles == 1000 and whole.comparison.bit_exact
+    first = replay(parts[:1])  # the first part alone is the start of the same run
+    assert 0 < first.comparison.cycles < 1000 and first.comparison.bit_exact
+
+
+def test_agc_run_logs_by_default_and_not_with_no_log(tmp_path: Path) -> None:
+    from agc_rt.cli import agc_run
+
+    runner = CliRunner()
+    args = ["--clock", "lockstep", "--duration", "0.3", "-q", "--set", "hardware.kind=sim",
+            "--set", f"log.dir={tmp_path / 'logs'}"]
+    res = runner.invoke(agc_run, args)
+    assert res.exit_code == 0, res.output
+    (log,) = (tmp_path / "logs").glob("agc-*.mcap")
+    assert replay([log]).comparison.cycles == 300
+    res = runner.invoke(agc_run, [*args, "--no-log"])
+    assert res.exit_code == 0 and len(list((tmp_path / "logs").glob("*.mcap"))) == 1
