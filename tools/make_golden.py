@@ -18,7 +18,7 @@ from agc_rt.config import load
 GOLDEN = Path(__file__).resolve().parent.parent / "tests" / "replay" / "golden" / "step-10um-pid.mcap"
 #: what the golden run is: short enough to stay under 200 KB, long enough to hold the step
 SETTINGS = ["loop.clock=lockstep", "loop.duration=1.0", "controller.kind=pid",
-            "reference.t0=0.2", "reference.T_r=0.4", "log.writer=thread",
+            "reference.t0=0.2", "reference.T_r=0.4", "log.writer=thread", "hardware.kind=sim",
             "metrics.window=[0.8, null]", "metrics.settle_from=0.6", "metrics.motion=[0.2, 0.7]"]
 
 
