@@ -159,8 +159,10 @@ class McapSink:
         """Hand one CAN frame to the writer (the driver calls this for every frame)."""
 
     def event(self, t: float, kind: str, message: str, **fields: object) -> None:
-        """A low-rate event on ``/agc/events``; never raises."""
+        """A low-rate event on ``/agc/events``; never raises. Each event carries the wall clock
+        of the call as ``unix_time``, so the loop's ``active`` event at t = 0 dates the run."""
         if not self.closed:
+            fields.setdefault("unix_time", time.time())
             self._writer.event(float(t), str(kind), str(message), fields)
 
     def stats(self) -> SinkStats:

@@ -86,7 +86,8 @@ def test_every_record_event_and_frame_reaches_the_file(tmp_path: Path, writer: s
         assert bits(d["meas_x"]) == bits(r.meas.x) and bits(d["raw_omega"]) == bits(r.raw.omega)
         assert (d["meas_x_true"] is None) == math.isnan(r.meas.x_true)
     assert [d["kind"] for _, d in got["/agc/events"]] == ["lifecycle", "trip"]
-    assert got["/agc/events"][1][1]["fields"] == {"cycles": 4}
+    trip = got["/agc/events"][1][1]["fields"]
+    assert trip["cycles"] == 4 and abs(trip["unix_time"] - time.time()) < 3600
     frames = got["/can/frames"]
     assert len(frames) == 250 and frames[1][1] == {"t": 0.01, "id": 0x181, "data": "0a0102",
                                                    "tx": False}
@@ -171,10 +172,13 @@ def stall_writer(sink: McapSink) -> tuple[Callable[[], None], int]:
     return gate.set, 1
 
 
-@pytest.mark.parametrize("writer", WRITERS)
-def test_rotation_finishes_each_part_and_loses_nothing(tmp_path: Path, writer: str) -> None:
+@pytest.mark.parametrize("writer, rotate", [("thread", {"rotate_mb": 0.03}),
+                                            ("process", {"rotate_mb": 0.03}),
+                                            ("process", {"rotate_s": 0.9, "rotate_mb": None})])
+def test_rotation_finishes_each_part_and_loses_nothing(tmp_path: Path, writer: str,
+                                                      rotate: dict[str, Any]) -> None:
     path = tmp_path / "rot.mcap"
-    sink = McapSink(path, LogConfig(writer=writer, rotate_mb=0.03), diag_fields=DIAG,  # type: ignore[arg-type]
+    sink = McapSink(path, LogConfig(writer=writer, **rotate), diag_fields=DIAG,  # type: ignore[arg-type]
                     config_yaml="a: 1\n")
     for k in range(3000):
         sink.put(record(k))
