@@ -443,24 +443,16 @@ def cycle_dicts(scan: LogScan, start: float | None = None,
     hi = None if end is None else round(end * 1e9)
     codec: CycleCodec | None = None
     cid: int | None = None
-    float_keys: list[str] = []
-    to_float = schema.to_float
     for m in scan.messages():
         if cid is None:
             if scan.topic(m.channel_id) != CYCLE_TOPIC:
                 continue
             codec, cid = codec_for(scan, m.channel_id), m.channel_id
-            float_keys = [f.key for f in codec.fields if f.kind is float]
         if m.channel_id != cid or (lo is not None and m.log_time < lo) or (
                 hi is not None and m.log_time >= hi):
             continue
         assert codec is not None
-        d = codec.loads(m.data)
-        for k in float_keys:
-            v = d.get(k)
-            if v.__class__ is not float:
-                d[k] = to_float(v)
-        yield codec, d
+        yield codec, codec.cycle(m.data)
 
 
 def export(path: Path | str, out: Path | str, fields: Sequence[str] = (),

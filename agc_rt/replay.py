@@ -121,6 +121,8 @@ def _logged_run(first: LogScan, paths: list[Path], codecs: list[CycleCodec]) -> 
 
 def _cycle_values(first: LogScan, rest: Sequence[Path], notes: list[str],
                   codecs: list[CycleCodec]) -> Iterator[Cycle]:
+    # the replay's hot path: logtools.cycle_dicts does the same walk, but its extra generator
+    # layer and time-range test cost ~2.5 us a cycle, 15 % of the replay
     for scan in (first, *(LogScan(p) for p in rest)):
         with scan:
             cid = None
@@ -165,7 +167,7 @@ class _Feed:
     """The logged cycle the loop is at (values and the loop's inputs), and a look-ahead."""
 
     def __init__(self, cycles: Iterator[Cycle], codec: CycleCodec) -> None:
-        self.it, self.inputs_of = cycles, codec.inputs_of
+        self.it, self.inputs_of, self.codec = cycles, codec.inputs_of, codec
         self.cur: Cycle | None = None
         self.tick: Tick | None = None
         self.meas: Measurement | None = None
@@ -176,12 +178,21 @@ class _Feed:
         if self.nxt is None:
             raise LogFormatError("replay ran past the end of the log")
         self.cur, self.nxt = self.nxt, next(self.it, None)
-        self.tick, self.meas, self.ref = self.inputs_of(self.cur)
+        try:
+            self.tick, self.meas, self.ref = self.inputs_of(self.cur)
+        except (KeyError, TypeError, ValueError) as err:
+            raise bad_cycle(self.codec, self.cur, err) from None
         return self.tick
 
     @property
     def at_end(self) -> bool:
         return self.nxt is None
+
+
+def bad_cycle(codec: CycleCodec, d: Cycle | None, err: Exception) -> LogFormatError:
+    problems = codec.check(d) if isinstance(d, dict) else []
+    seq = d.get("tick_seq") if isinstance(d, dict) else None
+    return LogFormatError(f"bad cycle message (seq {seq}): {'; '.join(problems[:3]) or err}")
 
 
 class ReplayPacer:
@@ -299,6 +310,12 @@ class ReplayComparison:
                                                "raw", "applied")}
 
     def put(self, rec: CycleRecord) -> None:
+        try:
+            self._put(rec)
+        except (KeyError, TypeError, ValueError) as err:
+            raise bad_cycle(self.codec, self.feed.cur, err) from None
+
+    def _put(self, rec: CycleRecord) -> None:
         v = self.feed.cur
         assert v is not None
         c, n = self.cols, self.ints

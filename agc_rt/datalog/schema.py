@@ -299,12 +299,16 @@ class CycleCodec:
         """
         d = self.loads(data)
         fix = to_float
-        try:
-            for k in self._float_keys:
+        for k in self._float_keys:
+            try:
                 if d[k].__class__ is not float:
                     d[k] = fix(d[k])
-        except KeyError as err:
-            raise LogFormatError(f"cycle message lacks the key {err.args[0]!r}") from None
+            except KeyError:
+                raise LogFormatError(f"cycle message (seq {d.get('tick_seq')}) lacks the key "
+                                     f"{k!r}") from None
+            except LogFormatError as err:
+                raise LogFormatError(f"bad cycle message (seq {d.get('tick_seq')}): {k}: "
+                                     f"{err}") from None
         return d
 
     # -- values <-> JSON

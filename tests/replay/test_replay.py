@@ -126,6 +126,12 @@ def test_bad_overrides_and_damaged_logs_are_clear_errors(tmp_path: Path) -> None
     assert res.exit_code == 0 and "bit for bit" in res.output and "truncated" in res.output
     res = runner.invoke(agc_replay, [str(tmp_path / "missing.mcap")])
     assert res.exit_code == 3 and "cannot open" in res.output
+    for patch in ({"meas_drive": 99}, {"applied_enable": "yes"}, {"meas_x": "x"}):
+        bad = rewrite(GOLDEN, tmp_path / "bad.mcap", patch={500: patch})
+        res = runner.invoke(agc_replay, [str(bad)])
+        key = next(iter(patch))
+        assert res.exit_code == 3 and "seq 500" in res.output and key in res.output, res.output
+        assert not isinstance(res.exception, Exception) or isinstance(res.exception, SystemExit)
 
 
 def _has_matplotlib() -> bool:
