@@ -31,7 +31,7 @@ from typing import Literal
 
 from agc_rt.control import lugre
 from agc_rt.control.adaptation import clip, projected_step
-from agc_rt.control.filters import eso_gains, eso_step
+from agc_rt.control.filters import bias_observer_gains, bias_observer_step, eso_gains, eso_step
 from agc_rt.errors import ConfigError
 from agc_rt.interfaces import Step
 from agc_rt.model import CylinderParams
@@ -112,6 +112,18 @@ class ArcPlusConfig(ArcConfig):
     #: the acceleration that multiplies d alpha2/d x2 in alpha2c': the model's force balance
     #: (published), the ESO's estimate, or the desired xd''
     accel_source: Literal["model", "eso", "desired"] = "model"
+    #: velocity (and position) source: the kinematic ESO on the measured position (published), or
+    #: the flow observer: pump displacement from the measured motor speed, minus leakage and
+    #: oil compression from the measured pressures, corrected by the measured position at
+    #: ``flow_omega`` with a velocity-bias state (docs/controllers.md 2.9)
+    velocity: Literal["eso", "flow"] = "eso"
+    flow_omega: float = 20.0  #: [rad/s] bandwidth of the flow observer's position correction
+    flow_position: bool = True  #: with velocity: flow, use the observer's position for e1
+    #: force-disturbance observer: the load force not explained by the model,
+    #: d = x3 - Ks (x1 - x_ref) - F_fric_hat - m xd'', low-passed at ``dob_omega``; its rate
+    #: is fed forward as the compression flow that keeps the position (d'/g3) times ``dob_gain``
+    dob_gain: float = 0.0
+    dob_omega: float = 100.0  #: [rad/s] bandwidth of the disturbance observer
     kp_flow: float = 0.0  #: [1/s] flow-domain proportional gain on e1: u -= (A1/Dp) kp_flow e1
     ki_flow: float = 0.0  #: [1/s^2] flow-domain integral gain: u -= (A1/Dp) ki_flow int e1
 
@@ -135,6 +147,12 @@ class ArcState:
     z1: float  #: [m] bristle observer 1
     z2: float  #: [m] bristle observer 2
     ie1: float  #: [m s] integral of e1 (kI > 0)
+    xf: float  #: [m] flow observer position
+    bf: float  #: [m/s] flow observer velocity bias (leakage and displacement errors)
+    w_prev: float  #: [rad/s] motor speed of the previous sample
+    p1_prev: float  #: [Pa] chamber 1 pressure of the previous sample
+    p2_prev: float  #: [Pa] chamber 2 pressure of the previous sample
+    d_hat: float  #: [N] low-passed load force not explained by the model (disturbance observer)
     saturated: bool  #: the last command was clipped at u_max
 
 
@@ -178,6 +196,12 @@ class _ArcLaw:
         self._kp_flow = extra.kp_flow if isinstance(c, ArcPlusConfig) else 0.0
         self._ki_flow = extra.ki_flow if isinstance(c, ArcPlusConfig) else 0.0
         self._qa = p.A1 / p.Dp
+        self._dob_gain = extra.dob_gain if isinstance(c, ArcPlusConfig) else 0.0
+        self._dob_a = math.exp(-extra.dob_omega * dt) if isinstance(c, ArcPlusConfig) else 0.0
+        self._flow = extra.velocity == "flow" if isinstance(c, ArcPlusConfig) else False
+        self._flow_pos = self._flow and extra.flow_position
+        if self._flow:
+            self._fo = bias_observer_gains(extra.flow_omega, dt)
 
     # -- helpers --------------------------------------------------------------------------------
     def _static_force(self, meas: Measurement, ref: Reference) -> float:
@@ -191,8 +215,43 @@ class _ArcLaw:
         lo4, hi4 = self._lo[3], self._hi[3]
         th4 = self._static_force(meas, ref) if _isfinite(meas.p_a + meas.p_b + meas.x) else 0.0
         x0 = meas.x if _isfinite(meas.x) else ref.x
+        # flow observer: at rest the pump speed feeds the leakage; the bias takes the model's error
+        w0 = meas.omega if _isfinite(meas.omega) else 0.0
+        b0 = -self._pump_velocity(w0, meas.p_a, meas.p_b, x0) if _isfinite(meas.p_a + meas.p_b) else 0.0
         return ArcState(x0, 0.0, 0.0, self._th0[0], self._th0[1], self._th0[2], clip(th4, lo4, hi4),
-                        0.0, 0.0, 0.0, False)
+                        0.0, 0.0, 0.0, x0, b0, w0, meas.p_a, meas.p_b, th4, False)
+
+    def _leak(self, p1: float, p2: float) -> float:
+        """[m^3/s] modelled leakage out of the pump-cylinder path."""
+        p = self.model
+        if self._preset_r:
+            return p.C_ip * (p1 - p.p_acc) + p.C_ic * (p1 - p2) + p.C_ec * p1
+        return p.C_t * (p1 - p2)
+
+    def _pump_velocity(self, w: float, p1: float, p2: float, x: float) -> float:
+        """[m/s] piston speed the net pump flow would give with incompressible oil."""
+        p = self.model
+        return (p.Dp * w - self._leak(p1, p2)) / p.A1
+
+    def _flow_displacement(self, state: ArcState, meas: Measurement, dt: float) -> float:
+        """[m] piston travel over the last step from continuity: pump volume - leakage - compression.
+
+        Preset S combines both chambers' continuity equations with weights that minimise the
+        pressure-noise gain; preset R uses chamber 1 only.
+        """
+        p = self.model
+        A1, A2 = p.A1, p.A2
+        V1 = p.V01 + A1 * state.xf
+        V2 = p.V02 + A2 * (p.L - state.xf)
+        q = p.Dp * 0.5 * (meas.omega + state.w_prev) * dt \
+            - 0.5 * (self._leak(meas.p_a, meas.p_b) + self._leak(state.p1_prev, state.p2_prev)) * dt
+        d1 = (meas.p_a - state.p1_prev) / p.beta_e
+        if self._preset_r:
+            return (q - V1 * d1) / A1
+        d2 = (meas.p_b - state.p2_prev) / p.beta_e
+        w1 = (A1 / V1) ** 2
+        w2 = (A2 / V2) ** 2
+        return (w1 * (q - V1 * d1) / A1 + w2 * (q + V2 * d2) / A2) / (w1 + w2)
 
     # -- one cycle --------------------------------------------------------------------------------
     def update(self, state: ArcState, meas: Measurement, ref: Reference,
@@ -210,6 +269,13 @@ class _ArcLaw:
         xh, vh, ah = eso_step(state.xh, state.vh, state.ah, y, self._eso, dt)
         x1 = y
         x2 = vh
+        xf, bf = state.xf, state.bf
+        if self._flow and _isfinite(meas.omega):
+            dxf = self._flow_displacement(state, meas, dt)
+            xf, bf = bias_observer_step(xf, bf, y, dxf, self._fo, dt)
+            x2 = dxf / dt + bf
+            if self._flow_pos:
+                x1 = xf
 
         # 2. force, volumes, g3, f3
         A1, A2, m = p.A1, p.A2, p.m
@@ -278,9 +344,10 @@ class _ArcLaw:
         # 5. adaptation signal, observers, parameter rates
         cc = e2 - c.w3 * da_dx2 * e3 / m
         zm = self._z_max
-        s_obs = lugre.s_rate(x2, lg, c.v_eps) if self._dc_friction else s
-        z1n = clip(lugre.relax_exact(z1, x2 - c.gamma1 * cc, s_obs, dt), -zm, zm)
-        z2n = clip(lugre.relax_exact(z2, x2 + c.gamma2 * s_obs * cc, s_obs, dt), -zm, zm)
+        # the observers run on the same velocity as the regressor (xd' under full desired
+        # compensation, so the friction prediction carries no velocity-estimate noise)
+        z1n = clip(lugre.relax_exact(z1, v_fr - c.gamma1 * cc, s, dt), -zm, zm)
+        z2n = clip(lugre.relax_exact(z2, v_fr + c.gamma2 * s * cc, s, dt), -zm, zm)
         z1dot = (z1n - z1) / dt
         z2dot = (z2n - z2) / dt
         G = c.Gamma
@@ -297,6 +364,12 @@ class _ArcLaw:
         u_s1 = -k3s1 * e3 / g3
         u_s2 = -k3s2 * e3 / g3
         ie1n = ie1 + dt * e1
+        d_hat = state.d_hat
+        if self._dob_gain:
+            raw = x3 - p.Ks * (x1 - p.x_ref) - f_fric - m * ref.a
+            d_new = raw + (d_hat - raw) * self._dob_a
+            u_s1 += self._dob_gain * (d_new - d_hat) / (dt * g3)
+            d_hat = d_new
         alpha2c_dot = base + r4 + da_die1 * e1
         u_a = (f3 + alpha2c_dot) / g3
         u_s1 -= self._qa * (self._kp_flow * e1 + self._ki_flow * ie1)
@@ -312,7 +385,8 @@ class _ArcLaw:
             if u != u:
                 u = 0.0
 
-        new = ArcState(xh, vh, ah, th1n, th2n, th3n, th4n, z1n, z2n, ie1n, saturated)
+        new = ArcState(xh, vh, ah, th1n, th2n, th3n, th4n, z1n, z2n, ie1n, xf, bf, meas.omega,
+                       meas.p_a, meas.p_b, d_hat, saturated)
         diag = {
             "e1": e1, "e2": e2, "e3": e3, "c": cc, "alpha2": alpha2, "alpha2a": alpha2a,
             "alpha2s1": alpha2s1, "alpha2s2": alpha2s2, "alpha2c_dot": alpha2c_dot,

@@ -114,3 +114,43 @@ def lowpass_step(y: float, u: float, tau: float, dt: float) -> float:
     if tau <= 0.0:
         return u
     return u + (y - u) * math.exp(-dt / tau)
+
+
+# ---- position from the pump flow ----------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class BiasObserverGains:
+    """Corrector gains of :func:`bias_observer_step`."""
+
+    l1: float  #: [-] position correction per metre of residual
+    l2: float  #: [1/s] velocity-bias correction per metre of residual
+    T: float  #: [s] design period
+    omega_o: float  #: [rad/s] design bandwidth
+
+
+def bias_observer_gains(omega_o: float, T: float) -> BiasObserverGains:
+    """Gains placing both error poles of :func:`bias_observer_step` at ``exp(-omega_o T)``.
+
+    Error dynamics per step: ``[x~, b~]+ = [[1-l1, (1-l1) T], [-l2, 1 - l2 T]] [x~, b~]``, with
+    trace ``2 - l1 - l2 T`` and determinant ``1 - l1``; matching ``(z - p)^2`` gives
+    ``l1 = 1 - p^2`` and ``l2 = (1 - p)^2 / T``.
+
+    :raises ConfigError: ``omega_o`` not in (0, 3/T].
+    """
+    if not (math.isfinite(omega_o) and 0.0 < omega_o * T <= 3.0):
+        raise ConfigError(f"controller.flow_omega: must be in (0, {3.0 / T:g}] rad/s, got {omega_o!r}")
+    p = math.exp(-omega_o * T)
+    return BiasObserverGains(l1=1.0 - p * p, l2=(1.0 - p) ** 2 / T, T=T, omega_o=omega_o)
+
+
+def bias_observer_step(x: float, b: float, y: float, dx_model: float, gains: BiasObserverGains,
+                       dt: float) -> tuple[float, float]:
+    """Position from a modelled displacement plus a slowly varying velocity bias.
+
+    Model: ``x(k) = x(k-1) + dx_model + dt b``, ``b`` constant (it absorbs leakage and
+    displacement-model errors); the measured position ``y`` corrects both (current estimator).
+    A quantised or noisy ``y`` is thus low-passed at ``omega_o`` while ``dx_model`` carries the
+    fast motion. Returns the new ``(x, b)``.
+    """
+    xp = x + dx_model + dt * b
+    r = y - xp
+    return xp + gains.l1 * r, b + gains.l2 * r
