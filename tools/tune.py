@@ -1,0 +1,178 @@
+"""Tune a controller by the same documented procedure for every kind (docs/controllers.md sec. 4).
+
+    python tools/tune.py --controller pid                    # search its built-in grid
+    python tools/tune.py --controller arc_lugre --write      # ... and write configs/controller/arc_lugre.yaml
+    python tools/tune.py --controller pid --grid wc=150,200,250 --grid ki=1e4,2e4
+
+Procedure: coordinate search. Start from the controller's current defaults (its overlay file, if
+any); for each parameter in turn, run every listed value with the others held at the best so
+far and keep the best; repeat for ``--passes`` passes. Each candidate runs the paper's four
+scenarios in the nominal and experiment-like conditions (8 lockstep runs, fixed seeds). The cost
+is the mean over the runs of (max |e| + rms e) in um over the steady-state window; a run that
+trips or ends with an error costs 1e3. Then the winner is checked for robustness: every nominal
+model parameter the controllers use is mis-set by -30 % and +30 % in turn on the 10 um step and
+on the sinusoid (nominal sensors, no other model error), and the worst max |e| is reported; a candidate whose worst
+case exceeds ``--robust-limit`` is flagged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from reproduce_paper import CONFIG_DIR, SCENARIOS, Job, Variant, run_matrix  # noqa: E402
+
+from agc_rt.config import read_yaml  # noqa: E402
+
+TUNE_CONDITIONS = ("nominal", "experiment")
+
+#: the grids searched by default (values in SI, as in the Config classes)
+GRIDS: dict[str, dict[str, list[Any]]] = {
+    "pid": {
+        "wc": [80.0, 130.0, 160.0, 200.0, 250.0, 300.0],
+        "ki": [None, 3.0e7, 6.0e7, 1.2e8, 2.4e8, 4.8e8],  # None: Kp wc/4
+        "friction_ff": [False, True],
+        "n_filter": [200.0],
+    },
+    "fuzzy_imc": {
+        "lambda0": [0.003, 0.004, 0.005, 0.006, 0.008, 0.012],
+        "e_norm": [2.0e-7, 5.0e-7, 1.0e-6, 5.0e-6],
+        "ed_norm": [1.0e-5, 1.0e-4, 1.0e-3],
+        "friction_ff": [False, True],
+    },
+    "arc_lugre": {
+        "kp_flow": [130.0, 160.0, 200.0, 250.0, 300.0],
+        "ki_flow": [5.0e3, 1.0e4, 2.0e4, 4.0e4],
+        "eso_omega": [100.0, 200.0, 400.0],
+        "k3s1": [0.0, 1.0, 10.0, 30.0],
+        "k2s1": [2.0e4, 2.0e5, 1.0e6],
+        "k1": [20.0, 40.0, 80.0],
+        "gamma1": [0.01, 0.1],
+    },
+    "arc_lugre_paper": {
+        "eso_omega": [600.0, 800.0, 1000.0],
+        "k3s1": [100.0, 150.0],
+    },
+}
+
+#: nominal-model parameters mis-set by +-30 % in the robustness check
+ROBUST_PARAMS = ("beta_e", "C_t", "Dp", "m", "A1", "V01", "V02", "Ks", "sigma0", "sigma1", "sigma2",
+                 "Fc", "Fs", "tau_m")
+
+
+#: the nominal condition's sensors on top of the ideal condition (whose model has no mismatch)
+NOISY = ("sensors.position_quantum=1e-7", "sensors.position_noise=5e-8",
+         "sensors.pressure_noise=1e4", "sensors.pressure_bits=16")
+
+
+def _yaml_value(v: Any) -> str:
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_yaml_value(x) for x in v) + "]"
+    return repr(float(v)) if isinstance(v, float) else str(v)
+
+
+def cost(results: Sequence[dict[str, Any]]) -> float:
+    total = 0.0
+    for r in results:
+        s = r["summary"]
+        if s is None or s.get("trip_reason") or s.get("max_abs_error_um") is None:
+            total += 1e3
+        else:
+            total += s["max_abs_error_um"] + s["rms_error_um"]
+    return total / max(1, len(results))
+
+
+def evaluate(kind: str, params: dict[str, Any], workers: int,
+             conditions: Sequence[str] = TUNE_CONDITIONS) -> tuple[float, list[dict[str, Any]]]:
+    sets = tuple(f"controller.{k}={_yaml_value(v)}" for k, v in params.items())
+    variant = Variant(kind, kind, sets, overlay=False)
+    jobs = [Job(sc, cond, variant) for sc in SCENARIOS for cond in conditions]
+    results = run_matrix(jobs, workers=workers, show=False)
+    return cost(results), results
+
+
+def robustness(kind: str, params: dict[str, Any], workers: int) -> tuple[float, str]:
+    """Worst max |e| [um] over +-30 % errors in each nominal model parameter (one at a time,
+    nominal sensors, 10 um step and sinusoid)."""
+    base = tuple(f"controller.{k}={_yaml_value(v)}" for k, v in params.items()) + NOISY
+    jobs = []
+    for name in ROBUST_PARAMS:
+        for f in (0.7, 1.3):
+            v = Variant(f"{name} x{f}", kind, base + (f"model.mismatch.{name}={f}",), overlay=False)
+            jobs += [Job("step-10um", "ideal", v), Job("paper-sine", "ideal", v)]
+    results = run_matrix(jobs, workers=workers, show=False)
+    worst, where = 0.0, ""
+    for r in results:
+        s = r["summary"]
+        e = 1e9 if s is None or s.get("trip_reason") else s["max_abs_error_um"]
+        if e > worst:
+            worst, where = e, f"{r['job'].variant.label} on {r['job'].scenario}"
+    return worst, where
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--controller", required=True, choices=sorted(GRIDS))
+    ap.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                    help="replace the built-in grid (repeatable)")
+    ap.add_argument("--passes", type=int, default=2)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--robust-limit", type=float, default=5.0, help="[um] worst-case flag")
+    ap.add_argument("--write", action="store_true", help="write configs/controller/<kind>.yaml")
+    args = ap.parse_args(argv)
+    kind = args.controller
+    grid = dict(GRIDS[kind])
+    if args.grid:
+        from agc_rt.config import yaml_load
+
+        grid = {}
+        for g in args.grid:
+            key, _, values = g.partition("=")
+            grid[key] = [yaml_load(v) for v in values.split(",")]
+    overlay = CONFIG_DIR / "controller" / f"{kind}.yaml"
+    start = read_yaml(overlay).get("controller", {}) if overlay.exists() else {}
+    best = {k: v for k, v in start.items() if k != "kind"}
+    best_cost, _ = evaluate(kind, best, args.jobs)
+    print(f"start {best}: cost {best_cost:.4f}")
+    for p in range(args.passes):
+        for key, values in grid.items():
+            for value in values:
+                if best.get(key) == value:
+                    continue
+                trial = {**best, key: value}
+                c, _ = evaluate(kind, trial, args.jobs)
+                mark = ""
+                if c < best_cost:
+                    best, best_cost, mark = trial, c, "  <- best"
+                print(f"pass {p + 1} {key}={_yaml_value(value)}: cost {c:.4f}{mark}", flush=True)
+    print(f"\nbest {best}: cost {best_cost:.4f}")
+    _, results = evaluate(kind, best, args.jobs)
+    for r in results:
+        s = r["summary"]
+        print(f"  {r['job'].scenario:11s} {r['job'].condition:10s} max {s['max_abs_error_um']:.3f} "
+              f"rms {s['rms_error_um']:.3f} um" if s else f"  {r['job']}: {r['error']}")
+    worst, where = robustness(kind, best, args.jobs)
+    flag = "OK" if worst <= args.robust_limit else "FLAGGED"
+    print(f"robustness (+-30 % per model parameter): worst max |e| {worst:.3f} um ({where}) {flag}")
+    if args.write:
+        lines = [f"# Tuned by tools/tune.py --controller {kind} (cost {best_cost:.4f}: mean of max + rms",
+                 "# steady-state error in um over 4 scenarios x {nominal, experiment});",
+                 f"# robustness: worst max |e| {worst:.3f} um under +-30 % model errors.",
+                 "controller:", f"  kind: {kind}"]
+        lines += [f"  {k}: {_yaml_value(v)}" for k, v in best.items()]
+        overlay.parent.mkdir(parents=True, exist_ok=True)
+        overlay.write_text("\n".join(lines) + "\n")
+        print(f"wrote {overlay}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
