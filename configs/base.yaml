@@ -25,7 +25,7 @@ model:
   mismatch: {}             # controllers' nominal model = plant x these factors, e.g. {beta_e: 0.8, C_t: 1.3}
 sensors: {}                # simulated sensors (sim_backend.sensors.SensorParams); defaults: 0.1 um, 16-bit pressures
 controller:
-  kind: pid                # pid | arc_lugre | arc_lugre_paper | fuzzy_imc
+  kind: arc_lugre          # arc_lugre | arc_lugre_paper | fuzzy_imc | pid (docs/controllers.md)
 reference:
   kind: hold               # hold | scurve | sine; hold defaults to run.x0
 hardware:

@@ -36,8 +36,10 @@ def test_step_10um_pid_summary(tmp_path: Path) -> None:
 
 
 def test_flow_feed_forward_is_what_makes_pid_track_the_sine(cfg_factory) -> None:
-    trad = bringup.run_lockstep(cfg_factory("paper-sine", "controller.k_ff=0", "loop.duration=4"))
-    ff = bringup.run_lockstep(cfg_factory("paper-sine", "controller.k_ff=1", "loop.duration=4"))
+    trad = bringup.run_lockstep(cfg_factory("paper-sine", "controller.kind=pid", "controller.k_ff=0",
+                                            "loop.duration=4"))
+    ff = bringup.run_lockstep(cfg_factory("paper-sine", "controller.kind=pid", "controller.k_ff=1",
+                                          "loop.duration=4"))
     # measured over [2, 4] s: 10 um without feed-forward, 0.4 um with it
     assert trad.summary["max_abs_error_um"] > 5.0
     assert ff.summary["max_abs_error_um"] < 1.5
@@ -75,6 +77,7 @@ def test_malformed_config_exits_3_with_one_line_naming_the_key(tmp_path: Path) -
 
 
 def test_check_prints_the_resolved_config() -> None:
-    code, stdout, _ = invoke("--check", "--scenario", "step-50um", "--set", "controller.wc=30")
+    code, stdout, _ = invoke("--check", "--scenario", "step-50um", "--controller", "pid",
+                             "--set", "controller.wc=30")
     assert code == 0
     assert "wc: 30" in stdout and "Ks: 1500000000.0" in stdout and "kind: scurve" in stdout
