@@ -71,7 +71,7 @@ PAPER: dict[tuple[str, str], str] = {
 
 METRICS = (("max_abs_error_um", "max µm"), ("rms_error_um", "rms µm"),
            ("p99_7_abs_error_um", "p99.7 µm"), ("settling_time_s", "t_s s"),
-           ("overshoot_um", "overshoot µm"))
+           ("overshoot_um", "overshoot µm"), ("max_tracking_error_um", "motion max µm"))
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,10 @@ class Job:
 
 def config_for(job: Job) -> Any:
     files = [CONFIG_DIR / "conditions" / f"{job.condition}.yaml", *job.variant.files()]
-    sets = ["log.enabled=false", f"controller.kind={job.variant.kind}", *job.variant.sets, *job.sets]
+    # the in-process plant (hardware kind sim): the same sampling and one-period actuation delay
+    # as the CANopen path through a SimulatedMill, about 3x faster
+    sets = ["log.enabled=false", "hardware.kind=sim", f"controller.kind={job.variant.kind}",
+            *job.variant.sets, *job.sets]
     return load(files, sets, job.scenario)
 
 
@@ -197,6 +200,32 @@ def markdown_table(results: Iterable[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def compact_table(results: Iterable[dict[str, Any]]) -> str:
+    """One row per (scenario, condition), one column per controller: "max / rms" in um."""
+    cells: dict[tuple[str, str], dict[str, str]] = {}
+    for r in results:
+        j: Job = r["job"]
+        s = r["summary"]
+        txt = "error" if s is None else (f"{_mean(s['max_abs_error_um']):.3g} / "
+                                         f"{_mean(s['rms_error_um']):.3g}"
+                                         + (" TRIP" if s.get("trip_reason") else ""))
+        cells.setdefault((j.scenario, j.condition), {})[j.variant.label] = txt
+    labels = [v.label for v in VARIANTS]
+    lines = ["| scenario | condition | " + " | ".join(labels) + " | paper |",
+             "|" + "---|" * (len(labels) + 3)]
+    for (sc, cond), row in cells.items():
+        short = {"PID traditional": "PID", "fuzzy IMC (tuned)": "fuzzy IMC",
+                 "ARC-LuGre published": "ARC"}
+        paper = " · ".join(f"{short[lab]} {PAPER[(sc, lab)]}" for lab in short if (sc, lab) in PAPER)
+        lines.append(f"| {sc} | {cond} | " + " | ".join(row.get(lab, "-") for lab in labels)
+                     + f" | {paper} |")
+    return "\n".join(lines)
+
+
+def _mean(v: Any) -> float:
+    return v.mean if isinstance(v, Spread) else float(v)
+
+
 def plot_figures(results: Sequence[dict[str, Any]], out: Path) -> list[Path]:
     """Figs. 6/7 (sinusoid position and error) and 9/10 (step positions and errors) per condition."""
     import matplotlib
@@ -298,7 +327,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             for seed in range(1, args.seeds + 1)]
     t0 = time.perf_counter()
     results = run_matrix(jobs, workers=args.jobs)
-    table = markdown_table(merge_seeds(results))
+    merged = merge_seeds(results)
+    table = markdown_table(merged) + "\n\nmax / rms steady-state error [um]" + (
+        f", mean over seeds 1-{args.seeds}" if args.seeds > 1 else "") + ":\n\n" + compact_table(merged)
     print(table)
     print(f"\n{len(jobs)} runs in {time.perf_counter() - t0:.0f} s wall ({args.jobs} workers)")
     if args.markdown:
