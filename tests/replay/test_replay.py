@@ -17,6 +17,7 @@ from agc_rt import bringup
 from agc_rt.cli import agc_replay
 from agc_rt.config import load
 from agc_rt.datalog.memory_sink import MemorySink
+from agc_rt.errors import NotBuilt
 from agc_rt.replay import replay
 from tests.replay.logkit import rewrite
 
@@ -41,7 +42,8 @@ def test_the_golden_log_replays_bit_for_bit() -> None:
 @pytest.fixture(scope="module")
 def lockstep_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, MemorySink]:
     path = tmp_path_factory.mktemp("run") / "lockstep.mcap"
-    cfg = load([], ["loop.clock=lockstep", "loop.duration=1.5", "log.writer=process"], "step-10um")
+    cfg = load([], ["loop.clock=lockstep", "loop.duration=1.5", "log.writer=process",
+                    "controller.kind=pid"], "step-10um")
     memory = MemorySink()
     outcome = bringup.run(cfg, sinks=[memory], log_path=path)
     assert outcome.result.cycles == 1500
@@ -167,3 +169,17 @@ def test_agc_run_logs_by_default_and_not_with_no_log(tmp_path: Path) -> None:
     assert replay([log]).comparison.cycles == 300
     res = runner.invoke(agc_run, [*args, "--no-log"])
     assert res.exit_code == 0 and len(list((tmp_path / "logs").glob("*.mcap"))) == 1
+
+
+@pytest.mark.parametrize("controller", ["arc_lugre", "arc_lugre_paper", "fuzzy_imc"])
+def test_every_shipped_controller_replays_bit_for_bit(tmp_path: Path, controller: str) -> None:
+    path = tmp_path / f"{controller}.mcap"
+    cfg = load([], ["loop.clock=lockstep", "loop.duration=0.5", "hardware.kind=sim",
+                    f"controller.kind={controller}"], "step-10um")
+    try:
+        bringup.run(cfg, log_path=path)
+    except NotBuilt:
+        pytest.skip(f"{controller} is not built yet")
+    r = replay([path])
+    assert r.comparison.cycles == 500 and r.comparison.bit_exact
+    assert r.comparison.diag_equal == 500  # the controller's internals too

@@ -233,7 +233,7 @@ def test_an_unwritable_path_is_a_clear_error(tmp_path: Path, writer: str) -> Non
 
 
 def test_build_sink_names_the_file_after_the_start_time(tmp_path: Path) -> None:
-    cfg = load([], ["loop.clock=lockstep", f"log.dir={tmp_path / 'logs'}"])
+    cfg = load([], ["loop.clock=lockstep", "controller.kind=pid", f"log.dir={tmp_path / 'logs'}"])
     sink = build_sink(cfg)
     sink.put(record(0))
     sink.close()
