@@ -29,6 +29,7 @@ from typing import Any, Callable
 
 from agc_rt import limits as limits_mod
 from agc_rt.config import LimitsConfig, SafetyConfig
+from agc_rt.errors import AgcError
 from agc_rt.interfaces import Controller, CycleSink, Hardware, Pacer, ReferenceSource
 from agc_rt.lifecycle import Lifecycle, Refused, State, StopLatch, Transition
 from agc_rt.safety import Counters, Finding, Reaction, Rule, Supervisor
@@ -140,7 +141,9 @@ class ControlLoop:
             rec = self._cycle(tick)
             try:
                 sink.put(rec)
-            except Exception as err:  # a failing log must not stop the cylinder's control
+            except AgcError:  # raised on purpose (replay: the log is bad): end the run, safely
+                raise
+            except Exception as err:  # a broken log must not stop the cylinder's control
                 self._error_once(f"log sink failed: {type(err).__name__}: {err}")
             result.cycles += 1
             result.last = rec

@@ -39,7 +39,7 @@ model:
   mismatch: {}             # controllers' nominal model = plant x these factors, e.g. {beta_e: 0.8, C_t: 1.3}
 sensors: {}                # simulated sensors (sim_backend.sensors.SensorParams); defaults: 0.1 um, 16-bit pressures
 controller:
-  kind: pid                # pid | arc_lugre | arc_lugre_paper | fuzzy_imc
+  kind: arc_lugre          # arc_lugre | arc_lugre_paper | fuzzy_imc | pid (docs/controllers.md)
 reference:
   kind: hold               # hold | scurve | sine; hold defaults to run.x0
 hardware:
@@ -53,7 +53,9 @@ hardware:
     layout: mill           # configs/bus/mill.yaml
   sim: {}
 log:
-  enabled: false
+  enabled: true            # agc-run logs every cycle to MCAP; --no-log (or false) turns it off
+  dir: logs                # files named after the start time: logs/agc-YYYYmmdd-HHMMSS.mcap
+  writer: process          # process | thread: where encoding runs (docs/logging.md, tools/bench_log.py)
 control: {}
 metrics:
   window: [2.0, null]

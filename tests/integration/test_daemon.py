@@ -404,7 +404,7 @@ def test_serve_notifies_systemd_and_pets_the_watchdog_from_the_loop(
     rx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     rx.bind(str(path))
     env = {"NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": "200000"}
-    cfg = cfg_factory(None, "loop.duration=1.0", "loop.status_every=0.25")
+    cfg = cfg_factory(None, "loop.duration=1.0", "loop.status_every=0.25", "controller.kind=pid")
     out = io.StringIO()
     got: list[str] = []
 
@@ -525,5 +525,5 @@ def test_choosing_another_controller_takes_its_own_options_only(
     cfg = cfg_factory(None, "controller.kind=fuzzy_imc", "controller.lam=3", "controller.pid.wc=25")
     pid = controller_factory(cfg)("pid")  # "lam" would be an unknown key for the PID
     assert pid.kp == pytest.approx(25.0 / KQ)
-    same = controller_factory(cfg_factory(None, "controller.wc=30"))("pid")
+    same = controller_factory(cfg_factory(None, "controller.kind=pid", "controller.wc=30"))("pid")
     assert same.kp == pytest.approx(30.0 / KQ)
