@@ -527,3 +527,34 @@ def test_choosing_another_controller_takes_its_own_options_only(
     assert pid.kp == pytest.approx(25.0 / KQ)
     same = controller_factory(cfg_factory(None, "controller.kind=pid", "controller.wc=30"))("pid")
     assert same.kp == pytest.approx(30.0 / KQ)
+
+
+class BrokenSink(MemorySink):
+    def __init__(self, error: Exception, at_cycle: int) -> None:
+        super().__init__()
+        self.error, self.at_cycle = error, at_cycle
+
+    def put(self, rec: Any) -> None:
+        if rec.tick.seq >= self.at_cycle:
+            raise self.error
+        super().put(rec)
+
+
+def test_a_broken_log_does_not_stop_the_control_but_a_deliberate_error_ends_the_run() -> None:
+    from agc_rt.errors import AgcError
+
+    rig = Rig()
+    sink = BrokenSink(RuntimeError("disk full"), 10)
+    loop = ControlLoop(rig, PidController(PidConfig(k_ff=0.0), MODEL, DT), Hold(X0), sink,
+                       SteppedPacer(DT), LIMITS, SafetyConfig())
+    result = loop.run(0.1)
+    assert result.cycles == 100 and result.stopped_by == "duration"
+    assert [m for _, k, m, _ in sink.events if k == "error"] == [
+        "log sink failed: RuntimeError: disk full"]
+    rig = Rig()
+    sink = BrokenSink(AgcError("bad log"), 10)
+    loop = ControlLoop(rig, PidController(PidConfig(k_ff=0.0), MODEL, DT), Hold(X0), sink,
+                       SteppedPacer(DT), LIMITS, SafetyConfig())
+    with pytest.raises(AgcError, match="bad log"):
+        loop.run(0.1)
+    assert rig.calls[-2:] == [("deactivate", 10), ("close", 10)] and sink.closed
