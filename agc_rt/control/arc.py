@@ -118,6 +118,9 @@ class ArcPlusConfig(ArcConfig):
     """
 
     k3s1: float = 10.0  #: [1/s] weak force loop: a strong one cancels the hydraulic stiffness
+    #: adaptation gains [sigma0, sigma1, sigma1 + sigma2, dn]; the dn gain acts as P+D on e2 and
+    #: is raised from 1e9 to 2e9, which the blended (less noisy) velocity tolerates
+    Gamma: tuple[float, float, float, float] = (1.0e17, 1.0e11, 1.0e11, 2.0e9)
     eso_omega: float = 400.0  #: [rad/s] velocity ESO (the weak force loop tolerates a slower one)
     kI: float = 0.0  #: [1/s^2] integral term of the first surface, e2 = e1' + k1 e1 + kI int e1
     dc_friction: bool = True  #: full desired compensation: friction regressor and observers on xd'
@@ -125,26 +128,20 @@ class ArcPlusConfig(ArcConfig):
     #: balance (published; feeds pressure noise and undoes the hydraulic stiffness), the ESO's
     #: acceleration, or the desired xd''
     accel_source: Literal["model", "eso", "desired"] = "desired"
-    kp_flow: float = 160.0  #: [1/s] flow-domain P on e1: u -= (A1/Dp) (kp_flow e1 + ki_flow int e1)
+    kp_flow: float = 200.0  #: [1/s] flow-domain P on e1: u -= (A1/Dp) (kp_flow e1 + ki_flow int e1)
     ki_flow: float = 2.0e4  #: [1/s^2] flow-domain I on e1 (also supplies the leakage flow error)
-    #: where x1 comes from: the position sensor, or the pump-flow observer (docs/controllers.md
-    #: 2.10: the measured motor speed integrated through chamber 1's volume balance, with the
-    #: compression from low-passed pressure, corrected by the sensor at ``flow_obs_omega``)
-    position_source: Literal["sensor", "flow"] = "sensor"
-    flow_obs_omega: float = 10.0  #: [rad/s] bandwidth of the sensor correction (offset + drift)
-    flow_obs_p_omega: float = 20.0  #: [rad/s] low-pass of the pressures in the flow observer
-    #: [-] motor-lag boost with the measured speed: u = u_des + k_boost (u_des - omega_m); the
-    #: 20-bit encoder makes it noise-free, and it shortens the motor lag that limits crossover
-    k_boost: float = 0.0
+    #: [rad/s] 0: velocity from the ESO alone; > 0: complementary blend, the ESO below this
+    #: frequency and the pump speed Kq_eff n (Kq_eff = Dp/A1 K_h1/(K_h1 + Ks), the quasi-static
+    #: share of the pump flow that moves the piston) above it, where the ESO is quantisation noise
+    vel_blend_omega: float = 10.0
+    #: [-] the pump's part above the blend frequency is weighted by share**vel_blend_exp,
+    #: share = K_h1/(K_h1 + Ks): 1 in the open gap, 0.09 (exp 2) on the loaded mill, where the
+    #: pump mostly compresses oil against the disturbance and predicts the piston poorly
+    vel_blend_exp: float = 2.0
 
     def __post_init__(self) -> None:
         ArcConfig.__post_init__(self)
-        _check(self.position_source in ("sensor", "flow"), "position_source",
-               "must be 'sensor' or 'flow'", self.position_source)
-        for name in ("flow_obs_omega", "flow_obs_p_omega"):
-            v = getattr(self, name)
-            _check(_finite(v) and v > 0.0, name, "must be a finite number > 0", v)
-        for name in ("kI", "kp_flow", "ki_flow", "k_boost"):
+        for name in ("kI", "kp_flow", "ki_flow", "vel_blend_omega", "vel_blend_exp"):
             v = getattr(self, name)
             _check(_finite(v) and v >= 0.0, name, "must be a finite number >= 0", v)
 
@@ -165,18 +162,15 @@ class ArcState:
     z2: float  #: [m] bristle observer 2
     ie1: float  #: [m s] integral of e1 (kI, ki_flow)
     saturated: bool  #: the last command was clipped at u_max
-    xo: float = 0.0  #: [m] flow observer position (position_source: flow)
-    bo: float = 0.0  #: [m/s] flow observer velocity bias (leakage and displacement errors)
-    p1f: float = 0.0  #: [Pa] low-passed chamber-1 pressure (flow observer)
-    p2f: float = 0.0  #: [Pa] low-passed chamber-2 pressure (flow observer)
     n_prev: float = 0.0  #: [rad/s] previous measured motor speed (trapezoidal pump volume)
+    vbw: float = 0.0  #: [m/s] low-passed (ESO - pump) velocity difference (vel_blend_omega)
 
 
 DIAG_FIELDS: tuple[str, ...] = (
     "e1", "e2", "e3", "c", "alpha2", "alpha2a", "alpha2s1", "alpha2s2", "alpha2c_dot",
     "dalpha2_dx2", "x2_hat", "a_hat", "x3", "f3", "g3", "u_a", "u_s1", "u_s2", "u_flow", "u",
     "saturated", "theta_hat1", "theta_hat2", "theta_hat3", "theta_hat4", "z_hat1", "z_hat2",
-    "F_fric_hat", "x_obs", "b_obs",
+    "F_fric_hat", "v_blend",
 )
 
 
@@ -211,13 +205,9 @@ class _ArcLaw:
         self._kp_flow = plus.kp_flow if plus else 0.0
         self._ki_flow = plus.ki_flow if plus else 0.0
         self._qa = p.A1 / p.Dp  # [rad/m] motor speed per piston speed
-        self._flow_obs = plus is not None and plus.position_source == "flow"
-        if plus is not None:
-            # 2-state complementary observer x' = q/A1 + b, b' = 0: both error poles at exp(-w T)
-            po = math.exp(-plus.flow_obs_omega * dt)
-            self._lo1, self._lo2 = 1.0 - po * po, (1.0 - po) ** 2 / dt
-            self._p_omega = plus.flow_obs_p_omega
-        self._k_boost = plus.k_boost if plus else 0.0
+        wb = plus.vel_blend_omega if plus else 0.0
+        self._vb_a = 1.0 - math.exp(-wb * dt) if wb > 0.0 else 0.0
+        self._vb_exp = plus.vel_blend_exp if plus else 1.0
 
     @property
     def bounds(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -239,40 +229,7 @@ class _ArcLaw:
         x0 = meas.x if _isfinite(meas.x) else ref.x
         return ArcState(x0, 0.0, 0.0, self._th0[0], self._th0[1], self._th0[2],
                         clip(th4, self._lo[3], self._hi[3]), 0.0, 0.0, 0.0, False,
-                        x0, 0.0, meas.p_a if ok else 0.0, meas.p_b if ok else 0.0,
-                        meas.omega if _isfinite(meas.omega) else 0.0)
-
-    def _flow_observer(self, state: ArcState, meas: Measurement,
-                       dt: float) -> tuple[float, float, float, float]:
-        """Position from the pump flow (docs/controllers.md 2.10); returns (xo, bo, p1f, p2f).
-
-        Chamber 1's volume balance ``A1 x' = Dp n - Q_leak - (V1/beta_e) p1'`` with the measured
-        motor speed (20-bit encoder) as the fast input. Pressures enter only low-passed: the
-        compression term matters for the load change of a step (tens of um), not for the
-        disturbance (nm), while their 10 kPa noise is ~1 um of compression per sample.
-        """
-        p = self.model
-        a = 1.0 - math.exp(-self._p_omega * dt)
-        p1f = state.p1f + a * (meas.p_a - state.p1f)
-        p2f = state.p2f + a * (meas.p_b - state.p2f)
-        x = state.xo
-        dp = p1f - p2f
-        V1 = p.V01 + p.A1 * x
-        # pump volume over the period: trapezoid of the sampled speed (the end sample alone is a
-        # half-period lead that the position loop turns into a ripple)
-        q = p.Dp * 0.5 * (meas.omega + state.n_prev) * dt
-        # chamber 1's balance only: chamber 2 sits near the accumulator pressure, where the
-        # anti-cavitation check valve feeds it (its balance then misses that flow)
-        if self._preset_r:
-            leak = p.C_ip * (p1f - p.p_acc) + p.C_ic * dp
-        else:
-            leak = p.C_t * dp
-        dx = (q - leak * dt - V1 / p.beta_e * (p1f - state.p1f)) / p.A1
-        xp = x + dx + dt * state.bo
-        r = meas.x - xp
-        if not _isfinite(r + meas.omega):
-            return meas.x, 0.0, meas.p_a, meas.p_b
-        return xp + self._lo1 * r, state.bo + self._lo2 * r, p1f, p2f
+                        meas.omega if _isfinite(meas.omega) else 0.0, 0.0)
 
     # -- one cycle --------------------------------------------------------------------------------
     def update(self, state: ArcState, meas: Measurement, ref: Reference,
@@ -287,15 +244,26 @@ class _ArcLaw:
             # keep the memory; a non-finite command makes the supervisor trip
             return Step(state, Command(math.nan), dict.fromkeys(self.diag_fields, math.nan))
 
-        # 1. velocity (and acceleration) from the measured position (or the flow observer's)
-        if self._flow_obs:
-            xo, bo, p1f, p2f = self._flow_observer(state, meas, dt)
-            y = xo
-        else:
-            xo, bo, p1f, p2f = state.xo, state.bo, state.p1f, state.p2f
+        # 1. velocity (and acceleration) from the measured position (+ the pump speed)
         xh, vh, ah = eso_step(state.xh, state.vh, state.ah, y, self._eso, dt)
         x1 = y
         x2 = vh
+        vbw = state.vbw
+        if self._vb_a and _isfinite(meas.omega):
+            # quasi-static share of the pump flow that moves the piston against the mill spring;
+            # chamber 1 only: chamber 2 sits at the accumulator (check valve) pressure
+            kh1 = p.beta_e * p.A1 * p.A1 / (p.V01 + p.A1 * x1)
+            share = kh1 / (kh1 + p.Ks)
+            if self._preset_r:
+                q_leak = p.C_ip * (meas.p_a - p.p_acc) + p.C_ic * (meas.p_a - meas.p_b)
+            else:
+                q_leak = p.C_t * (meas.p_a - meas.p_b)
+            # trapezoid: the pump volume over the period (the end sample alone leads by T/2)
+            v_pump = share * (p.Dp * 0.5 * (meas.omega + state.n_prev) - q_leak) / p.A1
+            vbw += self._vb_a * (vh - v_pump - vbw)
+            # the ESO's content above the blend frequency is replaced by the pump's in
+            # proportion to how well the pump speed predicts the piston (all of it, open gap)
+            x2 = vh + share ** self._vb_exp * (v_pump + vbw - vh)
 
         # 2. force, volumes, g3 and f3 (desired compensation: K_h xd' + leakage)
         A1, A2, m = p.A1, p.A2, p.m
@@ -383,9 +351,6 @@ class _ArcLaw:
         alpha2c_dot = alpha2c_base + r4
         u_a = (f3 + alpha2c_dot) / g3
         u = u_a + u_s1 + u_s2 + u_flow
-        kb = self._k_boost
-        if kb and _isfinite(meas.omega):
-            u += kb * (u - meas.omega)
         ie1n = ie1 + dt * e1
         saturated = not -c.u_max <= u <= c.u_max
         if saturated:
@@ -394,14 +359,12 @@ class _ArcLaw:
             alpha2c_dot = alpha2c_base
             u_a = (f3 + alpha2c_dot) / g3
             u = u_a + u_s1 + u_s2 + u_flow
-            if kb and _isfinite(meas.omega):
-                u += kb * (u - meas.omega)
             u = c.u_max if u > c.u_max else (-c.u_max if u < -c.u_max else u)
             if u != u:
                 u = 0.0
 
         new = ArcState(xh, vh, ah, th1n, th2n, th3n, th4n, z1n, z2n, ie1n, saturated,
-                       xo, bo, p1f, p2f, meas.omega)
+                       meas.omega if _isfinite(meas.omega) else state.n_prev, vbw)
         diag = {
             "e1": e1, "e2": e2, "e3": e3, "c": cc, "alpha2": alpha2, "alpha2a": alpha2a,
             "alpha2s1": alpha2s1, "alpha2s2": alpha2s2, "alpha2c_dot": alpha2c_dot,
@@ -409,7 +372,7 @@ class _ArcLaw:
             "u_a": u_a, "u_s1": u_s1, "u_s2": u_s2, "u_flow": u_flow, "u": u,
             "saturated": 1.0 if saturated else 0.0, "theta_hat1": th1n, "theta_hat2": th2n,
             "theta_hat3": th3n, "theta_hat4": th4n, "z_hat1": z1n, "z_hat2": z2n,
-            "F_fric_hat": f_fric, "x_obs": xo, "b_obs": bo,
+            "F_fric_hat": f_fric, "v_blend": vbw,
         }
         return Step(new, Command(u), diag)
 

@@ -90,7 +90,8 @@ def test_model_compensation_is_the_compression_flow_of_the_desired_force_rate() 
     # alpha2 and no adaptation, the desired-compensation ARC must command exactly the pump flow that
     # builds the force rate m xd''' + (sigma1 + sigma2) xd'' in the chambers, plus the leakage.
     p = LOADED
-    cfg = ArcPlusConfig(Gamma=(0.0, 0.0, 0.0, 0.0), gamma1=0.0, gamma2=0.0)
+    # (velocity from the ESO alone: the pump-speed blend is tested on its own below)
+    cfg = ArcPlusConfig(Gamma=(0.0, 0.0, 0.0, 0.0), gamma1=0.0, gamma2=0.0, vel_blend_omega=0.0)
     ctrl = ArcLugreController(cfg, p, DT)
     a, j = 2.0e-3, -5.0e-2
     ref = Reference(X0, 0.0, a, j)
@@ -230,6 +231,8 @@ def test_smooth_robust_terms_are_dissipative() -> None:
     ({"theta_min": (0.0, 0.0, 0.0)}, r"controller.theta_min\[0\]"),
     ({"dn_bounds": (1.0, -1.0)}, "controller.dn_bounds"),
     ({"eso_omega": 1e5}, "controller.eso_omega"),
+    ({"vel_blend_omega": -1.0}, "controller.vel_blend_omega"),
+    ({"vel_blend_exp": math.nan}, "controller.vel_blend_exp"),
 ])
 def test_bad_config_names_the_key(kwargs: dict, key: str) -> None:
     with pytest.raises(ConfigError, match=key):
@@ -251,4 +254,55 @@ def test_each_kind_takes_its_own_config_and_the_shipped_overlays_parse() -> None
     tuned = read_yaml(CONFIG_DIR / "controller" / "arc_lugre.yaml")["controller"]
     for key, value in tuned.items():
         if key != "kind":
-            assert getattr(ArcPlusConfig(), key) == value, key
+            expected = tuple(value) if isinstance(value, list) else value
+            assert getattr(ArcPlusConfig(), key) == expected, key
+
+
+# ---- velocity blend with the pump speed (docs/controllers.md 2.10) -------------------------------
+def _share(p: CylinderParams, x: float) -> float:
+    """Quasi-static share of the pump flow that moves the piston: K_h1/(K_h1 + Ks), chamber 1."""
+    kh1 = p.beta_e * p.A1 ** 2 / (p.V01 + p.A1 * x)
+    return kh1 / (kh1 + p.Ks)
+
+
+@pytest.mark.parametrize("model", [OPEN, LOADED], ids=["open", "loaded"])
+def test_velocity_blend_answers_a_pump_speed_step_before_the_position_moves(
+        model: CylinderParams) -> None:
+    wb, ex, dn = 10.0, 2.0, 3.0
+    ctl = ArcLugreController(ArcPlusConfig(vel_blend_omega=wb, vel_blend_exp=ex), model, DT)
+    meas = rest_measurement(model)
+    ref = Reference(X0)
+    state = ctl.reset(meas, ref)
+    # the motor speeds up by dn while the sensor still shows the old position: the ESO sees
+    # nothing yet; the blend sees share^ex of the pump's piston speed (half of it: trapezoid),
+    # less the 10 rad/s low-pass's first step
+    step = ctl.update(state, dataclasses.replace(meas, omega=meas.omega + dn), ref, DT)
+    share = _share(model, X0)
+    v_pump = share * model.Dp * 0.5 * dn / model.A1
+    expected = share ** ex * v_pump * math.exp(-wb * DT)
+    assert step.diag["x2_hat"] == pytest.approx(expected, rel=1e-9)
+    assert step.diag["x2_hat"] != 0.0
+    # without the blend the same input gives the ESO's zero
+    plain = ArcLugreController(ArcPlusConfig(vel_blend_omega=0.0), model, DT)
+    s0 = plain.reset(meas, ref)
+    assert plain.update(s0, dataclasses.replace(meas, omega=meas.omega + dn), ref, DT
+                        ).diag["x2_hat"] == 0.0
+
+
+def test_velocity_blend_is_unbiased_when_pump_and_sensor_agree() -> None:
+    # open gap: a steady ramp at v with the pump delivering A1 v plus the leakage; the blend
+    # must converge to v exactly (the complementary filter adds nothing where both agree)
+    p, v = OPEN, 2.0e-3
+    ctl = ArcLugreController(ArcPlusConfig(vel_blend_omega=10.0), p, DT)
+    meas = rest_measurement(p)
+    state = ctl.reset(meas, Reference(X0))
+    n_run = (p.A1 * v + p.C_t * (meas.p_a - meas.p_b)) / p.Dp
+    step = None
+    for k in range(1, 4001):
+        x = X0 + v * k * DT
+        step = ctl.update(state, dataclasses.replace(meas, x=x, omega=n_run),
+                          Reference(x, v), DT)
+        state = step.state
+    assert step is not None
+    assert step.diag["x2_hat"] == pytest.approx(v, rel=1e-6)
+    assert step.diag["v_blend"] == pytest.approx(0.0, abs=1e-9)
