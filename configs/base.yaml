@@ -39,7 +39,9 @@ hardware:
     layout: mill           # configs/bus/mill.yaml
   sim: {}
 log:
-  enabled: false
+  enabled: true            # agc-run logs every cycle to MCAP; --no-log (or false) turns it off
+  dir: logs                # files named after the start time: logs/agc-YYYYmmdd-HHMMSS.mcap
+  writer: process          # process | thread: where encoding runs (docs/logging.md, tools/bench_log.py)
 control: {}
 metrics:
   window: [2.0, null]
