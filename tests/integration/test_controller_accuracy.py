@@ -132,7 +132,7 @@ def test_arc_lugre_survives_30_percent_errors_in_each_model_parameter() -> None:
         s = r["summary"]
         assert s["trips"] == [], label
         worst = max(worst, s["max_abs_error_um"])
-        assert s["max_abs_error_um"] < 1.0, label  # measured worst 0.30 um (Dp x0.7, sinusoid)
+        assert s["max_abs_error_um"] < 1.0, label  # measured worst 0.37 um (A1 x0.7, sinusoid)
     assert worst > 0.0
 
 
