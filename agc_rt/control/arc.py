@@ -20,7 +20,8 @@ compensation). Two controllers share the law (:class:`_ArcLaw`):
 * :class:`ArcLugreController` (kind ``arc_lugre``): the same law plus the measures that let it
   beat a well-tuned PID on this plant (docs/controllers.md sec. 2.9): full desired compensation
   of friction, xd'' as the estimate of x2', a flow-domain P+I term on e1 that keeps the pump's own
-  hydraulic stiffness in the loop, and a weak force loop. Each is a config switch.
+  hydraulic stiffness in the loop, a weak force loop, and (sec. 2.10) the measured motor speed
+  as the velocity sensor above 10 rad/s, blended with the ESO. Each is a config switch.
 
 Per cycle everything is plain floats and ``math`` (budget ~30 us in CPython). The controllers
 never read ``Measurement.x_true``.
