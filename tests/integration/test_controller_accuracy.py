@@ -26,37 +26,37 @@ MEASURED: dict[tuple[str, str, str], tuple[float, float]] = {
     ("paper-sine", "nominal", "pid"): (0.193, 0.034),
     ("paper-sine", "nominal", "fuzzy_imc"): (0.153, 0.036),
     ("paper-sine", "nominal", "arc_lugre_paper"): (1.466, 0.282),
-    ("paper-sine", "nominal", "arc_lugre"): (0.148, 0.037),
+    ("paper-sine", "nominal", "arc_lugre"): (0.140, 0.031),
     ("step-100um", "nominal", "pid"): (0.210, 0.062),
     ("step-100um", "nominal", "fuzzy_imc"): (0.180, 0.047),
     ("step-100um", "nominal", "arc_lugre_paper"): (1.587, 0.725),
-    ("step-100um", "nominal", "arc_lugre"): (0.183, 0.040),
+    ("step-100um", "nominal", "arc_lugre"): (0.160, 0.042),
     ("step-50um", "nominal", "pid"): (0.204, 0.062),
     ("step-50um", "nominal", "fuzzy_imc"): (0.180, 0.047),
     ("step-50um", "nominal", "arc_lugre_paper"): (1.590, 0.726),
-    ("step-50um", "nominal", "arc_lugre"): (0.172, 0.040),
+    ("step-50um", "nominal", "arc_lugre"): (0.152, 0.042),
     ("step-10um", "nominal", "pid"): (0.224, 0.063),
     ("step-10um", "nominal", "fuzzy_imc"): (0.191, 0.047),
     ("step-10um", "nominal", "arc_lugre_paper"): (1.591, 0.727),
-    ("step-10um", "nominal", "arc_lugre"): (0.186, 0.041),
+    ("step-10um", "nominal", "arc_lugre"): (0.165, 0.043),
     ("paper-sine", "experiment", "pid"): (0.689, 0.184),
     ("paper-sine", "experiment", "fuzzy_imc"): (0.865, 0.210),
     ("paper-sine", "experiment", "arc_lugre_paper"): (3.075, 1.072),
-    ("paper-sine", "experiment", "arc_lugre"): (0.851, 0.226),
+    ("paper-sine", "experiment", "arc_lugre"): (0.672, 0.184),
     ("step-100um", "experiment", "pid"): (0.602, 0.295),
     ("step-100um", "experiment", "fuzzy_imc"): (0.607, 0.279),
     ("step-100um", "experiment", "arc_lugre_paper"): (1.741, 0.717),
-    ("step-100um", "experiment", "arc_lugre"): (0.585, 0.268),
+    ("step-100um", "experiment", "arc_lugre"): (0.592, 0.266),
     ("step-50um", "experiment", "pid"): (0.632, 0.303),
     ("step-50um", "experiment", "fuzzy_imc"): (0.624, 0.279),
     ("step-50um", "experiment", "arc_lugre_paper"): (1.770, 0.719),
-    ("step-50um", "experiment", "arc_lugre"): (0.621, 0.279),
+    ("step-50um", "experiment", "arc_lugre"): (0.614, 0.270),
     ("step-10um", "experiment", "pid"): (0.608, 0.302),
     ("step-10um", "experiment", "fuzzy_imc"): (0.602, 0.281),
     ("step-10um", "experiment", "arc_lugre_paper"): (1.784, 0.720),
-    ("step-10um", "experiment", "arc_lugre"): (0.574, 0.276),
+    ("step-10um", "experiment", "arc_lugre"): (0.609, 0.252),
     ("paper-sine", "ideal", "arc_lugre_paper"): (0.091, 0.013),
-    ("paper-sine", "ideal", "arc_lugre"): (0.056, 0.004),
+    ("paper-sine", "ideal", "arc_lugre"): (0.080, 0.010),
 }
 
 
@@ -132,7 +132,7 @@ def test_arc_lugre_survives_30_percent_errors_in_each_model_parameter() -> None:
         s = r["summary"]
         assert s["trips"] == [], label
         worst = max(worst, s["max_abs_error_um"])
-        assert s["max_abs_error_um"] < 1.0, label  # measured worst 0.30 um (Dp x0.7, sinusoid)
+        assert s["max_abs_error_um"] < 1.0, label  # measured worst 0.37 um (A1 x0.7, sinusoid)
     assert worst > 0.0
 
 
