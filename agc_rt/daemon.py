@@ -156,10 +156,12 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
           out: IO[str] | None = sys.stderr, env: Mapping[str, str] | None = None,
           should_stop: Callable[[], bool] | None = None,
           on_tick: Callable[[CycleRecord], None] | None = None,
-          on_assembled: Callable[[Assembly, Operator], None] | None = None) -> RunOutcome:
+          on_assembled: Callable[[Assembly, Operator], None] | None = None,
+          notifier: SystemdNotifier | None = None) -> RunOutcome:
     """Run ``cfg`` as the daemon until stopped. Returns the outcome with its summary.
 
     :param on_assembled: called with the parts and the operator before the run (tests).
+    :param notifier: the sd_notify sender (default: from ``env``).
     :raises ConfigError: a bad config. :raises HardwareError: bring-up failed.
     :raises ControlSocketError: the control socket cannot be created.
     """
@@ -169,7 +171,7 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
     capture = latch.captured() if in_main else None
     if capture is not None:
         capture.__enter__()
-    notifier = SystemdNotifier(env)
+    notifier = notifier or SystemdNotifier(env)
     server: ControlServer | None = None
     report: rt.RtReport | None = None
     try:

@@ -159,7 +159,7 @@ def test_stop_reset_start_and_controller_choice_over_the_socket(
         code, out, _ = ctl(sock_path, "controller", "pid")
         assert code == 0 and "chosen for the next run" in out, err
         code, out, _ = ctl(sock_path, "start")
-        assert code == 0 and out.startswith("active: holding 82.")
+        assert code == 0 and out.startswith("active: holding ")  # where the cylinder stands
         code, _, err = ctl(sock_path, "controller", "pid")
         assert code == 1 and "cannot change the controller while active (stop first)" in err
         code, out, _ = ctl(sock_path, "stop")

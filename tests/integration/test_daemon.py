@@ -12,9 +12,7 @@ import json
 import math
 import os
 import signal
-import socket
 import subprocess
-import threading
 import sys
 import time
 from dataclasses import replace
@@ -398,34 +396,46 @@ def test_a_signal_while_tripped_ends_the_run_tripped() -> None:
 
 
 # ---- the daemon entry point --------------------------------------------------------------------
+class RecordingNotifier(SystemdNotifier):
+    """The real notifier's logic (watchdog interval from the environment), recording what it
+    would send; the datagram wire itself is tested in tests/unit/test_lifecycle.py."""
+
+    def __init__(self, env: dict[str, str]) -> None:
+        super().__init__(env)
+        self.sent: list[str] = []
+
+    def notify(self, *lines: str) -> bool:
+        self.sent.append("\n".join(lines))
+        return True
+
+
 def test_serve_notifies_systemd_and_pets_the_watchdog_from_the_loop(
-        tmp_path: Path, cfg_factory: Callable[..., AppConfig]) -> None:
-    path = tmp_path / "notify"
-    rx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-    rx.bind(str(path))
-    env = {"NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": "200000"}
+        cfg_factory: Callable[..., AppConfig]) -> None:
+    notifier = RecordingNotifier({"NOTIFY_SOCKET": "@agc-test", "WATCHDOG_USEC": "200000"})
     cfg = cfg_factory(None, "loop.duration=1.0", "loop.status_every=0.25", "controller.kind=pid")
     out = io.StringIO()
-    got: list[str] = []
-
-    def drain() -> None:  # like systemd: read at once (a Unix datagram queue holds only ~10)
-        rx.settimeout(30.0)
-        while not got or not got[-1].startswith("STOPPING=1"):
-            got.append(rx.recv(4096).decode())
-
-    reader = threading.Thread(target=drain)
-    reader.start()
-    try:
-        outcome = daemon.serve(cfg, out=out, env=env)
-        reader.join(30.0)
-    finally:
-        rx.close()
+    outcome = daemon.serve(cfg, out=out, notifier=notifier)
+    got = notifier.sent
     assert outcome.result.stopped_by == "duration"
     assert got[0].startswith("READY=1\nSTATUS=active")
     assert got.count("WATCHDOG=1") == 10  # every 0.1 s of loop time
     assert sum(g.startswith("STATUS=t=") for g in got) == 4
     assert got[-1] == "STOPPING=1\nSTATUS=stopped (duration)"
     assert out.getvalue().splitlines()[0] == "agc-run: active: sim at 1000 Hz (lockstep), controller pid"
+
+
+def test_a_loop_that_cannot_keep_its_rate_stops_petting(cfg_factory: Callable[..., AppConfig]) -> None:
+    notifier = RecordingNotifier({"NOTIFY_SOCKET": "@agc-test", "WATCHDOG_USEC": "200000"})
+    cfg = cfg_factory(None, "loop.status_every=0", "controller.kind=pid",
+                      "safety.max_consecutive_overruns=100000", "safety.max_stall=0")
+    rig = Rig()
+    pacer = StallingPacer(DT, {k: 3 for k in range(300, 100000)})  # 3 of 4 periods lost after 0.3 s
+    loop, _ = make_loop(rig, X0, pacer=pacer, safety=cfg.safety)
+    house = daemon.Housekeeping(cfg, loop, notifier=notifier)
+    loop.on_tick = house.on_tick
+    loop.run(1.0)
+    assert notifier.sent.count("WATCHDOG=1") == 4  # at 0, 0.1, 0.2 and 0.3 s, then withheld
+    assert house.gate is not None and house.gate.withheld >= 6
 
 
 def test_agc_run_stops_on_sigterm_with_exit_0_and_a_finished_log(tmp_path: Path) -> None:
