@@ -4,6 +4,7 @@
 #   ip link set can0 txqueuelen 1000 && ip link set can0 up
 hardware:
   kind: cia402
+  simulate: false             # the real devices (base.yaml simulates them on a virtual bus)
   bus: {interface: socketcan, channel: can0, bitrate: 1000000}
   layout: mill
   nodes:
