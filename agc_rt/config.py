@@ -186,16 +186,27 @@ def apply_set(tree: dict[str, Any], assignment: str) -> dict[str, Any]:
     return deep_merge(tree, override)
 
 
+def named_file(folder: str, name: str, key: str) -> Path:
+    """``configs/FOLDER/NAME.yaml`` for a bare name, or ``name`` itself if it is a YAML path.
+
+    :raises ConfigError: naming ``key``, with the shipped names to choose from.
+    """
+    p = Path(name)
+    if p.suffix in (".yaml", ".yml"):
+        if not p.exists():
+            raise ConfigError(f"{key}: no such file {name!r}")
+        return p
+    candidate = CONFIG_DIR / folder / f"{name}.yaml"
+    if not candidate.exists():
+        known = sorted(f.stem for f in (CONFIG_DIR / folder).glob("*.yaml"))
+        raise ConfigError(f"{key}: unknown {key.rsplit('.', 1)[-1]} {name!r}; "
+                          f"choose one of {known} or a path")
+    return candidate
+
+
 def scenario_path(name: str) -> Path:
     """A scenario by name (``configs/scenarios/NAME.yaml``) or by file path."""
-    p = Path(name)
-    if p.suffix in (".yaml", ".yml") and p.exists():
-        return p
-    candidate = CONFIG_DIR / "scenarios" / f"{name}.yaml"
-    if not candidate.exists():
-        known = sorted(f.stem for f in (CONFIG_DIR / "scenarios").glob("*.yaml"))
-        raise ConfigError(f"scenario: unknown scenario {name!r}; choose one of {known}")
-    return candidate
+    return named_file("scenarios", name, "scenario")
 
 
 def load_tree(files: typing.Sequence[Path | str] = (), sets: typing.Sequence[str] = (),

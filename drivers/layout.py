@@ -17,7 +17,7 @@ from typing import Any, Literal, Mapping
 
 import canopen
 
-from agc_rt.config import CONFIG_DIR, build, deep_merge, read_yaml
+from agc_rt.config import build, deep_merge, named_file, read_yaml
 from agc_rt.errors import ConfigError
 from drivers.canopen import od
 from drivers.canopen.pdo import DATA_TYPES, PdoCodec, PdoField
@@ -137,16 +137,7 @@ class Layout:
 # ---- loading ---------------------------------------------------------------------------------------
 def layout_path(name: str) -> Path:
     """``configs/bus/NAME.yaml``, or a file path."""
-    p = Path(name)
-    if p.suffix in (".yaml", ".yml"):
-        if not p.exists():
-            raise ConfigError(f"hardware.layout: no such file {name!r}")
-        return p
-    candidate = CONFIG_DIR / "bus" / f"{name}.yaml"
-    if not candidate.exists():
-        known = sorted(f.stem for f in (CONFIG_DIR / "bus").glob("*.yaml"))
-        raise ConfigError(f"hardware.layout: unknown layout {name!r}; choose one of {known} or a path")
-    return candidate
+    return named_file("bus", name, "hardware.layout")
 
 
 def load_layout(name: str, overrides: Mapping[str, Any] | None = None) -> Layout:
