@@ -15,6 +15,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import tempfile
 import select
 import socket
 import stat
@@ -35,18 +36,23 @@ class ControlSocketError(AgcError):
     """The control socket cannot be created (path, permissions, another daemon)."""
 
 
+def _user_tmp_socket() -> Path:
+    """The last resort: a per-user folder in the temporary directory ($TMPDIR, usually /tmp)."""
+    return Path(tempfile.gettempdir()) / f"agc-run-{os.getuid()}" / "control.sock"
+
+
 def default_socket_path(env: Mapping[str, str] | None = None) -> Path:
     """Where the daemon listens when ``control.socket`` is not set.
 
     ``$RUNTIME_DIRECTORY`` (systemd's ``RuntimeDirectory=agc`` gives /run/agc), else
-    ``$XDG_RUNTIME_DIR/agc-run``, else ``/tmp/agc-run-<uid>``; the file is ``control.sock``.
+    ``$XDG_RUNTIME_DIR/agc-run``, else ``$TMPDIR/agc-run-<uid>``; the file is ``control.sock``.
     """
     env = os.environ if env is None else env
     if env.get("RUNTIME_DIRECTORY"):
         return Path(env["RUNTIME_DIRECTORY"].split(":")[0]) / "control.sock"
     if env.get("XDG_RUNTIME_DIR"):
         return Path(env["XDG_RUNTIME_DIR"]) / "agc-run" / "control.sock"
-    return Path(f"/tmp/agc-run-{os.getuid()}") / "control.sock"
+    return _user_tmp_socket()
 
 
 def client_socket_paths(env: Mapping[str, str] | None = None) -> list[Path]:
@@ -58,7 +64,7 @@ def client_socket_paths(env: Mapping[str, str] | None = None) -> list[Path]:
     paths = [Path("/run/agc/control.sock")]
     if env.get("XDG_RUNTIME_DIR"):
         paths.append(Path(env["XDG_RUNTIME_DIR"]) / "agc-run" / "control.sock")
-    paths.append(Path(f"/tmp/agc-run-{os.getuid()}") / "control.sock")
+    paths.append(_user_tmp_socket())
     return paths
 
 

@@ -114,7 +114,7 @@ def _finish(ctx: click.Context, reply: dict[str, Any]) -> None:
 @click.option("--socket", "socket_path", default=None, type=click.Path(dir_okay=False),
               help="The daemon's control socket (default: $AGC_CONTROL_SOCKET, "
                    "/run/agc/control.sock, $XDG_RUNTIME_DIR/agc-run/control.sock, "
-                   "/tmp/agc-run-$UID/control.sock: the first that exists).")
+                   "$TMPDIR/agc-run-$UID/control.sock: the first that exists).")
 @click.option("--json", "as_json", is_flag=True, help="Print the daemon's raw JSON reply.")
 @click.option("--timeout", default=5.0, show_default=True, type=click.FloatRange(min=0.01),
               help="Seconds to wait for an answer.")
