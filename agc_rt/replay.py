@@ -1,0 +1,548 @@
+"""Replay a log: its measurements and references drive a controller through the real loop.
+
+The logged run is re-run open-loop by the same :class:`~agc_rt.loop.ControlLoop` that ran it:
+
+* :class:`ReplayPacer` returns the logged ticks (sequence, time, dt, lateness, missed), so the
+  supervisor counts overruns exactly as it did;
+* :class:`ReplayHardware` returns the logged measurement of each tick and takes the commands;
+* :class:`ReplayReference` returns the logged reference of each tick;
+* :class:`ReplayComparison` is the sink: it compares every cycle the loop produces with the
+  logged one (raw command, applied command, enable, verdict, diag).
+
+The controller is built from the config the log carries (metadata ``config``) by the same
+``bringup.make_controller`` as ``agc-run``, with optional overrides (another controller kind,
+``--set`` values). Because the loop code, the limits, the supervisor and the controller are the
+same, the logged controller reproduces every logged command bit for bit (NaN matches NaN: JSON
+keeps no NaN payload). The plant does not answer the new commands: a different controller is
+compared on the same inputs, which is what "try a change on yesterday's data" means.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import dataclasses
+import math
+import struct
+import time
+from array import array
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+import numpy as np
+
+from agc_rt import bringup
+from agc_rt.config import AppConfig, apply_set, resolve, yaml_load
+from agc_rt.datalog.logfile import CYCLE_TOPIC
+from agc_rt.datalog.reader import LogScan, codec_for
+from agc_rt.registry import CONTROLLERS
+from agc_rt.datalog.schema import CycleCodec, LogFormatError
+from agc_rt.errors import ConfigError
+from agc_rt.logtools import damage_note
+from agc_rt.loop import ControlLoop
+from agc_rt.metrics import MetricsAccumulator
+from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick
+
+_D = struct.Struct("<d")
+Cycle = dict  # one decoded /agc/cycle message, floats restored (CycleCodec.cycle)
+
+
+def same_float(a: float, b: float) -> bool:
+    """Bit-identical, except that any NaN equals any NaN (the log keeps no NaN payload)."""
+    return _D.pack(a) == _D.pack(b) or (a != a and b != b)
+
+
+# ---- the logged run -------------------------------------------------------------------------------
+@dataclasses.dataclass
+class LoggedRun:
+    """What the first part of a log says about its run."""
+
+    paths: list[Path]
+    meta: dict[str, str]  #: metadata ``run``
+    config_yaml: str  #: metadata ``config``
+    tree: dict[str, Any]  #: the config tree parsed from it
+    codec: CycleCodec  #: the cycle layout of the log
+
+
+def open_run(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[Cycle], list[str]]:
+    """The run's metadata and a lazy iterator over its logged cycles (decoded JSON objects with
+    the floats restored, see :meth:`CycleCodec.cycle`), part after part. The third value
+    collects damage notes as the parts are read. Close the iterator (a generator) if it is not
+    read to its end.
+
+    :raises LogFormatError: not an agc_rt log, or no config in it.
+    """
+    if not paths:
+        raise LogFormatError("no log file given")
+    paths = [Path(p) for p in paths]
+    first = LogScan(paths[0])
+    notes: list[str] = []
+    codecs: list[CycleCodec] = []
+    it = _cycle_values(first, paths[1:], notes, codecs)
+    try:
+        head = next(it, None)  # metadata precedes the first cycle message
+        run = _logged_run(first, paths, codecs)
+    except BaseException:
+        it.close()
+        first.close()
+        raise
+
+    def all_cycles() -> Iterator[Cycle]:
+        if head is not None:
+            yield head
+        yield from it  # closing this generator closes the file being read
+
+    return run, all_cycles(), notes
+
+
+def iter_records(paths: Sequence[Path | str]) -> Iterator[CycleRecord]:
+    """The logged cycles as records (slower than the flat values; for tools and tests)."""
+    run, cycles, _ = open_run(paths)
+    with contextlib.closing(cycles):  # type: ignore[type-var]
+        for d in cycles:
+            yield run.codec.unflatten(d)
+
+
+def _logged_run(first: LogScan, paths: list[Path], codecs: list[CycleCodec]) -> LoggedRun:
+    if "config" not in first.metadata or "yaml" not in first.metadata["config"]:
+        raise LogFormatError(f"{paths[0]}: the log has no metadata 'config' (not written by "
+                             f"agc_rt's McapSink?)")
+    if not codecs:
+        raise LogFormatError(f"{paths[0]}: the log holds no cycle")
+    text = first.metadata["config"]["yaml"]
+    try:
+        tree = yaml_load(text)
+    except Exception as err:  # noqa: BLE001 - yaml errors of all kinds
+        raise LogFormatError(f"{paths[0]}: the logged config is not valid YAML: {err}") from None
+    if not isinstance(tree, dict):
+        raise LogFormatError(f"{paths[0]}: the logged config is not a mapping")
+    return LoggedRun(paths, dict(first.metadata.get("run", {})), text, tree, codecs[0])
+
+
+def _cycle_values(first: LogScan, rest: Sequence[Path], notes: list[str],
+                  codecs: list[CycleCodec]) -> Iterator[Cycle]:
+    # the replay's hot path: logtools.cycle_dicts does the same walk, but its extra generator
+    # layer and time-range test cost ~2.5 us a cycle, 15 % of the replay
+    for scan in (first, *(LogScan(p) for p in rest)):
+        with scan:
+            cid = None
+            for m in scan.messages():
+                if cid is None:
+                    if scan.topic(m.channel_id) != CYCLE_TOPIC:
+                        continue
+                    codec, cid = codec_for(scan, m.channel_id), m.channel_id
+                    if codecs and codec.keys != codecs[0].keys:
+                        raise LogFormatError(f"{scan.path}: another cycle layout than "
+                                             f"{first.path}: not a part of the same run")
+                    codecs.append(codec)
+                    cycle = codec.cycle
+                if m.channel_id == cid:
+                    yield cycle(m.data)
+        note = damage_note(scan)
+        if note:
+            notes.append(f"{scan.path}: {note}")
+
+
+def replay_config(tree: dict[str, Any], controller: str | None = None,
+                  sets: Sequence[str] = ()) -> AppConfig:
+    """The logged config, with another controller kind (its defaults) and ``--set`` overrides.
+
+    :raises ConfigError: a bad override.
+    """
+    tree = copy.deepcopy(tree)
+    if controller is not None:
+        # keep each kind's own defaults (the side-by-side sub-mappings), not the flat keys that
+        # tuned the logged kind
+        logged = tree.get("controller") or {}
+        tree["controller"] = {"kind": controller, **{k: v for k, v in logged.items()
+                                                     if k in CONTROLLERS and isinstance(v, dict)}}
+    for s in sets:
+        tree = apply_set(tree, s)
+    tree.setdefault("loop", {})
+    return resolve(tree)
+
+
+# ---- the loop's collaborators ---------------------------------------------------------------------
+class _Feed:
+    """The logged cycle the loop is at (values and the loop's inputs), and a look-ahead."""
+
+    def __init__(self, cycles: Iterator[Cycle], codec: CycleCodec) -> None:
+        self.it, self.inputs_of, self.codec = cycles, codec.inputs_of, codec
+        self.cur: Cycle | None = None
+        self.tick: Tick | None = None
+        self.meas: Measurement | None = None
+        self.ref: Reference | None = None
+        self.nxt: Cycle | None = next(self.it, None)
+
+    def advance(self) -> Tick:
+        if self.nxt is None:
+            raise LogFormatError("replay ran past the end of the log")
+        self.cur, self.nxt = self.nxt, next(self.it, None)
+        try:
+            self.tick, self.meas, self.ref = self.inputs_of(self.cur)
+        except (KeyError, TypeError, ValueError) as err:
+            raise bad_cycle(self.codec, self.cur, err) from None
+        return self.tick
+
+    @property
+    def at_end(self) -> bool:
+        return self.nxt is None
+
+
+def bad_cycle(codec: CycleCodec, d: Cycle | None, err: Exception) -> LogFormatError:
+    problems = codec.check(d) if isinstance(d, dict) else []
+    seq = d.get("tick_seq") if isinstance(d, dict) else None
+    return LogFormatError(f"bad cycle message (seq {seq}): {'; '.join(problems[:3]) or err}")
+
+
+class ReplayPacer:
+    """The logged ticks, one per ``next``."""
+
+    virtual = True
+
+    def __init__(self, feed: _Feed, dt: float) -> None:
+        self.feed, self.dt = feed, dt
+        self.start = self.next = feed.advance  # type: ignore[method-assign]
+
+    def start(self) -> Tick:  # replaced in __init__
+        return self.feed.advance()
+
+    def next(self) -> Tick:  # replaced in __init__
+        return self.feed.advance()
+
+
+class ReplayHardware:
+    """Serves the logged measurement of each tick; counts and keeps the last written command."""
+
+    def __init__(self, feed: _Feed) -> None:
+        self.feed = feed
+        self.writes = 0
+        self.last: Command | None = None
+
+    def configure(self) -> None:
+        pass
+
+    def activate(self) -> None:
+        pass
+
+    def read(self, tick: Tick) -> Measurement:
+        meas = self.feed.meas
+        assert meas is not None and self.feed.tick is tick
+        return meas
+
+    def write(self, cmd: Command, tick: Tick) -> None:
+        self.writes += 1
+        self.last = cmd
+
+    def deactivate(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+class ReplayReference:
+    """The logged reference of the tick the loop is at."""
+
+    def __init__(self, feed: _Feed) -> None:
+        self.feed = feed
+
+    def __call__(self, t: float) -> Reference:
+        assert self.feed.ref is not None
+        return self.feed.ref
+
+
+@dataclasses.dataclass
+class CommandComparison:
+    """Replayed against logged, cycle by cycle."""
+
+    cycles: int = 0
+    raw_equal: int = 0  #: raw commands bit-identical
+    applied_equal: int = 0  #: applied speed and enable identical
+    verdict_equal: int = 0
+    diag_equal: int = 0  #: every diag value bit-identical (0 when the keys differ)
+    max_abs_raw_diff: float = 0.0  #: [rad/s] over the cycles where both are finite
+    max_abs_applied_diff: float = 0.0  #: [rad/s]
+    sum_sq_applied_diff: float = 0.0
+    first_mismatch_seq: int | None = None  #: the first cycle whose raw or applied differs
+
+    @property
+    def bit_exact(self) -> bool:
+        return self.cycles > 0 and self.raw_equal == self.applied_equal == self.cycles
+
+    @property
+    def rms_applied_diff(self) -> float:
+        return math.sqrt(self.sum_sq_applied_diff / self.cycles) if self.cycles else 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        del d["sum_sq_applied_diff"]
+        d["rms_applied_diff"] = self.rms_applied_diff
+        d["bit_exact"] = self.bit_exact
+        return d
+
+
+def _same_bits(a: Any, b: Any) -> Any:
+    """Element-wise: identical bits, or both NaN."""
+    return (a.view(np.int64) == b.view(np.int64)) | (np.isnan(a) & np.isnan(b))
+
+
+class ReplayComparison:
+    """The replay loop's sink: collects the replayed and the logged commands side by side and
+    compares them every ``BLOCK`` cycles with numpy (bounded memory, little work per cycle)."""
+
+    BLOCK = 8192
+
+    def __init__(self, feed: _Feed, codec: CycleCodec, keep_series: bool,
+                 metrics: MetricsAccumulator | None) -> None:
+        self.feed, self.codec, self.metrics = feed, codec, metrics
+        self.cmp = CommandComparison()
+        self.events: list[tuple[float, str, str]] = []
+        self.keep = keep_series
+        self._diag_keys = [f"diag_{k}" for k in codec.diag_fields]
+        self._diag_same_keys: bool | None = None
+        self.cols: dict[str, array] = {k: array("d") for k in  # type: ignore[type-arg]
+                                       ("raw", "applied", "old_raw", "old_applied")}
+        self.ints: dict[str, array] = {k: array("q") for k in  # type: ignore[type-arg]
+                                       ("enable", "old_enable", "verdict", "old_verdict", "seq")}
+        self.diag_new, self.diag_old = array("d"), array("d")
+        self.series = {k: array("d") for k in ("t", "x", "ref_x", "logged_raw", "logged_applied",
+                                               "raw", "applied")}
+
+    def put(self, rec: CycleRecord) -> None:
+        try:
+            self._put(rec)
+        except (KeyError, TypeError, ValueError) as err:
+            raise bad_cycle(self.codec, self.feed.cur, err) from None
+
+    def _put(self, rec: CycleRecord) -> None:
+        v = self.feed.cur
+        assert v is not None
+        c, n = self.cols, self.ints
+        c["raw"].append(rec.raw.omega)
+        c["applied"].append(rec.applied.omega)
+        c["old_raw"].append(v["raw_omega"])
+        c["old_applied"].append(v["applied_omega"])
+        n["enable"].append(rec.applied.enable)
+        n["old_enable"].append(v["applied_enable"])
+        n["verdict"].append(rec.verdict)
+        n["old_verdict"].append(v["verdict"])
+        n["seq"].append(rec.tick.seq)
+        if self._diag_keys:
+            if self._diag_same_keys is None:
+                self._diag_same_keys = tuple(rec.diag) == self.codec.diag_fields
+            if self._diag_same_keys:
+                self.diag_new.extend(rec.diag.values())
+                self.diag_old.extend([v[k] for k in self._diag_keys])
+        if self.metrics is not None:
+            self.metrics.add(self.codec.unflatten(v))
+        if self.keep:
+            s = self.series
+            s["t"].append(rec.tick.t)
+            s["x"].append(rec.meas.x)
+            s["ref_x"].append(rec.ref.x)
+            s["logged_raw"].append(v["raw_omega"])
+            s["logged_applied"].append(v["applied_omega"])
+            s["raw"].append(rec.raw.omega)
+            s["applied"].append(rec.applied.omega)
+        if len(n["seq"]) >= self.BLOCK:
+            self.compare_block()
+
+    def compare_block(self) -> None:
+        """Fold the collected cycles into the comparison and start a new block."""
+        seq = np.array(self.ints["seq"], dtype=np.int64)
+        if not len(seq):
+            return
+        col = {k: np.array(a, dtype=np.float64) for k, a in self.cols.items()}
+        ints = {k: np.array(a, dtype=np.int64) for k, a in self.ints.items()}
+        raw_ok = _same_bits(col["raw"], col["old_raw"])
+        app_ok = _same_bits(col["applied"], col["old_applied"]) & (ints["enable"] == ints["old_enable"])
+        c = self.cmp
+        c.cycles += len(seq)
+        c.raw_equal += int(raw_ok.sum())
+        c.applied_equal += int(app_ok.sum())
+        c.verdict_equal += int((ints["verdict"] == ints["old_verdict"]).sum())
+        if self._diag_same_keys and len(self.diag_new):
+            k = len(self.codec.diag_fields)
+            same = _same_bits(np.array(self.diag_new).reshape(-1, k),
+                              np.array(self.diag_old).reshape(-1, k))
+            c.diag_equal += int(same.all(axis=1).sum())
+        bad = ~(raw_ok & app_ok)
+        if c.first_mismatch_seq is None and bad.any():
+            c.first_mismatch_seq = int(seq[np.argmax(bad)])
+        with np.errstate(invalid="ignore"):
+            d_raw = np.abs(col["raw"] - col["old_raw"])
+            d_app = col["applied"] - col["old_applied"]
+        d_raw, d_app = d_raw[np.isfinite(d_raw)], d_app[np.isfinite(d_app)]
+        if len(d_raw):
+            c.max_abs_raw_diff = max(c.max_abs_raw_diff, float(d_raw.max()))
+        if len(d_app):
+            c.max_abs_applied_diff = max(c.max_abs_applied_diff, float(np.abs(d_app).max()))
+            c.sum_sq_applied_diff += float((d_app * d_app).sum())
+        for a in (*self.cols.values(), *self.ints.values(), self.diag_new, self.diag_old):
+            del a[:]
+
+    def event(self, t: float, kind: str, message: str, **fields: object) -> None:
+        self.events.append((t, kind, message))
+
+    def close(self) -> None:
+        self.compare_block()
+
+
+# ---- the replay ---------------------------------------------------------------------------------
+@dataclasses.dataclass
+class ReplayResult:
+    run: LoggedRun
+    controller: str  #: kind of the replayed controller
+    same_controller: bool  #: no override: the logged controller and config
+    comparison: CommandComparison
+    logged_cycles: int  #: cycles the log holds (up to where the replay stopped reading)
+    stopped_by: str
+    trip: str | None
+    log_metrics: dict[str, Any]  #: metrics of the logged run (agc_rt.metrics)
+    log_duration_s: float
+    elapsed_s: float  #: wall time of the replay
+    damage: list[str]
+    series: dict[str, array]  # type: ignore[type-arg]
+
+    @property
+    def speed(self) -> float:
+        """How many times faster than real time the replay ran."""
+        return self.log_duration_s / self.elapsed_s if self.elapsed_s > 0 else math.inf
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "log": [str(p) for p in self.run.paths],
+            "logged_controller": self.run.tree.get("controller", {}).get("kind"),
+            "replayed_controller": self.controller,
+            "same_controller": self.same_controller,
+            "cycles_logged": self.logged_cycles,
+            "cycles_replayed": self.comparison.cycles,
+            "stopped_by": self.stopped_by,
+            "trip_reason": self.trip,
+            "commands": self.comparison.as_dict(),
+            "log_duration_s": self.log_duration_s,
+            "replay_elapsed_s": self.elapsed_s,
+            "replay_speed_x_realtime": self.speed,
+            "log_metrics": self.log_metrics,
+            "damage": self.damage,
+        }
+
+    def text(self) -> str:
+        c = self.comparison
+        head = (f"replayed {c.cycles} of {self.logged_cycles} logged cycles with "
+                f"{self.controller}{' (the logged controller and config)' if self.same_controller else ''}"
+                f" in {self.elapsed_s:.2f} s ({self.speed:.0f}x real time)")
+        if self.same_controller:
+            verdict = ("every raw and applied command reproduced bit for bit" if c.bit_exact else
+                       f"MISMATCH: raw {c.raw_equal}/{c.cycles}, applied {c.applied_equal}/"
+                       f"{c.cycles} identical; first difference at seq {c.first_mismatch_seq}")
+        else:
+            verdict = (f"applied command vs logged: max |diff| {c.max_abs_applied_diff:.4g} rad/s, "
+                       f"rms {c.rms_applied_diff:.4g} rad/s; raw max |diff| "
+                       f"{c.max_abs_raw_diff:.4g} rad/s; identical cycles {c.applied_equal}/{c.cycles}")
+        lines = [head, "  " + verdict]
+        if self.trip:
+            lines.append(f"  the replay tripped: {self.trip}")
+        lines += [f"  warning: {d}" for d in self.damage]
+        return "\n".join(lines)
+
+
+def replay(paths: Sequence[Path | str], *, controller: str | None = None,
+           sets: Sequence[str] = (), keep_series: bool = True,
+           log_metrics: bool = True) -> ReplayResult:
+    """Re-run a controller over the log ``paths`` (the parts of one run, in order).
+
+    :param controller: another controller kind (with its default config) instead of the logged one.
+    :param sets: ``dotted.key=value`` overrides of the logged config.
+    :param keep_series: keep t, x, x_d and the commands for :func:`plot`.
+    :param log_metrics: summarise the logged run with :mod:`agc_rt.metrics` on the way.
+    :raises LogFormatError: the file is not an agc_rt log.
+    :raises ConfigError: the logged config or an override does not resolve.
+    """
+    run, cycles, notes = open_run(paths)
+    try:
+        return _replay(run, cycles, notes, controller, sets, keep_series, log_metrics)
+    finally:
+        cycles.close()  # type: ignore[attr-defined] - a generator: releases the open file
+
+
+def _replay(run: LoggedRun, cycles: Iterator[Cycle], notes: list[str],
+            controller: str | None, sets: Sequence[str], keep_series: bool,
+            log_metrics: bool) -> ReplayResult:
+    cfg = replay_config(run.tree, controller, sets)
+    same = controller is None and not sets
+    ctrl = bringup.make_controller(cfg)
+    metrics = _logged_metrics(run) if log_metrics else None
+    feed = _Feed(cycles, run.codec)
+    sink = ReplayComparison(feed, run.codec, keep_series, metrics)
+    loop = ControlLoop(ReplayHardware(feed), ctrl, ReplayReference(feed), sink,
+                       ReplayPacer(feed, cfg.loop.dt), cfg.limits, cfg.safety,
+                       should_stop=lambda: feed.at_end)
+    t0 = time.perf_counter()
+    result = loop.run(None)  # closes the sink: the last block is compared
+    elapsed = time.perf_counter() - t0
+    last = feed.tick
+    duration = (last.t + last.dt) if last is not None else 0.0
+    stopped = "end of log" if feed.at_end and result.trip is None else result.stopped_by
+    logged = sink.cmp.cycles + (0 if feed.at_end else _count(cycles) + 1)
+    return ReplayResult(run, cfg.kind("controller"), same, sink.cmp, logged, stopped,
+                        result.trip, metrics.summary() if metrics else {}, duration, elapsed,
+                        notes, sink.series)
+
+
+def _count(it: Iterator[Any]) -> int:
+    return sum(1 for _ in it)
+
+
+def _logged_metrics(run: LoggedRun) -> MetricsAccumulator:
+    logged_cfg = resolve(run.tree)
+    x_final = None
+    if logged_cfg.metrics.step:
+        try:
+            x_final = bringup.make_reference(logged_cfg)(1.0e9).x
+        except Exception:  # noqa: BLE001 - the metrics then go without overshoot
+            x_final = None
+    return MetricsAccumulator(logged_cfg.metrics, x_final)
+
+
+# ---- the plot -----------------------------------------------------------------------------------
+def plot(result: ReplayResult, out: Path | str) -> Path:
+    """Position and reference, tracking error, and command (logged vs replayed), as in the
+    paper's figures. :raises ConfigError: matplotlib is not installed."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as err:
+        raise ConfigError("--plot needs matplotlib (pip install 'agc_rt[plot]')") from err
+
+    s = {k: np.frombuffer(v, dtype=float) if len(v) else np.zeros(0) for k, v in result.series.items()}
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8.0, 7.5))
+    ax = axes[0]
+    ax.plot(s["t"], s["ref_x"] * 1e3, "k--", lw=1.0, label="reference $x_d$")
+    ax.plot(s["t"], s["x"] * 1e3, "C0", lw=1.0, label="position $x$ (logged)")
+    ax.set_ylabel("position [mm]")
+    ax.legend(loc="best", fontsize=8)
+    ax = axes[1]
+    ax.plot(s["t"], (s["x"] - s["ref_x"]) * 1e6, "C3", lw=0.8)
+    ax.set_ylabel("error $x - x_d$ [µm]")
+    ax = axes[2]
+    ax.plot(s["t"], s["logged_applied"], "C0", lw=1.0, label=f"logged ({result.run.tree.get('controller', {}).get('kind')})")
+    ax.plot(s["t"], s["applied"], "C1", lw=0.8, ls="--" if result.same_controller else "-",
+            label=f"replayed ({result.controller})")
+    ax.set_ylabel("speed command [rad/s]")
+    ax.set_xlabel("t [s]")
+    ax.legend(loc="best", fontsize=8)
+    name = result.run.meta.get("scenario", "")
+    fig.suptitle(f"{result.run.paths[0].name}  {name}".strip(), fontsize=10)
+    fig.tight_layout()
+    out = Path(out)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+__all__ = ["replay", "plot", "open_run", "replay_config", "ReplayResult", "ReplayHardware",
+           "ReplayPacer", "ReplayReference", "ReplayComparison", "CommandComparison", "same_float"]
