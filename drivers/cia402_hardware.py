@@ -224,6 +224,7 @@ class Cia402Hardware:
         self._reset_request = False
         self._armed = False
         self._t = 0.0
+        self._t_frame = -math.inf  #: [s] log time of the last frame tapped
         self._seq = -1
         self._collecting = 0
         for slot in self._tpdos:
@@ -413,6 +414,10 @@ class Cia402Hardware:
         self._cw = CW_ENABLE_OPERATION
         self._want_enabled = True
         self._reset_request = False
+        if self._rpdo_sent and self._rpdo is not None:
+            # an RPDO written before this (re)activation (a disabled loop's "stay off") would be
+            # applied at the next SYNC and switch the drive off again: replace it
+            self._send_rpdo(CW_ENABLE_OPERATION, self._target_raw, self._t)
 
     def deactivate(self) -> None:
         """Quick stop, then voltage off, over SYNC cycles until the drive reports it has stopped.
@@ -582,7 +587,16 @@ class Cia402Hardware:
         st.tx_bytes += len(data)
         tap = self.frame_tap
         if tap is not None:
-            tap(t, can_id, data, True)
+            tap(self._stamp(t), can_id, data, True)
+
+    def _stamp(self, t: float) -> float:
+        """[s] a frame's log time: the cycle's, never before the last frame's. deactivate()
+        runs SYNC cycles of its own ahead of the loop's time, and the loop's write after it (or,
+        in lockstep, its next cycles) would otherwise be logged as going back in time."""
+        if t < self._t_frame:
+            return self._t_frame
+        self._t_frame = t
+        return t
 
     def _send_raw(self, can_id: int, data: bytes) -> None:
         """Bring-up frames (NMT): errors are startup errors."""
@@ -619,7 +633,7 @@ class Cia402Hardware:
         st.rx_bytes += len(data)
         tap = self.frame_tap
         if tap is not None:
-            tap(t, cob, data, False)
+            tap(self._stamp(t), cob, data, False)
         kind, obj = entry
         if kind == 0:
             slot: _Tpdo = obj

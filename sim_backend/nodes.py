@@ -664,10 +664,12 @@ class EncoderNode(SimNode):
         faults = self.mill.faults
         stuck = faults.first("sensor_stuck", self.name, t)
         wild = faults.first("out_of_range", self.name, t)
-        if stuck is None:
+        if stuck is None and self._stuck_reported:
             self._stuck_reported = False
-        if wild is None:
+            self._clear_alarm(0x0001)
+        if wild is None and self._range_reported:
             self._range_reported = False
+            self._clear_alarm(0x0002)
         if stuck is not None:
             if stuck.get("emcy", True) and not self._stuck_reported:
                 self.alarms |= 0x0001
@@ -682,6 +684,12 @@ class EncoderNode(SimNode):
             self._range_reported = True
             return
         self.position_raw = clamp_int(x / step, "i")
+
+    def _clear_alarm(self, bit: int) -> None:
+        """The condition is gone: clear its alarm; with none left, EMCY error reset (CiA 301)."""
+        self.alarms &= ~bit
+        if not self.alarms:
+            self.emcy(0x0000, 0x00)
 
 
 #: CiA 303-2 unit codes of 0x6131 that the pressure node knows: unit -> Pa per unit
@@ -725,8 +733,10 @@ class PressureNode(SimNode):
         faults = self.mill.faults
         stuck = faults.first("sensor_stuck", self.name, t)
         wild = faults.first("out_of_range", self.name, t)
-        if stuck is None and wild is None:
+        if stuck is None and wild is None and any(self._reported):
             self._reported = [False, False]
+            self.status = [v & ~0x07 for v in self.status]  # over/under range, invalid: gone
+            self.emcy(0x0000, 0x00)  # error reset (CiA 301)
         for ch, p in ((1, p1), (2, p2)):
             if stuck is not None and stuck.get("channel", ch) == ch:
                 if stuck.get("emcy", True) and not self._reported[ch - 1]:
