@@ -80,7 +80,7 @@ class Operator:
         if not isinstance(request, Mapping):
             raise Refused(f"bad request: expected a JSON object, got {type(request).__name__}")
         cmd = request.get("cmd")
-        if cmd not in COMMANDS:
+        if not isinstance(cmd, str) or cmd not in COMMANDS:  # a list or object is no name
             raise Refused(f"bad request: unknown cmd {cmd!r} (known: {', '.join(COMMANDS)})")
         spec = COMMANDS[cmd]
         extra = sorted(set(request) - set(spec) - {"cmd", "id"})

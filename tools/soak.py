@@ -156,7 +156,7 @@ class SoakOperator:
                 self.fault_obj = inject(mill)
                 self.fault = InjectedFault(name, t)
                 self.faults.append(self.fault)
-                self._t_remove = t + self.rng.uniform(0.02, 0.5)
+                self._t_remove = t + self.rng.uniform(0.15, 0.5)  # past every detection time
             return
         if not f.tripped and loop.trip is not None:
             f.tripped = loop.trip.rule.value

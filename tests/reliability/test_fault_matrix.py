@@ -34,13 +34,13 @@ import pytest
 from agc_rt import bringup, daemon, logtools
 from agc_rt.config import AppConfig, load
 from agc_rt.datalog.memory_sink import MemorySink
-from agc_rt.datalog.reader import LogScan, decode_event
 from agc_rt.loop import ControlLoop
 from agc_rt.safety import REACTIONS, Rule
 from agc_rt.types import Command, Tick, Verdict
 from sim_backend.mill import SimulatedMill
 from sim_backend.nodes import DriveState
 from tests.hil.test_faults import K_FAULT, SETS, STOP, T_FAULT
+from tests.reliability.logread import cycles_and_events
 
 N_CYCLES = 500  #: 0.5 s at 1 kHz
 RUN = (*[s for s in SETS if not s.startswith("loop.duration")], "loop.duration=0.5",
@@ -189,16 +189,6 @@ def safe_cycle(case: Case, records: list[Any], mill: SimulatedMill | None) -> in
     raise AssertionError(f"never safe; last record {records[-1]}")
 
 
-def read_log(log: Path) -> tuple[list[dict[str, Any]], list[Any]]:
-    cycles, events = [], []
-    with LogScan(log) as scan:
-        cycles = [c for _, c in logtools.cycle_dicts(scan)]
-        eid = scan.channel_id("/agc/events")
-        with LogScan(log) as scan2:
-            events = [decode_event(m.data) for m in scan2.messages() if m.channel_id == eid]
-    return cycles, events
-
-
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
 def test_fault_matrix(case: Case, can_cfg: Callable[..., AppConfig], tmp_path: Path) -> None:
     assert REACTIONS[Rule(case.rule)].name == case.reaction  # the documented policy is the code's
@@ -219,7 +209,7 @@ def test_fault_matrix(case: Case, can_cfg: Callable[..., AppConfig], tmp_path: P
     # the log: finished, complete (every cycle the loop ran, bit for bit), the trip as an event
     rep = logtools.doctor(log)
     assert rep.ok and rep.gaps == 0, rep.text()
-    cycles, events = read_log(log)
+    cycles, events = cycles_and_events(log)
     assert len(cycles) == len(records) == result.cycles
     assert [c["tick_seq"] for c in cycles] == [r.tick.seq for r in records]
     assert all(c["meas_x"] == r.meas.x or (math.isnan(c["meas_x"]) and math.isnan(r.meas.x))
