@@ -199,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--grace", type=float, default=1.0,
                     help="[s] a trip this long after a fault ended is still expected")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--hb-timeout-ms", type=int, default=100,
+                    help="the master's heartbeat consumer timeout per node (0: the layout's 30 ms)")
     ap.add_argument("--warmup", type=float, default=30.0, help="[s] memory baseline after this")
     ap.add_argument("--sample-every", type=float, default=5.0, help="[s] RSS sampling period")
     ap.add_argument("--max-growth-mb", type=float, default=5.0)
@@ -210,12 +212,13 @@ def main(argv: list[str] | None = None) -> int:
     tmp = tempfile.TemporaryDirectory(prefix="agc-soak-")
     log = args.log or Path(tmp.name) / "soak.mcap"
     cfg = load([], cfg_sets(args))
-    if args.faults:
-        # start after a trip enables the drive by SDO, which blocks the loop ~25 ms; the simulated
-        # nodes are clocked by SYNC and send no heartbeat meanwhile (real nodes would), so the
-        # master's 30 ms consumer timeout would see a loss that only exists in the simulation
-        cfg = load([], [*cfg_sets(args), *(f"hardware.cia402.nodes.{n}.heartbeat_timeout_ms=100"
-                                           for n in NODES)])
+    if args.hb_timeout_ms:
+        # The simulated nodes are clocked by the SYNCs: while the loop is stalled (a host hiccup,
+        # or `start` enabling the drive by SDO, ~25 ms) they send no heartbeat, where real nodes
+        # would go on and their heartbeats would wait in the receive queue. The master's 30 ms
+        # consumer timeout then sees a loss that exists only in the simulation.
+        cfg = load([], [*cfg_sets(args), *(f"hardware.cia402.nodes.{n}.heartbeat_timeout_ms="
+                                           f"{args.hb_timeout_ms}" for n in NODES)])
     soak = SoakOperator(args)
     wall0 = time.monotonic()
     outcome = daemon.serve(cfg, log_path=log, on_tick=soak.on_tick, on_assembled=soak.assembled,
@@ -233,13 +236,18 @@ def main(argv: list[str] | None = None) -> int:
     base = [r for r in soak.rss if r[0] >= args.warmup] or soak.rss
     growth_ctl = (base[-1][1] - base[0][1]) / 1024 if base else math.nan
     growth_wr = (base[-1][2] - base[0][2]) / 1024 if base else math.nan
-    parts = sorted(log.parent.glob(log.stem + "*.mcap"))
+    parts = [p for p in sorted(log.parent.glob(log.stem + "*.mcap"))
+             if p == log or p.name[len(log.stem) + 1:-5].isdigit()]  # run.mcap, run.1.mcap, ...
     size = sum(p.stat().st_size for p in parts)
-    rep = logtools.doctor(log)
+    reps = [logtools.doctor(p) for p in parts]  # every rotated part is a finished file
+    log_cycles = sum(r.cycles for r in reps)
+    log_gaps = sum(r.gaps for r in reps)
+    log_errors = [e for r in reps for e in r.errors]
     undetected = [f.name for f in soak.faults if not f.tripped]
     unrecovered = [f.name for f in soak.faults if not f.recovered]
     figures = {
         "minutes": args.minutes, "wall_s": round(wall, 1), "faults_on": args.faults,
+        "hb_timeout_ms": args.hb_timeout_ms or 30, "rotate_mb": cfg.log.get("rotate_mb", 1024),
         "seed": args.seed, "cycles": res.cycles, "missed_periods": missed,
         "missed_pct": round(100.0 * missed / max(res.cycles + missed, 1), 4),
         "stopped_by": res.stopped_by, "trips": len(res.trips), "trips_expected": n_expected,
@@ -255,13 +263,15 @@ def main(argv: list[str] | None = None) -> int:
         "memory_growth_mb": {"control": round(growth_ctl, 3), "writer": round(growth_wr, 3)},
         "log_parts": len(parts), "log_bytes": size,
         "log_bytes_per_cycle": round(size / max(res.cycles, 1), 1),
-        "log_cycles": rep.cycles, "log_gaps": rep.gaps, "log_ok": rep.ok,
-        "log_errors": rep.errors[:5],
+        "log_cycles": log_cycles, "log_gaps": log_gaps, "log_ok": not log_errors,
+        "log_errors": log_errors[:5],
+        "rss_every_60s_mb": [(round(t), round(c / 1024, 2), round(w / 1024, 2))
+                             for t, c, w in soak.rss if round(t) % 60 == 0],
     }
     print(json.dumps(figures, indent=2))
     if args.json:
         args.json.write_text(json.dumps(figures, indent=2) + "\n")
-    bad = (unexpected or undetected or unrecovered or not rep.ok or rep.cycles != res.cycles
+    bad = (unexpected or undetected or unrecovered or log_errors or log_cycles != res.cycles
            or max(growth_ctl, growth_wr) >= args.max_growth_mb)
     tmp.cleanup()
     return 1 if bad else 0

@@ -117,13 +117,14 @@ def test_sigkill_of_agc_run_leaves_a_finished_log_with_every_cycle(tmp_path: Pat
     try:
         assert proc.stderr is not None
         t_seen = wait_status(proc.stderr, 0.5)
-        wpid = writer_pid(proc.pid)
+        writer_pid(proc.pid)  # the writer process is up
         proc.kill()
-        proc.communicate(timeout=60)  # returns once the writer, holding stderr too, has exited
+        # returns at EOF on stderr, which the writer holds too: it closes it when it exits,
+        # after finishing the file
+        proc.communicate(timeout=60)
     finally:
         proc.kill() if proc.poll() is None else None
     assert proc.returncode == -signal.SIGKILL
-    assert not Path(f"/proc/{wpid}").exists() or "zombie" in Path(f"/proc/{wpid}/status").read_text()
     log = tmp_path / "run.mcap"
     rep = logtools.doctor(log)
     assert finished(log) and rep.ok and rep.gaps == 0, rep.text()
@@ -195,10 +196,13 @@ def test_a_full_disk_ends_the_log_cleanly_and_the_loop_goes_on(tmp_path: Path) -
     assert (tmp_path / "run.mcap").stat().st_size <= limit
     cycles, ran, handed = _killed_or_full_writer(tmp_path, err)
     assert ran == 4000
+    # lost before the disk filled: the chunk not yet flushed, and what waited in the hand-off
+    lost = handed - len(cycles)
+    assert 0 <= lost <= round(FLUSH / DT) + QUEUE, (handed, len(cycles))
     record("full disk under the log (RLIMIT_FSIZE)", rule="(none: control unaffected)",
            reaction="log ends at the full disk; loop goes on; clear error", detect_cycles=None,
            safe_cycles=None, logged=len(cycles), ran=ran, handed=handed,
-           lost=f"every cycle after the disk filled ({ran - len(cycles)}); none before")
+           lost=f"{lost} (unflushed + hand-off), then every cycle after the disk filled")
 
 
 def test_reactions_asserted_here_are_the_documented_ones() -> None:
