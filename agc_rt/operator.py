@@ -8,6 +8,7 @@ A request is a mapping ``{"cmd": NAME, ...arguments, "id": optional}``; the answ
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any, Callable, Mapping
 
@@ -35,6 +36,15 @@ def _finite(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def _json_safe(value: Any) -> bool:
+    """``value`` encodes as strict JSON (no NaN or infinity anywhere inside)."""
+    try:
+        json.dumps(value, allow_nan=False)
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 class Operator:
@@ -71,7 +81,7 @@ class Operator:
             reply.setdefault("error", f"status failed: {err}")
         reply["protocol"] = PROTOCOL
         if rid is not None:
-            reply["id"] = rid
+            reply["id"] = rid if _json_safe(rid) else None  # NaN/inf cannot be echoed in JSON
         return reply
 
     @staticmethod

@@ -414,12 +414,19 @@ class _ProcessWriter:
         line = self.proc.stdout.readline().decode(errors="replace").strip()
         return line or f"it exited with code {self.proc.wait(timeout=5.0)}"
 
+    def _release_rings(self) -> None:
+        """The rings' header views hold exports of the mapping: drop them before closing it."""
+        for ring in (getattr(self, "cycles", None), getattr(self, "frames", None)):
+            if ring is not None:
+                ring.release()
+
     def _abandon(self) -> None:
         self.proc.kill()
         self.proc.wait(timeout=5.0)
         for pipe in (self.proc.stdin, self.proc.stdout):
             if pipe is not None:
                 pipe.close()
+        self._release_rings()
         self.mm.close()
         os.close(self.fd)
 
@@ -467,6 +474,7 @@ class _ProcessWriter:
             self.proc.stdout.close()
         self.final = self.stats()
         self.stats = lambda: self.final  # type: ignore[method-assign]
+        self._release_rings()
         self.mm.close()
         os.close(self.fd)
 

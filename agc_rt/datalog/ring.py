@@ -2,7 +2,7 @@
 
 The control thread packs one record per ``push`` with a precompiled :class:`struct.Struct`
 (about 1 us, no system call, no lock, never blocks); the writer process unpacks them. Layout of
-one ring inside the shared mapping, all little-endian::
+one ring inside the shared mapping (the indices in native byte order)::
 
     +0   u64 write index   (producer: slots pushed so far)
     +8   u64 closed        (producer: 1 once no more pushes follow)
@@ -20,12 +20,18 @@ also runs milliseconds behind the producer, long after any store buffer has drai
 
 from __future__ import annotations
 
+import ctypes
 import mmap
 import struct
 from typing import Any, Callable, Iterator
 
-_U64 = struct.Struct("<Q")
-HEADER = 192
+#: The header words are read and written through a ctypes uint64 view: one aligned 8-byte load
+#: or store, so the other process never sees half of an index. ``struct``'s pack_into and
+#: unpack_from (``<Q`` and even native ``Q``) were seen torn across a carry (0x1FF read for
+#: 0x100): the writer process then took a whole lap of stale slots again (tests/reliability/
+#: test_ring_indices.py; the soak logged CAN frames two and three times).
+HEADER_WORDS = 24
+HEADER = 192  # = 8 * HEADER_WORDS
 W_IDX, CLOSED, DROPS = 0, 8, 16  # producer's cache line
 R_IDX = 64  # consumer's cache line
 STAT = 72  #: twelve u64 consumer counters from here
@@ -42,6 +48,8 @@ class Ring:
         self.buf, self.base, self.record, self.capacity = buf, offset, record, capacity
         self.wait = wait
         self.slots = offset + HEADER
+        #: the header as uint64 words (holds a buffer export: :meth:`release` before closing)
+        self._words = (ctypes.c_uint64 * HEADER_WORDS).from_buffer(buf, offset)
         self.slot_size = record.size
         self._w = self._get(W_IDX)  #: producer's own copy of the write index
         self._r_seen = self._get(R_IDX)  #: producer's last view of the read index
@@ -52,10 +60,14 @@ class Ring:
         return HEADER + record.size * capacity
 
     def _get(self, word: int) -> int:
-        return int(_U64.unpack_from(self.buf, self.base + word)[0])
+        return int(self._words[word >> 3])
 
     def _set(self, word: int, value: int) -> None:
-        _U64.pack_into(self.buf, self.base + word, value)
+        self._words[word >> 3] = value
+
+    def release(self) -> None:
+        """Drop the header view, so the mapping can be closed (the ring is unusable after)."""
+        self.__dict__.pop("_words", None)
 
     # ---- producer side (the control thread)
     def push(self, values: tuple[Any, ...]) -> bool:
@@ -69,7 +81,7 @@ class Ring:
                 return False
         self.record.pack_into(self.buf, self.slots + (w % self.capacity) * self.slot_size, *values)
         self._w = w + 1
-        _U64.pack_into(self.buf, self.base, w + 1)  # publish after the slot is written
+        self._words[0] = w + 1  # publish (W_IDX) after the slot is written
         return True
 
     def full(self) -> bool:

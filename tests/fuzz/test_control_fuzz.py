@@ -105,3 +105,15 @@ def test_an_unhashable_cmd_is_refused_as_unknown(cmd: Any) -> None:
 
     with pytest.raises(Refused, match="bad request: unknown cmd"):
         Operator.parse({"cmd": cmd})
+
+
+@pytest.mark.parametrize("rid", [float("inf"), float("nan"), [1.0, float("-inf")]])
+def test_an_id_that_is_not_json_is_not_echoed(rid: Any) -> None:
+    """Found by the fuzzing above: ``"id": Infinity`` made the reply itself unencodable."""
+    from agc_rt.control_socket import encode
+    from agc_rt.operator import Operator
+
+    op = Operator.__new__(Operator)  # parse and answer only; status() fails and says so
+    reply = op.handle({"cmd": "nope", "id": rid})
+    assert reply["id"] is None and reply["error"].startswith("bad request: unknown cmd")
+    encode(reply)  # strict JSON
