@@ -122,7 +122,7 @@ _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
     |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.[0-9][0-9_]*(?:[eE][-+]?[0-9]+)?
     |[-+]?\.(?:inf|Inf|INF)
     |\.(?:nan|NaN|NAN))$""", re.X),
     list("-+0123456789."),
@@ -130,8 +130,15 @@ _Loader.add_implicit_resolver(
 
 
 def yaml_load(text: str) -> Any:
-    """Parse YAML text with the project's loader."""
-    return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+    """Parse YAML text with the project's loader.
+
+    :raises yaml.YAMLError: not YAML (a scalar the resolvers take for a number but no
+        constructor can build is reported the same way).
+    """
+    try:
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+    except ValueError as err:
+        raise yaml.YAMLError(str(err)) from err
 
 
 def deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
@@ -179,16 +186,27 @@ def apply_set(tree: dict[str, Any], assignment: str) -> dict[str, Any]:
     return deep_merge(tree, override)
 
 
+def named_file(folder: str, name: str, key: str) -> Path:
+    """``configs/FOLDER/NAME.yaml`` for a bare name, or ``name`` itself if it is a YAML path.
+
+    :raises ConfigError: naming ``key``, with the shipped names to choose from.
+    """
+    p = Path(name)
+    if p.suffix in (".yaml", ".yml"):
+        if not p.exists():
+            raise ConfigError(f"{key}: no such file {name!r}")
+        return p
+    candidate = CONFIG_DIR / folder / f"{name}.yaml"
+    if not candidate.exists():
+        known = sorted(f.stem for f in (CONFIG_DIR / folder).glob("*.yaml"))
+        raise ConfigError(f"{key}: unknown {key.rsplit('.', 1)[-1]} {name!r}; "
+                          f"choose one of {known} or a path")
+    return candidate
+
+
 def scenario_path(name: str) -> Path:
     """A scenario by name (``configs/scenarios/NAME.yaml``) or by file path."""
-    p = Path(name)
-    if p.suffix in (".yaml", ".yml") and p.exists():
-        return p
-    candidate = CONFIG_DIR / "scenarios" / f"{name}.yaml"
-    if not candidate.exists():
-        known = sorted(f.stem for f in (CONFIG_DIR / "scenarios").glob("*.yaml"))
-        raise ConfigError(f"scenario: unknown scenario {name!r}; choose one of {known}")
-    return candidate
+    return named_file("scenarios", name, "scenario")
 
 
 def load_tree(files: typing.Sequence[Path | str] = (), sets: typing.Sequence[str] = (),

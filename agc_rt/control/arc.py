@@ -20,7 +20,8 @@ compensation). Two controllers share the law (:class:`_ArcLaw`):
 * :class:`ArcLugreController` (kind ``arc_lugre``): the same law plus the measures that let it
   beat a well-tuned PID on this plant (docs/controllers.md sec. 2.9): full desired compensation
   of friction, xd'' as the estimate of x2', a flow-domain P+I term on e1 that keeps the pump's own
-  hydraulic stiffness in the loop, and a weak force loop. Each is a config switch.
+  hydraulic stiffness in the loop, a weak force loop, and (sec. 2.10) the measured motor speed
+  as the velocity sensor above 10 rad/s, blended with the ESO. Each is a config switch.
 
 Per cycle everything is plain floats and ``math`` (budget ~30 us in CPython). The controllers
 never read ``Measurement.x_true``.
@@ -118,6 +119,9 @@ class ArcPlusConfig(ArcConfig):
     """
 
     k3s1: float = 10.0  #: [1/s] weak force loop: a strong one cancels the hydraulic stiffness
+    #: adaptation gains [sigma0, sigma1, sigma1 + sigma2, dn]; the dn gain acts as P+D on e2 and
+    #: is raised from 1e9 to 2e9, which the blended (less noisy) velocity tolerates
+    Gamma: tuple[float, float, float, float] = (1.0e17, 1.0e11, 1.0e11, 2.0e9)
     eso_omega: float = 400.0  #: [rad/s] velocity ESO (the weak force loop tolerates a slower one)
     kI: float = 0.0  #: [1/s^2] integral term of the first surface, e2 = e1' + k1 e1 + kI int e1
     dc_friction: bool = True  #: full desired compensation: friction regressor and observers on xd'
@@ -125,12 +129,20 @@ class ArcPlusConfig(ArcConfig):
     #: balance (published; feeds pressure noise and undoes the hydraulic stiffness), the ESO's
     #: acceleration, or the desired xd''
     accel_source: Literal["model", "eso", "desired"] = "desired"
-    kp_flow: float = 160.0  #: [1/s] flow-domain P on e1: u -= (A1/Dp) (kp_flow e1 + ki_flow int e1)
+    kp_flow: float = 200.0  #: [1/s] flow-domain P on e1: u -= (A1/Dp) (kp_flow e1 + ki_flow int e1)
     ki_flow: float = 2.0e4  #: [1/s^2] flow-domain I on e1 (also supplies the leakage flow error)
+    #: [rad/s] 0: velocity from the ESO alone; > 0: complementary blend, the ESO below this
+    #: frequency and the pump speed Kq_eff n (Kq_eff = Dp/A1 K_h1/(K_h1 + Ks), the quasi-static
+    #: share of the pump flow that moves the piston) above it, where the ESO is quantisation noise
+    vel_blend_omega: float = 10.0
+    #: [-] the pump's part above the blend frequency is weighted by share**vel_blend_exp,
+    #: share = K_h1/(K_h1 + Ks): 1 in the open gap, 0.09 (exp 2) on the loaded mill, where the
+    #: pump mostly compresses oil against the disturbance and predicts the piston poorly
+    vel_blend_exp: float = 2.0
 
     def __post_init__(self) -> None:
         ArcConfig.__post_init__(self)
-        for name in ("kI", "kp_flow", "ki_flow"):
+        for name in ("kI", "kp_flow", "ki_flow", "vel_blend_omega", "vel_blend_exp"):
             v = getattr(self, name)
             _check(_finite(v) and v >= 0.0, name, "must be a finite number >= 0", v)
 
@@ -151,13 +163,15 @@ class ArcState:
     z2: float  #: [m] bristle observer 2
     ie1: float  #: [m s] integral of e1 (kI, ki_flow)
     saturated: bool  #: the last command was clipped at u_max
+    n_prev: float = 0.0  #: [rad/s] previous measured motor speed (trapezoidal pump volume)
+    vbw: float = 0.0  #: [m/s] low-passed (ESO - pump) velocity difference (vel_blend_omega)
 
 
 DIAG_FIELDS: tuple[str, ...] = (
     "e1", "e2", "e3", "c", "alpha2", "alpha2a", "alpha2s1", "alpha2s2", "alpha2c_dot",
     "dalpha2_dx2", "x2_hat", "a_hat", "x3", "f3", "g3", "u_a", "u_s1", "u_s2", "u_flow", "u",
     "saturated", "theta_hat1", "theta_hat2", "theta_hat3", "theta_hat4", "z_hat1", "z_hat2",
-    "F_fric_hat",
+    "F_fric_hat", "v_blend",
 )
 
 
@@ -192,6 +206,9 @@ class _ArcLaw:
         self._kp_flow = plus.kp_flow if plus else 0.0
         self._ki_flow = plus.ki_flow if plus else 0.0
         self._qa = p.A1 / p.Dp  # [rad/m] motor speed per piston speed
+        wb = plus.vel_blend_omega if plus else 0.0
+        self._vb_a = 1.0 - math.exp(-wb * dt) if wb > 0.0 else 0.0
+        self._vb_exp = plus.vel_blend_exp if plus else 1.0
 
     @property
     def bounds(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -212,7 +229,8 @@ class _ArcLaw:
         th4 = (p.A1 * meas.p_a - p.A2 * meas.p_b - p.Ks * (x_spring - p.x_ref)) if ok else 0.0
         x0 = meas.x if _isfinite(meas.x) else ref.x
         return ArcState(x0, 0.0, 0.0, self._th0[0], self._th0[1], self._th0[2],
-                        clip(th4, self._lo[3], self._hi[3]), 0.0, 0.0, 0.0, False)
+                        clip(th4, self._lo[3], self._hi[3]), 0.0, 0.0, 0.0, False,
+                        meas.omega if _isfinite(meas.omega) else 0.0, 0.0)
 
     # -- one cycle --------------------------------------------------------------------------------
     def update(self, state: ArcState, meas: Measurement, ref: Reference,
@@ -227,10 +245,26 @@ class _ArcLaw:
             # keep the memory; a non-finite command makes the supervisor trip
             return Step(state, Command(math.nan), dict.fromkeys(self.diag_fields, math.nan))
 
-        # 1. velocity (and acceleration) from the measured position
+        # 1. velocity (and acceleration) from the measured position (+ the pump speed)
         xh, vh, ah = eso_step(state.xh, state.vh, state.ah, y, self._eso, dt)
         x1 = y
         x2 = vh
+        vbw = state.vbw
+        if self._vb_a and _isfinite(meas.omega):
+            # quasi-static share of the pump flow that moves the piston against the mill spring;
+            # chamber 1 only: chamber 2 sits at the accumulator (check valve) pressure
+            kh1 = p.beta_e * p.A1 * p.A1 / (p.V01 + p.A1 * x1)
+            share = kh1 / (kh1 + p.Ks)
+            if self._preset_r:
+                q_leak = p.C_ip * (meas.p_a - p.p_acc) + p.C_ic * (meas.p_a - meas.p_b)
+            else:
+                q_leak = p.C_t * (meas.p_a - meas.p_b)
+            # trapezoid: the pump volume over the period (the end sample alone leads by T/2)
+            v_pump = share * (p.Dp * 0.5 * (meas.omega + state.n_prev) - q_leak) / p.A1
+            vbw += self._vb_a * (vh - v_pump - vbw)
+            # the ESO's content above the blend frequency is replaced by the pump's in
+            # proportion to how well the pump speed predicts the piston (all of it, open gap)
+            x2 = vh + share ** self._vb_exp * (v_pump + vbw - vh)
 
         # 2. force, volumes, g3 and f3 (desired compensation: K_h xd' + leakage)
         A1, A2, m = p.A1, p.A2, p.m
@@ -330,7 +364,8 @@ class _ArcLaw:
             if u != u:
                 u = 0.0
 
-        new = ArcState(xh, vh, ah, th1n, th2n, th3n, th4n, z1n, z2n, ie1n, saturated)
+        new = ArcState(xh, vh, ah, th1n, th2n, th3n, th4n, z1n, z2n, ie1n, saturated,
+                       meas.omega if _isfinite(meas.omega) else state.n_prev, vbw)
         diag = {
             "e1": e1, "e2": e2, "e3": e3, "c": cc, "alpha2": alpha2, "alpha2a": alpha2a,
             "alpha2s1": alpha2s1, "alpha2s2": alpha2s2, "alpha2c_dot": alpha2c_dot,
@@ -338,7 +373,7 @@ class _ArcLaw:
             "u_a": u_a, "u_s1": u_s1, "u_s2": u_s2, "u_flow": u_flow, "u": u,
             "saturated": 1.0 if saturated else 0.0, "theta_hat1": th1n, "theta_hat2": th2n,
             "theta_hat3": th3n, "theta_hat4": th4n, "z_hat1": z1n, "z_hat2": z2n,
-            "F_fric_hat": f_fric,
+            "F_fric_hat": f_fric, "v_blend": vbw,
         }
         return Step(new, Command(u), diag)
 
