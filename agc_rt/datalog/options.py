@@ -19,7 +19,10 @@ class LogConfig:
     chunk_size: int = 65536  #: [B] uncompressed chunk size before zstd (64 KiB: short stalls)
     flush_every_s: float = 0.1  #: [s] a killed writer loses at most this much of the log
     fsync_every_s: float = 1.0  #: [s] fsync cadence against power loss (0 = never)
-    rotate_mb: float | None = 1024.0  #: [MB] start a new part past this size (None = never)
+    #: [MB] start a new part past this size (None = never). 100 MB is ~3 min of the CAN default
+    #: with frames; it also bounds the writer: mcap keeps one index entry per chunk until a part
+    #: is finished (~19 MB per 10^6 cycles), so a longer part grows the writer past 5 MB
+    rotate_mb: float | None = 100.0
     rotate_s: float | None = None  #: [s] of log time per part (None = never)
     queue_size: int = 16384  #: cycle records the hand-off holds (16 s at 1 kHz) before dropping
     writer: Literal["thread", "process"] = "process"  #: where encoding runs (tools/bench_log.py)
