@@ -35,6 +35,7 @@ sys.path.insert(0, str(ROOT))
 from agc_rt import daemon, logtools  # noqa: E402
 from agc_rt.bringup import Assembly  # noqa: E402
 from agc_rt.config import load  # noqa: E402
+from agc_rt.datalog.options import LogConfig  # noqa: E402
 from agc_rt.lifecycle import State  # noqa: E402
 from agc_rt.operator import Operator  # noqa: E402
 from agc_rt.types import CycleRecord  # noqa: E402
@@ -247,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
     unrecovered = [f.name for f in soak.faults if not f.recovered]
     figures = {
         "minutes": args.minutes, "wall_s": round(wall, 1), "faults_on": args.faults,
-        "hb_timeout_ms": args.hb_timeout_ms or 30, "rotate_mb": cfg.log.get("rotate_mb", 1024),
+        "hb_timeout_ms": args.hb_timeout_ms or 30, "rotate_mb": cfg.log.get("rotate_mb", LogConfig().rotate_mb),
         "seed": args.seed, "cycles": res.cycles, "missed_periods": missed,
         "missed_pct": round(100.0 * missed / max(res.cycles + missed, 1), 4),
         "stopped_by": res.stopped_by, "trips": len(res.trips), "trips_expected": n_expected,
