@@ -2,7 +2,7 @@
 
     python tools/reproduce_paper.py                 # full matrix, table + figures in out/paper/
     python tools/reproduce_paper.py --quick         # sine + 100 um step only
-    python tools/reproduce_paper.py --jobs 1 --out /tmp/paper --markdown table.md
+    python tools/reproduce_paper.py --jobs 1 --out out/paper-serial --markdown table.md
 
 Conditions (configs/conditions/, docs/controls.md 5.4): ideal (exact model, no noise), nominal
 (friction model off by 0.7/0.5/0.6, 0.1 um + 10 kPa sensors), experiment (nominal + leakage +30 %,
