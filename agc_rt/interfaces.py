@@ -61,6 +61,8 @@ class ReferenceSource(Protocol):
 
 
 class Pacer(Protocol):
+    dt: float  #: [s] the nominal period
+
     def start(self) -> Tick: ...
 
     def next(self) -> Tick:

@@ -197,7 +197,7 @@ class ControlLoop:
                     and self.last_applied != 0.0)
 
     def pacer_dt(self) -> float:
-        return float(getattr(self.pacer, "dt"))
+        return self.pacer.dt
 
     # ---- one cycle ---------------------------------------------------------------------------
     def _cycle(self, tick: Tick) -> CycleRecord:
