@@ -9,10 +9,10 @@ from typing import Any, Callable
 
 from agc_rt import registry
 from agc_rt.config import CONFIG_DIR, AppConfig, ConfigError, build, deep_merge, read_yaml
+from agc_rt.cycle.loop import ControlLoop, LoopResult
+from agc_rt.cycle.metrics import MetricsAccumulator
+from agc_rt.cycle.timing import HardwarePacedPacer, PeriodicPacer, SteppedPacer
 from agc_rt.interfaces import Controller, CycleSink, Hardware, Pacer, ReferenceSource
-from agc_rt.loop import ControlLoop, LoopResult
-from agc_rt.metrics import MetricsAccumulator
-from agc_rt.timing import HardwarePacedPacer, PeriodicPacer, SteppedPacer
 from agc_rt.types import CycleRecord
 
 

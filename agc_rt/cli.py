@@ -73,8 +73,7 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
             quiet: bool) -> None:
     """Run the AGC position loop. With no arguments: the simulated mill, in real time, until stopped."""
     from agc_rt import bringup
-    from agc_rt.config import load, resolve, load_tree
-    from agc_rt.config import yaml_dump
+    from agc_rt.config import load_tree, resolve, yaml_dump
 
     overrides = list(sets)
     if controller:
@@ -94,10 +93,10 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
             return
     except (ConfigError, NotBuilt) as err:
         _fail(str(err), EXIT_STARTUP)
-    from agc_rt import daemon
+    from agc_rt.daemon import service
 
     try:
-        outcome = daemon.serve(cfg, log_path=None if no_log or not log_path else Path(log_path))
+        outcome = service.serve(cfg, log_path=None if no_log or not log_path else Path(log_path))
     except (ConfigError, HardwareError, NotBuilt) as err:
         _fail(str(err), EXIT_STARTUP)
     except AgcError as err:
@@ -202,7 +201,7 @@ _LOG_ARG = click.argument("log", type=click.Path(dir_okay=False))
 @_log_command
 def log_info(log: str, as_json: bool, no_config: bool) -> None:
     """Channels, message counts, duration, run metadata and the embedded config."""
-    from agc_rt import logtools
+    from agc_rt.datalog import logtools
 
     i = logtools.info(log)
     click.echo(json.dumps(i.as_dict(), indent=2) if as_json else i.text(with_config=not no_config))
@@ -218,7 +217,7 @@ def log_info(log: str, as_json: bool, no_config: bool) -> None:
 @_log_command
 def log_cat(log: str, topics: tuple[str, ...], start: float | None, end: float | None) -> None:
     """Messages as JSON lines: topic, sequence, log_time [ns], data."""
-    from agc_rt import logtools
+    from agc_rt.datalog import logtools
 
     logtools.cat(log, topics, start, end, out=sys.stdout, on_damage=_warn("agc-log"))
 
@@ -228,7 +227,7 @@ def log_cat(log: str, topics: tuple[str, ...], start: float | None, end: float |
 @_log_command
 def log_doctor(log: str) -> None:
     """Check structure, CRCs, schemas and cycle sequence numbers (exit 1 on problems)."""
-    from agc_rt import logtools
+    from agc_rt.datalog import logtools
 
     rep = logtools.doctor(log)
     click.echo(rep.text())
@@ -243,7 +242,7 @@ def log_doctor(log: str) -> None:
 @_log_command
 def log_recover(log: str, out: str | None) -> None:
     """Rewrite every readable record of a killed writer's file into a valid, finished file."""
-    from agc_rt import logtools
+    from agc_rt.datalog import logtools
 
     click.echo(logtools.recover(log, out).text())
 
@@ -260,7 +259,7 @@ def log_recover(log: str, out: str | None) -> None:
 def log_export(log: str, out: str | None, fields: str, start: float | None, end: float | None,
                list_fields: bool) -> None:
     """Chosen /agc/cycle fields as CSV or NumPy .npz columns."""
-    from agc_rt import logtools
+    from agc_rt.datalog import logtools
 
     if list_fields:
         click.echo("\n".join(logtools.cycle_keys(log)))

@@ -16,7 +16,7 @@ from typing import Any
 
 import click
 
-from agc_rt.control_socket import ControlClientError, client_socket_paths, request
+from agc_rt.daemon.control_socket import ControlClientError, client_socket_paths, request
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_DAEMON = 0, 1, 2, 3
 _UNITS = {"m": 1.0, "mm": 1e-3, "um": 1e-6, "µm": 1e-6}

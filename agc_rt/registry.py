@@ -28,9 +28,9 @@ HARDWARE: dict[str, str] = {
 }
 
 REFERENCES: dict[str, str] = {
-    "hold": "agc_rt.reference:Hold",
-    "scurve": "agc_rt.reference:SCurve",
-    "sine": "agc_rt.reference:PaperSine",
+    "hold": "agc_rt.cycle.reference:Hold",
+    "scurve": "agc_rt.cycle.reference:SCurve",
+    "sine": "agc_rt.cycle.reference:PaperSine",
 }
 
 #: each entry is a factory ``build(cfg: AppConfig, path: str | None) -> CycleSink``

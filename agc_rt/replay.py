@@ -1,6 +1,6 @@
 """Replay a log: its measurements and references drive a controller through the real loop.
 
-The logged run is re-run open-loop by the same :class:`~agc_rt.loop.ControlLoop` that ran it:
+The logged run is re-run open-loop by the same :class:`~agc_rt.cycle.loop.ControlLoop` that ran it:
 
 * :class:`ReplayPacer` returns the logged ticks (sequence, time, dt, lateness, missed), so the
   supervisor counts overruns exactly as it did;
@@ -33,14 +33,14 @@ import numpy as np
 
 from agc_rt import bringup
 from agc_rt.config import AppConfig, apply_set, resolve, yaml_load
+from agc_rt.cycle.loop import ControlLoop
+from agc_rt.cycle.metrics import MetricsAccumulator
 from agc_rt.datalog.logfile import CYCLE_TOPIC
+from agc_rt.datalog.logtools import damage_note
 from agc_rt.datalog.reader import LogScan, codec_for
-from agc_rt.registry import CONTROLLERS
 from agc_rt.datalog.schema import CycleCodec, LogFormatError
 from agc_rt.errors import ConfigError
-from agc_rt.logtools import damage_note
-from agc_rt.loop import ControlLoop
-from agc_rt.metrics import MetricsAccumulator
+from agc_rt.registry import CONTROLLERS
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick
 
 _D = struct.Struct("<d")
@@ -399,7 +399,7 @@ class ReplayResult:
     logged_cycles: int  #: cycles the log holds (up to where the replay stopped reading)
     stopped_by: str
     trip: str | None
-    log_metrics: dict[str, Any]  #: metrics of the logged run (agc_rt.metrics)
+    log_metrics: dict[str, Any]  #: metrics of the logged run (agc_rt.cycle.metrics)
     log_duration_s: float
     elapsed_s: float  #: wall time of the replay
     damage: list[str]
@@ -456,7 +456,7 @@ def replay(paths: Sequence[Path | str], *, controller: str | None = None,
     :param controller: another controller kind (with its default config) instead of the logged one.
     :param sets: ``dotted.key=value`` overrides of the logged config.
     :param keep_series: keep t, x, x_d and the commands for :func:`plot`.
-    :param log_metrics: summarise the logged run with :mod:`agc_rt.metrics` on the way.
+    :param log_metrics: summarise the logged run with :mod:`agc_rt.cycle.metrics` on the way.
     :raises LogFormatError: the file is not an agc_rt log.
     :raises ConfigError: the logged config or an override does not resolve.
     """

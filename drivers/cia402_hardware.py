@@ -13,7 +13,7 @@ Cycle (raw python-can frames, this thread only, no Notifier): ``write`` sends RP
 since the last window (late TPDOs, heartbeats, EMCY, error frames), sends the master heartbeat
 when due, sends SYNC(k) and collects the synchronous TPDOs of SYNC(k) until all are in or the
 window (0x1007) closes. A missing or malformed frame is stale data and a health flag, never an
-exception; the supervisor (agc_rt.safety) judges the facts.
+exception; the supervisor (agc_rt.cycle.safety) judges the facts.
 """
 
 from __future__ import annotations
@@ -35,12 +35,25 @@ from agc_rt.errors import CommTimeout, ConfigError, DriveFault, HardwareError
 from agc_rt.types import Command, DriveState, Health, Measurement, Tick
 from drivers.canbus import BusConfig, decode_error_frame, open_bus
 from drivers.canopen import od
-from drivers.canopen.cia402 import (CW_DISABLE_VOLTAGE, CW_ENABLE_OPERATION, CW_FAULT_RESET,
-                                    SW_CSV_FOLLOWS, Goal, OpMode, decode_statusword,
-                                    next_controlword)
+from drivers.canopen.cia402 import (
+    CW_DISABLE_VOLTAGE,
+    CW_ENABLE_OPERATION,
+    CW_FAULT_RESET,
+    SW_CSV_FOLLOWS,
+    Goal,
+    OpMode,
+    decode_statusword,
+    next_controlword,
+)
 from drivers.canopen.emcy import EmcyEvent, decode_emcy
 from drivers.canopen.heartbeat import HeartbeatMonitor, HeartbeatProducer
-from drivers.canopen.nmt import NmtCommand, NmtState, command_frame, decode_heartbeat, heartbeat_frame
+from drivers.canopen.nmt import (
+    NmtCommand,
+    NmtState,
+    command_frame,
+    decode_heartbeat,
+    heartbeat_frame,
+)
 from drivers.canopen.pdo import PdoCodec, int_range
 from drivers.canopen.setup import SdoSession
 from drivers.layout import READ_SIGNALS, Layout, NodeSpec, load_layout, load_od, pdo_codec

@@ -11,9 +11,10 @@ import click
 import pytest
 from click.testing import CliRunner
 
-from agc_rt import daemon
 from agc_rt.cli import agc_run
-from agc_rt.ctl import format_status, main as agc_ctl, parse_position
+from agc_rt.ctl import format_status, parse_position
+from agc_rt.ctl import main as agc_ctl
+from agc_rt.daemon import service as daemon
 
 
 def run(*args: str) -> click.testing.Result:

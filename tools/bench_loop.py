@@ -7,7 +7,7 @@ For each rate, alternating blocks of ``--block`` seconds until each variant has 
 
 * ``bare``: the same PeriodicPacer (absolute deadlines, sleep then spin) with no work at all,
   the floor this host gives any loop;
-* ``agc-run``: the daemon itself (``agc_rt.daemon.serve``) on its embedded default: the CiA 402
+* ``agc-run``: the daemon itself (``agc_rt.daemon.service.serve``) on its embedded default: the CiA 402
   driver against a SimulatedMill on a virtual CAN bus (``--hardware sim``: the plant in-process,
   no CAN), the PID, the supervisor, the metrics, the MCAP log (``log.writer``), the control
   socket and the housekeeping, at real time.
@@ -34,12 +34,12 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from agc_rt import daemon, rt  # noqa: E402
 from agc_rt.bringup import Assembly  # noqa: E402
 from agc_rt.config import load  # noqa: E402
-from agc_rt.metrics import LogHistogram  # noqa: E402
-from agc_rt.operator import Operator  # noqa: E402
-from agc_rt.timing import PeriodicPacer  # noqa: E402
+from agc_rt.cycle.metrics import LogHistogram  # noqa: E402
+from agc_rt.cycle.timing import PeriodicPacer  # noqa: E402
+from agc_rt.daemon import rt, service  # noqa: E402
+from agc_rt.daemon.operator import Operator  # noqa: E402
 from agc_rt.types import Tick  # noqa: E402
 
 
@@ -130,7 +130,7 @@ def loop_block(rate: float, seconds: float, fig: Figures, sets: list[str], sock:
         box["parts"] = parts
 
     c0, w0 = cpu_seconds(), time.monotonic()
-    outcome = daemon.serve(cfg, out=None, on_assembled=assembled)
+    outcome = service.serve(cfg, out=None, on_assembled=assembled)
     fig.wall += time.monotonic() - w0
     fig.cpu += cpu_seconds() - c0
     metrics = box["parts"].metrics

@@ -8,8 +8,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from agc_rt.datalog.logtools import export
 from agc_rt.datalog.schema import LogFormatError
-from agc_rt.logtools import export
 
 
 def main() -> int:

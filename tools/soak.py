@@ -3,9 +3,9 @@
     .venv/bin/python tools/soak.py --minutes 10                     # fault-free
     .venv/bin/python tools/soak.py --minutes 3 --faults --seed 7    # random faults with resets
 
-It runs :func:`agc_rt.daemon.serve` (real-time pacer, CiA 402 driver, SimulatedMill on a virtual
-bus, MCAP log with the writer process) and, from the loop's housekeeping hook, plays an operator:
-random moves through :class:`agc_rt.operator.Operator` (the control socket's own validation), and
+It runs :func:`agc_rt.daemon.service.serve` (real-time pacer, CiA 402 driver, SimulatedMill on a
+virtual bus, MCAP log with the writer process) and, from the loop's housekeeping hook, plays an operator:
+random moves through :class:`agc_rt.daemon.operator.Operator` (the control socket's own validation), and
 with ``--faults`` random faults injected into the mill, each removed after a random time and
 followed by ``reset`` and ``start``. It then reports cycles, missed periods, trips (expected: while
 a fault is active or within ``--grace`` s after it; unexpected: any other), memory growth (RSS of
@@ -32,12 +32,13 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from agc_rt import daemon, logtools  # noqa: E402
 from agc_rt.bringup import Assembly  # noqa: E402
 from agc_rt.config import load  # noqa: E402
+from agc_rt.cycle.lifecycle import State  # noqa: E402
+from agc_rt.daemon import service  # noqa: E402
+from agc_rt.daemon.operator import Operator  # noqa: E402
+from agc_rt.datalog import logtools  # noqa: E402
 from agc_rt.datalog.options import LogConfig  # noqa: E402
-from agc_rt.lifecycle import State  # noqa: E402
-from agc_rt.operator import Operator  # noqa: E402
 from agc_rt.types import CycleRecord  # noqa: E402
 
 #: (name, injector(mill, start) -> Fault); each stays active until the soak removes it
@@ -222,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
                                            f"{args.hb_timeout_ms}" for n in NODES)])
     soak = SoakOperator(args)
     wall0 = time.monotonic()
-    outcome = daemon.serve(cfg, log_path=log, on_tick=soak.on_tick, on_assembled=soak.assembled,
+    outcome = service.serve(cfg, log_path=log, on_tick=soak.on_tick, on_assembled=soak.assembled,
                            out=sys.stderr)
     wall = time.monotonic() - wall0
     res = outcome.result

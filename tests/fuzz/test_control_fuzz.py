@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from agc_rt.config import load
-from agc_rt.operator import COMMANDS
+from agc_rt.daemon.operator import COMMANDS
 from tests.integration.test_control_socket import Daemon
 
 leaf = st.one_of(st.none(), st.booleans(), st.integers(-2**70, 2**70),
@@ -100,8 +100,8 @@ def test_after_the_fuzzing_the_daemon_still_answers_and_never_tripped(
 @pytest.mark.parametrize("cmd", [[], {}, [1, 2], {"a": 1}])
 def test_an_unhashable_cmd_is_refused_as_unknown(cmd: Any) -> None:
     """Found by the fuzzing above: ``{"cmd": []}`` was an internal error (TypeError)."""
-    from agc_rt.lifecycle import Refused
-    from agc_rt.operator import Operator
+    from agc_rt.cycle.lifecycle import Refused
+    from agc_rt.daemon.operator import Operator
 
     with pytest.raises(Refused, match="bad request: unknown cmd"):
         Operator.parse({"cmd": cmd})
@@ -110,8 +110,8 @@ def test_an_unhashable_cmd_is_refused_as_unknown(cmd: Any) -> None:
 @pytest.mark.parametrize("rid", [float("inf"), float("nan"), [1.0, float("-inf")]])
 def test_an_id_that_is_not_json_is_not_echoed(rid: Any) -> None:
     """Found by the fuzzing above: ``"id": Infinity`` made the reply itself unencodable."""
-    from agc_rt.control_socket import encode
-    from agc_rt.operator import Operator
+    from agc_rt.daemon.control_socket import encode
+    from agc_rt.daemon.operator import Operator
 
     op = Operator.__new__(Operator)  # parse and answer only; status() fails and says so
     reply = op.handle({"cmd": "nope", "id": rid})

@@ -17,9 +17,9 @@ import pytest
 
 from agc_rt import bringup
 from agc_rt.config import AppConfig
+from agc_rt.cycle.loop import ControlLoop
+from agc_rt.cycle.timing import SteppedPacer
 from agc_rt.datalog.memory_sink import MemorySink
-from agc_rt.loop import ControlLoop
-from agc_rt.timing import SteppedPacer
 from agc_rt.types import Health
 from drivers.cia402_hardware import Cia402Hardware, build_hardware
 from sim_backend.mill import SimulatedMill

@@ -10,7 +10,7 @@ from click.testing import CliRunner
 
 from agc_rt import bringup
 from agc_rt.cli import agc_run
-from agc_rt.loop import SAFE_COMMAND
+from agc_rt.cycle.loop import SAFE_COMMAND
 from agc_rt.types import Verdict
 
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import shutil
+import socket
 import stat
 import tempfile
 import threading
@@ -17,13 +17,13 @@ from typing import Any, Callable
 import pytest
 from click.testing import CliRunner
 
-from agc_rt import daemon
 from agc_rt.bringup import Assembly
 from agc_rt.config import AppConfig
-from agc_rt.control_socket import ControlServer, ControlSocketError, encode, request
 from agc_rt.ctl import main as agc_ctl
-from agc_rt.lifecycle import State
-from agc_rt.operator import Operator
+from agc_rt.cycle.lifecycle import State
+from agc_rt.daemon import service as daemon
+from agc_rt.daemon.control_socket import ControlServer, ControlSocketError, encode, request
+from agc_rt.daemon.operator import Operator
 from agc_rt.types import CycleRecord
 
 X0 = 0.08206

@@ -14,24 +14,23 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable
 
 import pytest
 
-from agc_rt import daemon
 from agc_rt.config import AppConfig, LimitsConfig, SafetyConfig
 from agc_rt.control.pid import PidConfig, PidController
+from agc_rt.cycle.lifecycle import Refused, State, StopLatch
+from agc_rt.cycle.loop import SAFE_COMMAND, ControlLoop
+from agc_rt.cycle.reference import Hold
+from agc_rt.cycle.safety import Reaction
+from agc_rt.cycle.timing import SteppedPacer
+from agc_rt.daemon import service as daemon
+from agc_rt.daemon.systemd import SystemdNotifier
 from agc_rt.datalog.memory_sink import MemorySink
-from agc_rt.lifecycle import Refused, State, StopLatch
-from agc_rt.loop import SAFE_COMMAND, ControlLoop
 from agc_rt.model import CylinderParams
-from agc_rt.reference import Hold
-from agc_rt.safety import Reaction
-from agc_rt.systemd import SystemdNotifier
-from agc_rt.timing import SteppedPacer
 from agc_rt.types import Command, DriveState, Health, Measurement, Tick, Verdict
 
 ROOT = Path(__file__).resolve().parents[2]

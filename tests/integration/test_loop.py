@@ -13,11 +13,11 @@ import pytest
 
 from agc_rt.config import LimitsConfig, SafetyConfig
 from agc_rt.control.pid import PidConfig, PidController
+from agc_rt.cycle.loop import SAFE_COMMAND, ControlLoop
+from agc_rt.cycle.reference import Hold
+from agc_rt.cycle.timing import SteppedPacer
 from agc_rt.datalog.memory_sink import MemorySink
-from agc_rt.loop import SAFE_COMMAND, ControlLoop
 from agc_rt.model import CylinderParams
-from agc_rt.reference import Hold
-from agc_rt.timing import SteppedPacer
 from agc_rt.types import Command, DriveState, Measurement, Tick, Verdict
 
 DT = 1e-3

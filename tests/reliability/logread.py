@@ -7,7 +7,7 @@ from typing import Any
 
 from mcap.reader import make_reader
 
-from agc_rt import logtools
+from agc_rt.datalog import logtools
 from agc_rt.datalog.reader import LogScan, decode_event
 
 

@@ -15,7 +15,7 @@ reaction still enabled; speed target 0; motor below 1 rpm); for the in-process s
 motor speed below 1 rpm with a zero (and, unless zero-speed, disabled) command.
 
 The documented reaction of each rule is docs/daemon.md's table; it is written out here by hand
-and compared with ``agc_rt.safety.REACTIONS`` too, so a change of policy fails loudly.
+and compared with ``agc_rt.cycle.safety.REACTIONS`` too, so a change of policy fails loudly.
 
 Set ``AGC_MATRIX_OUT=file.json`` to collect the measured figures (tools/fault_matrix.py).
 """
@@ -31,11 +31,13 @@ from typing import Any, Callable
 
 import pytest
 
-from agc_rt import bringup, daemon, logtools
+from agc_rt import bringup
 from agc_rt.config import AppConfig, load
+from agc_rt.cycle.loop import ControlLoop
+from agc_rt.cycle.safety import REACTIONS, Rule
+from agc_rt.daemon import service as daemon
+from agc_rt.datalog import logtools
 from agc_rt.datalog.memory_sink import MemorySink
-from agc_rt.loop import ControlLoop
-from agc_rt.safety import REACTIONS, Rule
 from agc_rt.types import Command, Tick, Verdict
 from sim_backend.mill import SimulatedMill
 from sim_backend.nodes import DriveState

@@ -24,8 +24,8 @@ import sys
 from pathlib import Path
 from typing import IO, Any, Callable
 
-from agc_rt import logtools
-from agc_rt.safety import REACTIONS, Rule
+from agc_rt.cycle.safety import REACTIONS, Rule
+from agc_rt.datalog import logtools
 from tests.reliability.logread import cycles_and_events, finished
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -1,5 +1,5 @@
 """After a fault clears, the operator's ``reset`` then ``start`` (through the same
-:class:`agc_rt.operator.Operator` the control socket uses) bring the CAN mill back to control:
+:class:`agc_rt.daemon.operator.Operator` the control socket uses) bring the CAN mill back to control:
 no second trip, the drive stays OPERATION ENABLED, and the piston holds the measured position.
 
 Found by the soak (tools/soak.py): a restart tripped again at once (``drive_not_enabled``)
@@ -14,11 +14,12 @@ from typing import Any, Callable
 
 import pytest
 
-from agc_rt import bringup, daemon
+from agc_rt import bringup
 from agc_rt.config import AppConfig
+from agc_rt.cycle.lifecycle import State
+from agc_rt.daemon import service as daemon
+from agc_rt.daemon.operator import Operator
 from agc_rt.datalog.memory_sink import MemorySink
-from agc_rt.lifecycle import State
-from agc_rt.operator import Operator
 from agc_rt.types import DriveState, Verdict
 from sim_backend.mill import SimulatedMill
 from tests.hil.test_faults import SETS

@@ -9,17 +9,15 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import io
-import math
 from collections import Counter
 from pathlib import Path
-from typing import IO, Any, Callable, Iterable, Iterator, Sequence
+from typing import IO, Any, Callable, Iterator, Sequence
 
 from mcap.writer import CompressionType, Writer
 
 from agc_rt.datalog import schema
 from agc_rt.datalog.logfile import CYCLE_TOPIC, EVENT_TOPIC
-from agc_rt.datalog.reader import LogScan, RawMessage, codec_for, decode_event, decode_json
+from agc_rt.datalog.reader import LogScan, codec_for, decode_event, decode_json
 from agc_rt.datalog.schema import CycleCodec, LogFormatError
 
 

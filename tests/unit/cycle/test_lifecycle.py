@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from agc_rt.lifecycle import TABLE, Lifecycle, Refused, State, StopLatch, Transition
-from agc_rt.systemd import SystemdNotifier, WatchdogGate
+from agc_rt.cycle.lifecycle import TABLE, Lifecycle, Refused, State, StopLatch, Transition
+from agc_rt.daemon.systemd import SystemdNotifier, WatchdogGate
 
 
 def test_the_documented_paths_are_legal() -> None:

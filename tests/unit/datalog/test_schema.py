@@ -15,7 +15,16 @@ from hypothesis import strategies as st
 
 from agc_rt.datalog import schema
 from agc_rt.datalog.schema import CycleCodec, LogFormatError
-from agc_rt.types import Command, CycleRecord, DriveState, Health, Measurement, Reference, Tick, Verdict
+from agc_rt.types import (
+    Command,
+    CycleRecord,
+    DriveState,
+    Health,
+    Measurement,
+    Reference,
+    Tick,
+    Verdict,
+)
 
 DIAG = ("e", "u_p", "integral", "saturated")
 BACKENDS = [b for b in (schema.STDLIB, schema.ORJSON) if b is not None]

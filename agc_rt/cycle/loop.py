@@ -17,7 +17,7 @@ and closes the sink, so the log is finished on every exit path.
 
 The operator actions (:meth:`ControlLoop.start`, ``stop``, ``reset``, ``hold``, ``begin_move``,
 ``set_controller``) are called on the loop thread between cycles (from ``on_tick``); each checks
-the lifecycle and raises :class:`~agc_rt.lifecycle.Refused` having changed nothing.
+the lifecycle and raises :class:`~agc_rt.cycle.lifecycle.Refused` having changed nothing.
 """
 
 from __future__ import annotations
@@ -27,13 +27,13 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from agc_rt import limits as limits_mod
 from agc_rt.config import LimitsConfig, SafetyConfig
+from agc_rt.cycle import limits as limits_mod
+from agc_rt.cycle.lifecycle import Lifecycle, Refused, State, StopLatch, Transition
+from agc_rt.cycle.safety import Counters, Finding, Reaction, Rule, Supervisor
+from agc_rt.cycle.setpoint import Move, SetpointReference
 from agc_rt.errors import AgcError
 from agc_rt.interfaces import Controller, CycleSink, Hardware, Pacer, ReferenceSource
-from agc_rt.lifecycle import Lifecycle, Refused, State, StopLatch, Transition
-from agc_rt.safety import Counters, Finding, Reaction, Rule, Supervisor
-from agc_rt.setpoint import Move, SetpointReference
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick, Verdict
 
 SAFE_COMMAND = Command(0.0, enable=False)

@@ -1,7 +1,7 @@
 """A reference that can change at run time: the configured program until the operator commands
 a move or a hold, then the operator's segments.
 
-A move is an S-curve (``agc_rt.reference.SCurve``: position in C^3, velocity, acceleration and
+A move is an S-curve (``agc_rt.cycle.reference.SCurve``: position in C^3, velocity, acceleration and
 jerk zero at both ends) from the current set-point to the target, starting at the loop time of the
 request. Validation (state, range, speed) is the loop's; this class only does the arithmetic.
 """
@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from agc_rt.cycle.reference import Hold, SCurve
 from agc_rt.interfaces import ReferenceSource
-from agc_rt.reference import Hold, SCurve
 from agc_rt.types import Reference
 
 #: peak |velocity| of the septic S-curve is this times |dx| / T

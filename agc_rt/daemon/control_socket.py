@@ -4,7 +4,7 @@ Transport only: newline-delimited JSON, one request per line, one reply line per
 connection that may carry many. The server never blocks and starts no thread: the loop's
 housekeeping calls :meth:`ControlServer.poll` every ``control.poll_every`` seconds, which accepts
 waiting clients, reads what they sent and answers complete lines through ``handler`` (the
-:class:`~agc_rt.operator.Operator`), so every request runs on the loop thread between cycles.
+:class:`~agc_rt.daemon.operator.Operator`), so every request runs on the loop thread between cycles.
 
 Only the owner can connect: the socket file is created mode 0600 in a directory that is not
 world-writable, and the peer's uid (SO_PEERCRED) must be ours or root's.
@@ -15,11 +15,11 @@ from __future__ import annotations
 import errno
 import json
 import os
-import tempfile
 import select
 import socket
 import stat
 import struct
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping

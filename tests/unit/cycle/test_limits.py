@@ -1,7 +1,7 @@
 import math
 
 from agc_rt.config import LimitsConfig
-from agc_rt.limits import Clip, shape
+from agc_rt.cycle.limits import Clip, shape
 from agc_rt.types import Command
 
 CFG = LimitsConfig(omega_max=100.0, slew_max=1.0e4)  # 10 rad/s per 1 ms

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
+from agc_rt.cycle.reference import Hold, PaperSine, SCurve
 from agc_rt.errors import ConfigError
-from agc_rt.reference import Hold, PaperSine, SCurve
 from agc_rt.types import Reference
 
 

@@ -10,8 +10,14 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from agc_rt.control.fuzzy_imc import (KAPPA_TABLE, FuzzyImcConfig, FuzzyImcController,
-                                      _memberships_e, _memberships_r, kappa_of)
+from agc_rt.control.fuzzy_imc import (
+    KAPPA_TABLE,
+    FuzzyImcConfig,
+    FuzzyImcController,
+    _memberships_e,
+    _memberships_r,
+    kappa_of,
+)
 from agc_rt.errors import ConfigError
 from agc_rt.model import CylinderParams
 from agc_rt.types import Measurement, Reference

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from agc_rt.config import MetricsConfig
-from agc_rt.metrics import LogHistogram, summarize
+from agc_rt.cycle.metrics import LogHistogram, summarize
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick, Verdict
 
 DT = 1e-3

@@ -11,8 +11,8 @@ import sys
 
 import pytest
 
-from agc_rt import rt
 from agc_rt.config import RtConfig
+from agc_rt.daemon import rt
 
 NOTHING = dict(priority=None, cpus=None, mlockall=False, gc="default", switch_interval=None,
                timer_slack_ns=None, cpu_dma_latency=False)

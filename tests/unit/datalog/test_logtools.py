@@ -15,10 +15,10 @@ from click.testing import CliRunner
 from mcap.reader import make_reader
 
 from agc_rt.cli import agc_log, agc_replay
+from agc_rt.datalog.logtools import cat, doctor, export, info, recover
 from agc_rt.datalog.mcap_sink import McapSink
 from agc_rt.datalog.options import LogConfig
 from agc_rt.datalog.reader import LogScan
-from agc_rt.logtools import cat, doctor, export, info, recover
 from tests.replay.logkit import DIAG, record, rewrite
 
 N = 1200

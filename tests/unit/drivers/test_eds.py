@@ -11,9 +11,9 @@ from pathlib import Path
 import canopen
 import pytest
 
-from drivers.layout import EDS_DIR, load_layout, pdo_codec, load_od
+from drivers.layout import EDS_DIR, load_layout, load_od, pdo_codec
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 FILES = sorted(EDS_DIR.glob("*.eds"))
 DCFCHK = shutil.which("dcfchk") or (str(Path(sys.executable).with_name("dcfchk"))
                                     if Path(sys.executable).with_name("dcfchk").exists() else None)

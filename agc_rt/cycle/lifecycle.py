@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import enum
 import signal
+from contextlib import contextmanager
 from types import FrameType
 from typing import Any, Callable, Iterator
-from contextlib import contextmanager
 
 from agc_rt.errors import AgcError
 

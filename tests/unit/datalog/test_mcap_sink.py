@@ -21,14 +21,14 @@ import pytest
 from mcap.reader import make_reader
 
 from agc_rt.config import ConfigError, load, yaml_dump, yaml_load
+from agc_rt.datalog.logtools import doctor, recover
 from agc_rt.datalog.mcap_sink import McapSink, build_sink
 from agc_rt.datalog.options import LogConfig
 from agc_rt.datalog.reader import LogScan
-from agc_rt.logtools import doctor, recover
 from agc_rt.types import Tick
 from tests.replay.logkit import DIAG, record
 
-ROOT = Path(__file__).resolve().parent.parent.parent
+ROOT = Path(__file__).resolve().parents[3]
 WRITERS = ["thread", "process"]
 
 

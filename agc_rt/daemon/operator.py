@@ -13,9 +13,9 @@ import math
 from typing import Any, Callable, Mapping
 
 from agc_rt.config import ControlConfig, SafetyConfig
-from agc_rt.lifecycle import Refused, State
-from agc_rt.loop import ControlLoop
-from agc_rt.setpoint import SCURVE_PEAK_SPEED
+from agc_rt.cycle.lifecycle import Refused, State
+from agc_rt.cycle.loop import ControlLoop
+from agc_rt.cycle.setpoint import SCURVE_PEAK_SPEED
 
 PROTOCOL = 1
 

@@ -14,8 +14,13 @@ from scipy.integrate import solve_ivp
 from agc_rt.config import CONFIG_DIR, build, read_yaml
 from agc_rt.control import lugre
 from agc_rt.control.adaptation import clip, project, projected_step
-from agc_rt.control.arc import (ArcConfig, ArcLugreController, ArcLugrePaperController,
-                                ArcPlusConfig, ArcState)
+from agc_rt.control.arc import (
+    ArcConfig,
+    ArcLugreController,
+    ArcLugrePaperController,
+    ArcPlusConfig,
+    ArcState,
+)
 from agc_rt.errors import ConfigError
 from agc_rt.model import CylinderParams
 from agc_rt.types import Measurement, Reference

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from agc_rt.cycle.reference import SCurve
 from agc_rt.errors import ConfigError
 from agc_rt.model import CylinderParams, Disturbance, preset
-from agc_rt.reference import SCurve
 from sim_backend.plant import PumpCylinderPlant
 
 X0 = 0.08206

@@ -8,9 +8,14 @@ from collections import deque
 
 import pytest
 
+from agc_rt.cycle.timing import (
+    HardwarePacedPacer,
+    PeriodicPacer,
+    SteppedPacer,
+    SyncEvent,
+    absolute_sleeper,
+)
 from agc_rt.errors import CommTimeout
-from agc_rt.timing import (HardwarePacedPacer, PeriodicPacer, SteppedPacer, SyncEvent,
-                           absolute_sleeper)
 
 T_NS = 1_000_000  # 1 ms
 SPIN_NS = 100_000

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from agc_rt.config import LimitsConfig, SafetyConfig
-from agc_rt.safety import REACTIONS, Counters, Finding, Reaction, Rule, Supervisor
+from agc_rt.cycle.safety import REACTIONS, Counters, Finding, Reaction, Rule, Supervisor
 from agc_rt.types import Command, DriveState, Health, Measurement, Tick, Verdict
 
 CFG = SafetyConfig(max_stale_cycles=3, max_consecutive_overruns=5, omega_max=330.0,

@@ -2,10 +2,10 @@
 
 :func:`serve` wraps :func:`agc_rt.bringup.assemble`'s loop with
 
-* a :class:`~agc_rt.lifecycle.StopLatch` on SIGTERM and SIGINT, installed first, so a signal at
-  any moment takes the documented path: the first ramps the speed to zero and disables the
+* a :class:`~agc_rt.cycle.lifecycle.StopLatch` on SIGTERM and SIGINT, installed first, so a signal
+  at any moment takes the documented path: the first ramps the speed to zero and disables the
   drive, the second quick-stops;
-* real-time setup (:mod:`agc_rt.rt`) after bring-up, then ``READY=1`` to systemd;
+* real-time setup (:mod:`agc_rt.daemon.rt`) after bring-up, then ``READY=1`` to systemd;
 * housekeeping on the loop's ticks (uvicorn's ``on_tick``): the control socket, the status line
   every ``loop.status_every`` seconds, a throttled overrun event, the systemd watchdog petted
   from the loop's health, and the garbage collector in ``gc: manual`` mode.
@@ -23,15 +23,16 @@ import threading
 from pathlib import Path
 from typing import IO, Any, Callable, Mapping
 
-from agc_rt import bringup, rt
+from agc_rt import bringup
 from agc_rt.bringup import Assembly, RunOutcome
 from agc_rt.config import AppConfig
-from agc_rt.control_socket import ControlServer, default_socket_path
+from agc_rt.cycle.lifecycle import StopLatch
+from agc_rt.cycle.loop import ControlLoop
+from agc_rt.daemon import rt
+from agc_rt.daemon.control_socket import ControlServer, default_socket_path
+from agc_rt.daemon.operator import Operator
+from agc_rt.daemon.systemd import SystemdNotifier, WatchdogGate
 from agc_rt.interfaces import CycleSink
-from agc_rt.loop import ControlLoop
-from agc_rt.lifecycle import StopLatch
-from agc_rt.operator import Operator
-from agc_rt.systemd import SystemdNotifier, WatchdogGate
 from agc_rt.types import CycleRecord
 
 _GC_EVERY = 1.0  #: [s] loop time between collections in ``gc: manual`` mode
