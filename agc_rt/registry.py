@@ -24,7 +24,7 @@ CONTROLLERS: dict[str, str] = {
 #: each entry is a factory ``build(cfg: AppConfig) -> Hardware``
 HARDWARE: dict[str, str] = {
     "sim": "sim_backend.inprocess:build_hardware",
-    "cia402": "drivers.cia402_hardware:build_hardware",
+    "cia402": "drivers.cia402.plugin:build_hardware",
 }
 
 REFERENCES: dict[str, str] = {

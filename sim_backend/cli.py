@@ -31,11 +31,11 @@ def _node_ids(cfg: Any) -> MillNodes:
     """Node ids from the cia402 layout (the mill's defaults when the config uses another kind)."""
     if cfg.hardware.get("kind") != "cia402":
         return MillNodes()
-    from drivers.cia402_hardware import parse
+    from drivers.cia402.plugin import ROLES_BY_PROFILE, parse
 
     _, layout = parse(cfg.options("hardware"))
-    kinds = {402: "drive", 406: "encoder", 404: "pressure"}
-    ids = {kinds[s.profile]: s.node_id for s in layout.nodes.values() if s.profile in kinds}
+    ids = {ROLES_BY_PROFILE[s.profile]: s.node_id for s in layout.nodes.values()
+           if s.profile in ROLES_BY_PROFILE}
     return MillNodes(drive=ids.get("drive"), encoder=ids.get("encoder"), pressure=ids.get("pressure"))
 
 

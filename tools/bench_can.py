@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from agc_rt.config import load  # noqa: E402
 from agc_rt.types import Command, Tick  # noqa: E402
 from drivers.canopen.cia402 import OpMode  # noqa: E402
-from drivers.cia402_hardware import Cia402Hardware, build_hardware  # noqa: E402
+from drivers.cia402 import Cia402Hardware, build_hardware  # noqa: E402
 
 DT = 1e-3
 BITRATE = 1_000_000
@@ -91,7 +91,7 @@ def driver_cost(cycles: int) -> dict[str, float]:
     tpdos = [can.Message(arbitration_id=0x185, data=bytes.fromhex("3712e8030000c800"), is_extended_id=False),
              can.Message(arbitration_id=0x186, data=(82_060_000).to_bytes(4, "little"), is_extended_id=False),
              can.Message(arbitration_id=0x187, data=bytes.fromhex("40420f0020a10700"), is_extended_id=False)]
-    hw._bus = NullBus(tpdos)  # noqa: SLF001 - timing the cycle path alone
+    hw.link.bus = NullBus(tpdos)  # timing the cycle path alone
     hw.configured, hw._want_enabled, hw.mode = True, True, OpMode.CYCLIC_SYNC_VELOCITY  # noqa: SLF001
     perf = time.perf_counter_ns
     reads, writes = [], []
@@ -104,8 +104,8 @@ def driver_cost(cycles: int) -> dict[str, float]:
         c = perf()
         reads.append(b - a)
         writes.append(c - b)
-    hw._bus.shutdown()  # noqa: SLF001
-    hw._bus = None  # noqa: SLF001
+    hw.link.bus.shutdown()
+    hw.link.bus = None
     skip = cycles // 10  # warm-up
     r = [x / 1e3 for x in reads[skip:]]
     w = [x / 1e3 for x in writes[skip:]]

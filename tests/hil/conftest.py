@@ -13,7 +13,7 @@ import can.interfaces.virtual as virtual
 import pytest
 
 from agc_rt.config import AppConfig, load
-from drivers.cia402_hardware import Cia402Hardware, build_hardware
+from drivers.cia402 import Cia402Hardware, build_hardware
 
 _ids = itertools.count()
 SITE = "configs/site/simulated-can.yaml"

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from agc_rt.types import Command, Health, Measurement, Tick
-from drivers.cia402_hardware import Cia402Hardware
+from drivers.cia402 import Cia402Hardware
 
 DT = 1e-3
 INTERESTING = [0x000, 0x080, 0x085, 0x086, 0x087, 0x185, 0x186, 0x187, 0x205, 0x585, 0x605,

@@ -15,7 +15,7 @@ from click.testing import CliRunner
 from agc_rt.cli import agc_run
 from agc_rt.errors import CommTimeout, HardwareError, SdoAbort
 from agc_rt.types import Command, DriveState, Health, Tick
-from drivers.cia402_hardware import Cia402Hardware
+from drivers.cia402 import Cia402Hardware
 from sim_backend.nodes import DriveState as SimState
 
 DT = 1e-3

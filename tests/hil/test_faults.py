@@ -21,7 +21,7 @@ from agc_rt.datalog.memory_sink import MemorySink
 from agc_rt.loop import ControlLoop
 from agc_rt.timing import SteppedPacer
 from agc_rt.types import Health
-from drivers.cia402_hardware import Cia402Hardware, build_hardware
+from drivers.cia402 import Cia402Hardware, build_hardware
 from sim_backend.mill import SimulatedMill
 from sim_backend.nodes import DriveState
 

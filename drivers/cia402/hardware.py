@@ -1,0 +1,380 @@
+"""``Cia402Hardware``: a CiA 402 servo drive and its sensor nodes behind the Hardware protocol.
+
+Bring-up (``configure``, :mod:`drivers.cia402.bringup`): NMT reset communication and wait for
+each boot-up; NMT pre-operational; every node configured by SDO with read-back; NMT start.
+``activate`` walks the CiA 402 state machine to OPERATION ENABLED by SDO (no SYNC is sent, so
+the plant of a simulated mill does not move while the drive is enabled).
+
+Cycle (:mod:`drivers.cia402.link`, raw python-can frames on this thread only): ``write`` sends
+RPDO(k+1) (controlword, target velocity) as soon as the command is known; ``read`` drains what
+arrived since the last window (late TPDOs, heartbeats, EMCY, error frames), sends the master
+heartbeat when due, sends SYNC(k) and collects the synchronous TPDOs of SYNC(k) until all are in
+or the window (0x1007) closes, then turns them into a :class:`Measurement` in SI units. A missing
+or malformed frame is stale data and a health flag, never an exception; the supervisor
+(agc_rt.safety) judges the facts.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from typing import TYPE_CHECKING, Any, Callable
+
+import can
+import canopen
+
+from agc_rt.errors import ConfigError, HardwareError
+from agc_rt.types import Command, DriveState, Health, Measurement, Tick
+from drivers.canbus import open_bus
+from drivers.canopen import od
+from drivers.canopen.cia402 import (CW_DISABLE_VOLTAGE, CW_ENABLE_OPERATION, SW_CSV_FOLLOWS, Goal,
+                                    OpMode, next_controlword, decode_statusword)
+from drivers.canopen.emcy import EmcyEvent
+from drivers.canopen.pdo import PdoCodec, int_range
+from drivers.canopen.setup import SdoSession
+from drivers.cia402 import bringup
+from drivers.cia402.link import CyclicLink, FrameTap, LinkStats
+from drivers.layout import READ_SIGNALS, Layout, load_od, pdo_codec
+from drivers.scaling import Scale
+
+if TYPE_CHECKING:
+    from drivers.cia402.plugin import Cia402HardwareConfig
+
+_NAN = math.nan
+
+
+class Cia402Hardware:
+    """The real (or simulated) mill over CANopen. See the module docstring for the sequence.
+
+    :param layout: the bus layout.
+    :param config: the hardware section (bus, options).
+    :param dt: [s] the control period (= SYNC period, 0x1006).
+    :param paced: True in real time: :meth:`deactivate` spaces its SYNCs by ``dt``.
+    :param bus_factory: ``(wait) -> can.BusABC`` opening a handle on the bus (default: open the
+        configured interface; the simulator supplies its lockstep handles).
+    :param simulator: a factory for the simulated mill, started in :meth:`configure`.
+    :param frame_tap: called for every frame of the cycle path.
+    """
+
+    def __init__(self, layout: Layout, config: Cia402HardwareConfig, dt: float, *,
+                 paced: bool = True,
+                 bus_factory: Callable[[bool], can.BusABC] | None = None,
+                 simulator: Callable[[], Any] | None = None,
+                 frame_tap: FrameTap | None = None) -> None:
+        self.layout, self.config, self.dt, self.paced = layout, config, dt, paced
+        self._bus_factory = bus_factory
+        self._simulator_factory = simulator
+        self.simulator: Any = None
+        self._truth: Callable[[], float] | None = None
+        # ---- static compilation of the layout (EDS data types, codecs, dispatch) ----
+        self.dictionaries: dict[str, canopen.ObjectDictionary] = {
+            name: load_od(name, spec) for name, spec in layout.nodes.items()}
+        self._drive_name = layout.drive.node
+        self._drive_id = layout.nodes[self._drive_name].node_id
+        self._codecs: dict[tuple[str, str, int], PdoCodec] = {}
+        for name, spec in layout.nodes.items():
+            for kind, pdos in (("rpdo", spec.rpdo), ("tpdo", spec.tpdo)):
+                for num, pdo in pdos.items():
+                    self._codecs[(name, kind, num)] = pdo_codec(
+                        name, kind, num, spec, pdo, self.dictionaries[name])
+        # in real time the master waits for the TPDOs as long as the nodes may send them (0x1007);
+        # in lockstep on a real bus (another process simulates) it waits generously instead
+        window = layout.master.sync_window_us * 1e-6 if paced else config.lockstep_timeout_ms * 1e-3
+        self.link = CyclicLink(layout, self._codecs, window, frame_tap)
+        self._rpdo: PdoCodec | None = None
+        for (name, kind, num), codec in self._codecs.items():
+            if kind == "rpdo" and "controlword" in codec.signals:
+                self._rpdo = codec
+        if self._rpdo is None:
+            raise ConfigError("hardware.nodes: no RPDO carries the drive's controlword")
+        self._rpdo_cw = self._rpdo.signals.index("controlword")
+        self._rpdo_target = self._rpdo.signals.index("omega_cmd")
+        target_field = self._rpdo.fields[self._rpdo_target]
+        lo, hi = int_range(target_field.dtype) or (-(1 << 31), (1 << 31) - 1)
+        sig = layout.signals
+        self.scales: dict[str, Scale] = {
+            s: Scale(spec.factor, spec.offset, lo, hi) if s == "omega_cmd" else Scale(spec.factor, spec.offset)
+            for s, spec in sig.items()}
+        self._ranges = tuple((s, spec.range[0], spec.range[1]) for s, spec in sig.items()
+                             if spec.range is not None and s in READ_SIGNALS)
+        self._node_names = {spec.node_id: name for name, spec in layout.nodes.items()}
+        self._sensor_ids = frozenset(i for i, n in self._node_names.items() if n != self._drive_name)
+        self._threshold = layout.drive.velocity_threshold
+        self._reset_cycle_state()
+        self._session: SdoSession | None = None
+        self.mode: OpMode | None = None
+        self.configured = False
+
+    # ---- what the link holds, as the driver's own surface ------------------------------------------
+    @property
+    def frame_tap(self) -> FrameTap | None:
+        """Called for every frame of the cycle path."""
+        return self.link.frame_tap
+
+    @frame_tap.setter
+    def frame_tap(self, tap: FrameTap | None) -> None:
+        self.link.frame_tap = tap
+
+    @property
+    def stats(self) -> LinkStats:
+        return self.link.stats
+
+    @property
+    def events(self) -> deque[tuple[float, str]]:
+        """(t, text) of what the driver noticed, newest last."""
+        return self.link.events
+
+    @property
+    def emcy_code(self) -> int:
+        return self.link.emcy_code
+
+    @property
+    def last_emcy(self) -> EmcyEvent | None:
+        return self.link.last_emcy
+
+    def _reset_cycle_state(self) -> None:
+        self.link.reset()
+        self._statusword = 0
+        self._drive_state = DriveState.UNKNOWN
+        self._cw = CW_DISABLE_VOLTAGE
+        self._target_raw = 0
+        self._rpdo_sent = False
+        self._want_enabled = False
+        self._reset_request = False
+        self._t = 0.0
+        self._seq = -1
+
+    # ---- lifecycle ----------------------------------------------------------------------------------
+    def _open(self, wait: bool, can_ids: list[int] | None) -> can.BusABC:
+        if self._bus_factory is not None:
+            return self._bus_factory(wait)
+        return open_bus(self.config.bus, can_ids)
+
+    def configure(self) -> None:
+        """Bring the bus up and every node to OPERATIONAL, configured and checked.
+
+        :raises HardwareError: a node did not answer or answered wrongly (names node and object).
+        """
+        self._close_session()
+        link = self.link
+        if link.bus is not None:  # configured before: start over on fresh handles
+            link.bus.shutdown()
+            link.bus = None
+        self.configured = False
+        try:
+            if self._simulator_factory is not None and self.simulator is None:
+                self.simulator = self._simulator_factory()
+                self._bus_factory = self.simulator.lockstep_bus
+                # ground truth for the run's metrics only (Measurement.x_true), never for control
+                self._truth = self.simulator.true_position
+            link.bus = self._open(False, link.cycle_ids())
+            bringup.reset_nodes(link, self.layout)
+            self._session = self._open_session()
+            velocity_unit = self.scales["omega_cmd"].factor  # rad/s per velocity unit
+            for name in self.layout.nodes:
+                mode = bringup.configure_node(self._session, self.layout, name, self._codecs,
+                                              self.dt, velocity_unit, link.events)
+                if mode is not None:
+                    self.mode = mode
+            bringup.start_nodes(link, self.layout)
+            link.flush()
+        except BaseException:
+            self.close()
+            raise
+        self._reset_cycle_state()
+        self.configured = True
+
+    def _open_session(self) -> SdoSession:
+        nodes = {name: (spec.node_id, self.dictionaries[name])
+                 for name, spec in self.layout.nodes.items()}
+        sdo_ids = [od.SDO_TX_BASE + spec.node_id for spec in self.layout.nodes.values()]
+        bus = self._open(True, sdo_ids)
+        try:
+            return SdoSession(bus, nodes, self.layout.master.sdo_timeout_ms * 1e-3)
+        except BaseException:
+            bus.shutdown()
+            raise
+
+    def _close_session(self) -> None:
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
+    def activate(self) -> None:
+        """Walk the drive to OPERATION ENABLED by SDO (bounded; nothing cyclic is sent).
+
+        :raises DriveFault: the drive is in FAULT (and ``fault_reset_on_start`` is off) or will
+            not enable. :raises CommTimeout: it did not get there in ``enable_timeout_ms``.
+        """
+        if not self.configured:
+            raise HardwareError("cia402: activate() before configure()")
+        if self._session is None:
+            self._session = self._open_session()
+        try:
+            sw, state, self._target_raw = bringup.enable_by_sdo(
+                self._session, self.layout, self.config.fault_reset_on_start)
+        finally:
+            self._close_session()
+        self._statusword, self._drive_state = sw, state
+        self._cw = CW_ENABLE_OPERATION
+        self._want_enabled = True
+        self._reset_request = False
+        if self._rpdo_sent and self._rpdo is not None:
+            # an RPDO written before this (re)activation (a disabled loop's "stay off") would be
+            # applied at the next SYNC and switch the drive off again: replace it
+            self._send_rpdo(CW_ENABLE_OPERATION, self._target_raw, self._t)
+
+    def deactivate(self) -> None:
+        """Quick stop, then voltage off, over SYNC cycles until the drive reports it has stopped.
+
+        :raises HardwareError: not confirmed within ``deactivate_cycles`` (e.g. the bus is off;
+            the drive's own heartbeat watchdog then stops it).
+        """
+        self._want_enabled = False
+        if self.link.bus is None:
+            return
+        dt = self.dt
+        t_next = time.monotonic() + dt
+        meas = None
+        for _ in range(self.config.deactivate_cycles):
+            seq = self._seq + 1
+            tick = Tick(seq, self._t + dt if self._seq >= 0 else 0.0, dt)
+            if self.paced:
+                self.link.wait_until(t_next, self._t)
+                t_next += dt
+            stopped = abs(self._value("omega")) <= self._threshold
+            goal = Goal.DISABLED if self._drive_state is DriveState.QUICK_STOP_ACTIVE and stopped \
+                else Goal.STOPPED
+            self._send_rpdo(next_controlword(self._drive_state, goal), 0, tick.t)
+            meas = self.read(tick)
+            if (meas.drive in (DriveState.SWITCH_ON_DISABLED, DriveState.READY_TO_SWITCH_ON,
+                               DriveState.SWITCHED_ON, DriveState.FAULT)
+                    and not meas.health & Health.STALE_DRIVE and abs(meas.omega) <= self._threshold):
+                self._send_rpdo(CW_DISABLE_VOLTAGE, 0, tick.t)  # stay off
+                return
+        state = meas.drive.name if meas is not None else "unknown"
+        raise HardwareError(f"node {self._drive_id} ({self._drive_name}): not stopped and disabled "
+                            f"after {self.config.deactivate_cycles} cycles (last state {state})")
+
+    def close(self) -> None:
+        self._close_session()
+        link = self.link
+        if link.bus is not None:
+            link.bus.shutdown()
+            link.bus = None
+        if self.simulator is not None:
+            self.simulator.close()
+            self.simulator = None
+            self._bus_factory = None
+            self._truth = None
+        self.configured = False
+
+    # ---- requests (operator) -----------------------------------------------------------------------
+    def request_fault_reset(self) -> None:
+        """Reset a drive in FAULT over the next cycles (the 0 -> 1 edge of controlword bit 7).
+        The drive then stays disabled until :meth:`request_enable` (never re-enabled by itself)."""
+        self._reset_request = True
+
+    def request_enable(self) -> None:
+        """Walk the drive to OPERATION ENABLED over the next cycles (non-blocking)."""
+        self._want_enabled = True
+
+    # ---- cycle ---------------------------------------------------------------------------------------
+    def write(self, cmd: Command, tick: Tick) -> None:
+        """Send RPDO(k+1) now: the controlword that moves the drive towards the wanted state and
+        the target velocity (held at 0 unless OPERATION ENABLED and following)."""
+        if not cmd.enable:
+            self._want_enabled = False
+        state = self._drive_state
+        goal = Goal.ENABLED if self._want_enabled else Goal.STOPPED
+        cw = next_controlword(state, goal, self._reset_request)
+        if cw & 0x80:
+            if self._cw & 0x80:
+                cw = CW_DISABLE_VOLTAGE  # re-arm the edge
+            else:
+                self._reset_request = False
+        target = 0
+        if (self._want_enabled and state is DriveState.OPERATION_ENABLED
+                and (self.mode is not OpMode.CYCLIC_SYNC_VELOCITY or self._statusword & SW_CSV_FOLLOWS)):
+            target, saturated = self.scales["omega_cmd"].to_raw(cmd.omega)
+            if saturated:
+                self.link.stats.saturated += 1
+        self._send_rpdo(cw, target, tick.t)
+
+    def _send_rpdo(self, cw: int, target: int, t: float) -> None:
+        codec = self._rpdo
+        assert codec is not None
+        values = [0] * len(codec.fields)
+        values[self._rpdo_cw] = cw
+        values[self._rpdo_target] = target
+        self._cw, self._target_raw = cw, target
+        self.link.send(codec.cob_id, codec.encode(values), t)
+        self._rpdo_sent = True
+
+    def read(self, tick: Tick) -> Measurement:
+        """SYNC(k) out, the TPDOs of SYNC(k) in (or the window closes); never raises."""
+        link = self.link
+        bus = link.bus
+        t = tick.t
+        self._t, self._seq = t, tick.seq
+        if bus is None:
+            return Measurement(t, _NAN, _NAN, _NAN, _NAN, DriveState.UNKNOWN, math.inf,
+                               Health.BUS_ERROR | Health.STALE_POSITION | Health.STALE_PRESSURE
+                               | Health.STALE_DRIVE)
+        if not link.armed:
+            link.monitor.arm(t)
+            link.armed = True
+        link.drain(t)
+        link.heartbeat_if_due(t)
+        if not self._rpdo_sent:
+            cw = self._cw if self._want_enabled else next_controlword(self._drive_state, Goal.STOPPED)
+            self._send_rpdo(cw, self._target_raw if self._want_enabled else 0, t)
+            link.drain(t)
+        self._rpdo_sent = False
+        link.open_window()
+        link.send(od.SYNC_COB, b"", t)
+        link.collect(bus, t)
+        link.stats.cycles += 1
+        return self._measurement(t)
+
+    def _value(self, signal: str) -> float:
+        """The newest SI value of a read signal (NaN if never received)."""
+        slot, i = self.link.signal_slot[signal]
+        values = slot.values
+        if values is None:
+            return _NAN
+        return self.scales[signal].to_si(values[i])
+
+    def _measurement(self, t: float) -> Measurement:
+        link = self.link
+        health, age = link.close_window(t)
+        sw_slot, sw_i = link.signal_slot["statusword"]
+        if sw_slot.values is not None:
+            sw = int(sw_slot.values[sw_i])
+            self._statusword = sw
+            self._drive_state = decode_statusword(sw)
+        x = self._value("x")
+        p_a = self._value("p_a")
+        p_b = self._value("p_b")
+        omega = self._value("omega")
+        for signal, lo, hi in self._ranges:
+            v = (x if signal == "x" else p_a if signal == "p_a" else p_b if signal == "p_b"
+                 else omega if signal == "omega" else self._value(signal))
+            if not lo <= v <= hi and v == v:
+                health |= Health.SENSOR_FAULT
+        if self._sensor_ids and not self._sensor_ids.isdisjoint(link.node_errors):
+            health |= Health.SENSOR_FAULT
+        if link.monitor.lost(t):
+            health |= Health.HEARTBEAT_LOST
+        truth = self._truth
+        return Measurement(t, x, p_a, p_b, omega, self._drive_state, age, health, link.emcy_code,
+                           truth() if truth is not None else _NAN)
+
+    # ---- diagnostics -----------------------------------------------------------------------------
+    def lost_nodes(self, t: float) -> list[str]:
+        return [self._node_names[n] for n in self.link.monitor.lost(t)]
+
+    def per_pdo(self) -> dict[str, dict[str, int]]:
+        """Missing/bad/late/duplicate counts per expected TPDO (keyed ``name:0xCOB``)."""
+        return self.link.per_pdo()

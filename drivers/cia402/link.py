@@ -1,0 +1,334 @@
+"""The cyclic link: one bus handle, the expected TPDOs, frame dispatch, counters and the frame tap.
+
+Raw python-can frames on the control thread only (no Notifier). The link sends what the façade
+(:mod:`drivers.cia402.hardware`) asks for, drains and collects what arrives, and keeps the facts a
+measurement is made of: which synchronous TPDOs are fresh, the EMCY codes active per node, the
+heartbeats seen, error frames and bad frames. A missing or malformed frame is stale data and a
+health flag, never an exception.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Callable, Final, Mapping
+
+import can
+
+from agc_rt.errors import HardwareError
+from agc_rt.types import Health
+from drivers.canbus import decode_error_frame
+from drivers.canopen import od
+from drivers.canopen.emcy import EmcyEvent, decode_emcy
+from drivers.canopen.heartbeat import HeartbeatMonitor, HeartbeatProducer
+from drivers.canopen.nmt import NmtState, decode_heartbeat, heartbeat_frame
+from drivers.canopen.pdo import PdoCodec
+from drivers.layout import READ_SIGNALS, Layout
+
+#: ``(t, can_id, data, is_tx)`` for every frame the cycle path sends or receives
+FrameTap = Callable[[float, int, bytes, bool], None]
+
+_GROUP_FLAGS: Final = {"position": Health.STALE_POSITION, "pressure": Health.STALE_PRESSURE,
+                       "drive": Health.STALE_DRIVE}
+
+
+class FrameKind(enum.Enum):
+    """What a received COB-ID is to the driver."""
+
+    TPDO = enum.auto()  #: an expected synchronous TPDO (the object is its :class:`TpdoSlot`)
+    EMCY = enum.auto()  #: a node's emergency message (the object is the node id)
+    HEARTBEAT = enum.auto()  #: a node's heartbeat or boot-up (the object is the node id)
+
+
+class TpdoSlot:
+    """One expected synchronous TPDO: its codec, where its values go, and its freshness."""
+
+    __slots__ = ("name", "node_id", "codec", "index", "flags", "fresh", "values", "t_fresh",
+                 "missing", "bad", "late", "duplicate")
+
+    def __init__(self, name: str, node_id: int, codec: PdoCodec, index: dict[str, int]) -> None:
+        self.name, self.node_id, self.codec = name, node_id, codec
+        self.index = index  #: signal -> position in the decoded tuple
+        flags = Health.OK
+        for s in index:
+            flags |= _GROUP_FLAGS[READ_SIGNALS[s]]
+        self.flags = flags  #: stale flags when this TPDO is missing
+        self.fresh = False
+        self.values: tuple[Any, ...] | None = None
+        self.t_fresh = -math.inf
+        self.missing = self.bad = self.late = self.duplicate = 0
+
+
+@dataclass
+class LinkStats:
+    """Counters of the cycle path (for diagnostics, the benchmark and tests)."""
+
+    cycles: int = 0
+    tx: int = 0
+    rx: int = 0
+    tx_bytes: int = 0
+    rx_bytes: int = 0
+    late: int = 0  #: TPDOs that arrived after their window (discarded)
+    missing: int = 0  #: TPDOs absent from their window
+    bad: int = 0  #: frames of a known COB-ID with the wrong length
+    duplicate: int = 0  #: a TPDO seen twice in one window (the last one is used)
+    foreign: int = 0  #: frames this driver does not consume
+    emcy: int = 0
+    error_frames: int = 0
+    send_errors: int = 0
+    saturated: int = 0  #: commands clipped to the target velocity's integer range
+
+
+class CyclicLink:
+    """The cycle path of the layout's bus.
+
+    :param layout: the bus layout (node ids, heartbeat timing).
+    :param codecs: every PDO codec, keyed ``(node name, "rpdo"|"tpdo", number)``.
+    :param window: [s] how long :meth:`collect` waits for the TPDOs of one SYNC.
+    :param frame_tap: called for every frame of the cycle path.
+    """
+
+    def __init__(self, layout: Layout, codecs: Mapping[tuple[str, str, int], PdoCodec],
+                 window: float, frame_tap: FrameTap | None = None) -> None:
+        self.window = window
+        self.frame_tap = frame_tap
+        self.bus: can.BusABC | None = None
+        self.stats = LinkStats()
+        self.events: deque[tuple[float, str]] = deque(maxlen=256)  #: (t, text), newest last
+        self.tpdos: list[TpdoSlot] = []
+        self.signal_slot: dict[str, tuple[TpdoSlot, int]] = {}
+        for (name, kind, num), codec in codecs.items():
+            signals = {s: i for i, s in enumerate(codec.signals) if s}
+            if kind == "tpdo" and signals and layout.nodes[name].tpdo[num].transmission <= 240:
+                slot = TpdoSlot(name, layout.nodes[name].node_id, codec, signals)
+                self.tpdos.append(slot)
+                for s, i in signals.items():
+                    self.signal_slot[s] = (slot, i)
+        node_ids = [spec.node_id for spec in layout.nodes.values()]
+        self.dispatch: dict[int, tuple[FrameKind, Any]] = {}
+        for slot in self.tpdos:
+            self.dispatch[slot.codec.cob_id] = (FrameKind.TPDO, slot)
+        for nid in node_ids:
+            self.dispatch[od.EMCY_BASE + nid] = (FrameKind.EMCY, nid)
+            self.dispatch[od.HEARTBEAT_BASE + nid] = (FrameKind.HEARTBEAT, nid)
+        self.n_expected = len(self.tpdos)
+        m = layout.master
+        self._hb_cob = od.HEARTBEAT_BASE + m.node_id
+        self._hb_data = heartbeat_frame(NmtState.OPERATIONAL)
+        self.monitor = HeartbeatMonitor({spec.node_id: spec.heartbeat_timeout_ms * 1e-3
+                                         for spec in layout.nodes.values()})
+        self._producer = HeartbeatProducer(m.heartbeat_ms * 1e-3)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the per-run facts (a new bring-up starts from nothing)."""
+        self.pending = Health.OK  #: per-cycle facts (EMCY, BAD_FRAME, BUS_ERROR) since the last read
+        self.bus_off = False
+        self.node_errors: dict[int, int] = {}  #: node id -> active EMCY code
+        self.emcy_code = 0
+        self.last_emcy: EmcyEvent | None = None
+        self.armed = False
+        self.t_frame = -math.inf  #: [s] log time of the last frame tapped
+        self.collecting = 0
+        for slot in self.tpdos:
+            slot.fresh, slot.values, slot.t_fresh = False, None, -math.inf
+
+    def cycle_ids(self) -> list[int]:
+        """The COB-IDs the cycle path consumes (SYNC first), for the bus's receive filters."""
+        return [od.SYNC_COB] + list(self.dispatch)
+
+    # ---- one cycle ----------------------------------------------------------------------------------
+    def heartbeat_if_due(self, t: float) -> None:
+        """The master's own heartbeat, when due at ``t``."""
+        if self._producer.due(t):
+            self.send(self._hb_cob, self._hb_data, t)
+
+    def open_window(self) -> None:
+        """Every expected TPDO is outstanding again (just before SYNC goes out)."""
+        for slot in self.tpdos:
+            slot.fresh = False
+        self.collecting = self.n_expected
+
+    def collect(self, bus: can.BusABC, t: float) -> None:
+        """Receive until every expected TPDO is in or the window closes."""
+        deadline = time.perf_counter() + self.window
+        recv = bus.recv
+        while self.collecting > 0:
+            remaining = deadline - time.perf_counter()
+            msg = recv(remaining if remaining > 0.0 else 0.0)
+            if msg is None:
+                break
+            self.on_frame(msg, t, True)
+        self.collecting = 0
+
+    def drain(self, t: float) -> None:
+        """Handle everything queued now (late TPDOs, EMCY, heartbeats, error frames)."""
+        bus = self.bus
+        assert bus is not None
+        while True:
+            msg = bus.recv(0.0)
+            if msg is None:
+                return
+            self.on_frame(msg, t, False)
+
+    def flush(self) -> None:
+        """Discard everything queued (bring-up traffic)."""
+        bus = self.bus
+        if bus is not None:
+            while bus.recv(0.0) is not None:
+                pass
+
+    def wait_until(self, deadline: float, t: float) -> None:
+        """Real-time pacing: handle frames (at log time ``t``) until ``deadline`` (monotonic)."""
+        bus = self.bus
+        assert bus is not None
+        while (remaining := deadline - time.monotonic()) > 0:
+            msg = bus.recv(remaining)
+            if msg is None:
+                return
+            self.on_frame(msg, t, False)
+
+    def close_window(self, t: float) -> tuple[Health, float]:
+        """The health facts of the cycle at ``t`` and the age [s] of the oldest stale TPDO;
+        counts the TPDOs that did not come."""
+        health = self.pending
+        self.pending = Health.OK
+        if self.bus_off:
+            health |= Health.BUS_OFF
+        age = 0.0
+        for slot in self.tpdos:
+            if not slot.fresh:
+                slot.missing += 1
+                self.stats.missing += 1
+                health |= slot.flags
+                a = t - slot.t_fresh
+                if a > age:
+                    age = a
+        return health, age
+
+    # ---- sending ------------------------------------------------------------------------------------
+    def send(self, can_id: int, data: bytes, t: float) -> None:
+        """A cycle frame: a failure is a health fact and an event, never an exception."""
+        bus = self.bus
+        assert bus is not None
+        try:
+            bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+        except (can.CanError, OSError) as err:
+            self.stats.send_errors += 1
+            self.pending |= Health.BUS_ERROR
+            self.event(t, f"send of 0x{can_id:03X} failed: {err}")
+            return
+        st = self.stats
+        st.tx += 1
+        st.tx_bytes += len(data)
+        tap = self.frame_tap
+        if tap is not None:
+            tap(self.stamp(t), can_id, data, True)
+
+    def send_raw(self, can_id: int, data: bytes) -> None:
+        """Bring-up frames (NMT): errors are startup errors."""
+        assert self.bus is not None
+        try:
+            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+        except (can.CanError, OSError) as err:
+            raise HardwareError(f"hardware.bus: cannot send NMT 0x{data[0]:02X}: {err}") from err
+
+    def stamp(self, t: float) -> float:
+        """[s] a frame's log time: the cycle's, never before the last frame's. deactivate()
+        runs SYNC cycles of its own ahead of the loop's time, and the loop's write after it (or,
+        in lockstep, its next cycles) would otherwise be logged as going back in time."""
+        if t < self.t_frame:
+            return self.t_frame
+        self.t_frame = t
+        return t
+
+    def event(self, t: float, text: str) -> None:
+        self.events.append((t, text))
+
+    # ---- receiving ----------------------------------------------------------------------------------
+    def on_frame(self, msg: can.Message, t: float, in_window: bool) -> None:
+        """One received frame. Decodes what it knows; counts the rest. Never raises."""
+        st = self.stats
+        if msg.is_error_frame:
+            st.error_frames += 1
+            report = decode_error_frame(msg)
+            if report.bus_off:
+                self.bus_off = True
+            if report.restarted:
+                self.bus_off = False
+            if report.error:
+                self.pending |= Health.BUS_ERROR
+            self.event(t, f"CAN controller: {report.text}")
+            return
+        cob = msg.arbitration_id
+        entry = None if msg.is_extended_id or msg.is_remote_frame else self.dispatch.get(cob)
+        if entry is None:
+            st.foreign += 1
+            return
+        data = bytes(msg.data)
+        st.rx += 1
+        st.rx_bytes += len(data)
+        tap = self.frame_tap
+        if tap is not None:
+            tap(self.stamp(t), cob, data, False)
+        kind, obj = entry
+        if kind is FrameKind.TPDO:
+            self._on_tpdo(obj, data, t, in_window)
+        elif kind is FrameKind.EMCY:
+            self._on_emcy(obj, data, t)
+        else:
+            self._on_heartbeat(obj, data, t)
+
+    def _on_tpdo(self, slot: TpdoSlot, data: bytes, t: float, in_window: bool) -> None:
+        st = self.stats
+        values = slot.codec.decode(data)
+        if values is None:
+            slot.bad += 1
+            st.bad += 1
+            self.pending |= Health.BAD_FRAME
+            return
+        if not in_window:
+            slot.late += 1
+            st.late += 1
+            return
+        if slot.fresh:
+            slot.duplicate += 1
+            st.duplicate += 1
+        else:
+            self.collecting -= 1
+        slot.fresh, slot.values, slot.t_fresh = True, values, t
+
+    def _on_emcy(self, node_id: int, data: bytes, t: float) -> None:
+        event = decode_emcy(node_id, data)
+        if event is None:
+            self.stats.bad += 1
+            self.pending |= Health.BAD_FRAME
+            return
+        self.stats.emcy += 1
+        self.last_emcy = event
+        self.event(t, event.describe())
+        if event.is_reset:
+            self.node_errors.pop(node_id, None)
+            self.emcy_code = next(iter(self.node_errors.values()), 0)
+        else:
+            self.node_errors[node_id] = event.code
+            self.emcy_code = event.code
+            self.pending |= Health.EMCY
+
+    def _on_heartbeat(self, node_id: int, data: bytes, t: float) -> None:
+        state = decode_heartbeat(data)
+        if state is None:
+            self.stats.bad += 1
+            self.pending |= Health.BAD_FRAME
+            return
+        self.monitor.seen(node_id, state, t)
+
+    # ---- diagnostics --------------------------------------------------------------------------------
+    def per_pdo(self) -> dict[str, dict[str, int]]:
+        """Missing/bad/late/duplicate counts per expected TPDO (keyed ``name:0xCOB``)."""
+        return {f"{s.name}:0x{s.codec.cob_id:03X}": {"missing": s.missing, "bad": s.bad,
+                                                      "late": s.late, "duplicate": s.duplicate}
+                for s in self.tpdos}

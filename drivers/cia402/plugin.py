@@ -1,0 +1,108 @@
+"""The ``hardware.kind: cia402`` plugin: its config section, the factory, the simulated-mill roles.
+
+``build_hardware`` is what :mod:`agc_rt.registry` names. With ``hardware.simulate: true`` it puts
+a simulated mill (imported by name, so the driver never depends on the simulator) behind a
+private virtual channel; :data:`ROLES_BY_PROFILE` is the map from a node's CiA profile to the
+simulated device that plays it, shared with ``agc-sim``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import itertools
+from dataclasses import dataclass
+from typing import Any, Callable, Final, Mapping
+
+from agc_rt.config import build
+from agc_rt.errors import ConfigError
+from drivers.canbus import BusConfig
+from drivers.cia402.hardware import Cia402Hardware
+from drivers.cia402.link import FrameTap
+from drivers.layout import Layout, load_layout
+
+#: the simulated mill behind ``hardware.simulate: true``: a plugin string (as in agc_rt.registry),
+#: imported only when asked for, so the driver never depends on the simulator
+SIMULATOR: Final = "sim_backend.mill:serve_virtual_bus"
+
+#: CiA device profile -> the simulated mill's device kind (402 drive, 406 encoder, 404 pressure)
+ROLES_BY_PROFILE: Final = {402: "drive", 406: "encoder", 404: "pressure"}
+
+_sim_channels = itertools.count(1)
+
+
+@dataclass(frozen=True, slots=True)
+class Cia402HardwareConfig:
+    """The ``hardware`` section for ``kind: cia402``. Layout keys override the layout file."""
+
+    bus: BusConfig = BusConfig()
+    layout: str = "mill"  #: configs/bus/NAME.yaml or a path
+    simulate: bool = False  #: run a SimulatedMill behind a virtual bus in this process
+    substeps: int | None = None  #: with simulate: plant integrator sub-steps (as kind sim)
+    fault_reset_on_start: bool = False  #: reset a drive found in FAULT at activate()
+    deactivate_cycles: int = 500  #: SYNC cycles deactivate() may take to stop and disable
+    lockstep_timeout_ms: int = 1000  #: lockstep on a real bus (agc-sim on vcan0): TPDO wait
+    master: dict[str, Any] = dataclasses.field(default_factory=dict)
+    nodes: dict[str, Any] = dataclasses.field(default_factory=dict)
+    drive: dict[str, Any] = dataclasses.field(default_factory=dict)
+    signals: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.simulate and self.bus.interface != "virtual":
+            raise ConfigError(f"hardware.simulate: the simulated mill needs bus.interface virtual, "
+                              f"got {self.bus.interface!r}")
+        if self.deactivate_cycles < 1:
+            raise ConfigError(f"hardware.deactivate_cycles: must be >= 1, got {self.deactivate_cycles}")
+
+
+def parse(options: Mapping[str, Any]) -> tuple[Cia402HardwareConfig, Layout]:
+    """The hardware section (without ``kind``) as config and merged layout. :raises ConfigError:"""
+    config: Cia402HardwareConfig = build(Cia402HardwareConfig, dict(options), "hardware")
+    overrides = {k: v for k, v in (("master", config.master), ("nodes", config.nodes),
+                                   ("drive", config.drive), ("signals", config.signals)) if v}
+    return config, load_layout(config.layout, overrides)
+
+
+def build_hardware(cfg: Any, frame_tap: FrameTap | None = None) -> Cia402Hardware:
+    """Registry factory (``hardware.kind: cia402``) from an :class:`agc_rt.config.AppConfig`.
+
+    Opens nothing: buses (and, with ``simulate``, the simulated mill) start in ``configure``.
+    """
+    config, layout = parse(cfg.options("hardware"))
+    simulator = None
+    if config.simulate:
+        serve = _load_simulator()
+        channel = f"{config.bus.channel}#{next(_sim_channels)}"  # private to this instance
+        ids = {name: spec.node_id for name, spec in layout.nodes.items()}
+        nodes = {role: ids[name] for name, role in roles(layout).items()}
+
+        def simulator() -> Any:
+            return serve(cfg, channel, nodes)
+    elif config.substeps is not None:
+        raise ConfigError("hardware.substeps: only with hardware.simulate: true")
+    return Cia402Hardware(layout, config, cfg.loop.dt, paced=cfg.loop.clock == "realtime",
+                          simulator=simulator, frame_tap=frame_tap)
+
+
+def roles(layout: Layout) -> dict[str, str]:
+    """Node name -> simulated device kind; the simulated mill has exactly one of each.
+
+    :raises ConfigError: a node whose profile the simulated mill cannot play, or a second one.
+    """
+    out: dict[str, str] = {}
+    for name, spec in layout.nodes.items():
+        kind = ROLES_BY_PROFILE.get(spec.profile)
+        if kind is None or kind in out.values():
+            raise ConfigError(f"hardware.nodes.{name}.profile: the simulated mill has one drive (402), "
+                              f"one encoder (406) and one pressure node (404); got {spec.profile}")
+        out[name] = kind
+    return out
+
+
+def _load_simulator() -> Callable[..., Any]:
+    module, _, attr = SIMULATOR.partition(":")
+    try:
+        return getattr(importlib.import_module(module), attr)  # type: ignore[no-any-return]
+    except (ImportError, AttributeError) as err:
+        raise ConfigError(f"hardware.simulate: the simulated mill ({SIMULATOR}) is not available: "
+                          f"{err}") from err
