@@ -132,10 +132,11 @@ def _info(scan: LogScan) -> LogInfo:
             c = per[m.channel_id] = ChannelInfo(scan.topic(m.channel_id),
                                                 sch.name if sch is not None else "?")
         c.messages += 1
-        if c.first_ns is None or m.log_time < c.first_ns:
-            c.first_ns = m.log_time
-        if c.last_ns is None or m.log_time > c.last_ns:
-            c.last_ns = m.log_time
+        t_ns = scan.loop_ns(m.log_time)
+        if c.first_ns is None or t_ns < c.first_ns:
+            c.first_ns = t_ns
+        if c.last_ns is None or t_ns > c.last_ns:
+            c.last_ns = t_ns
     for cid, ch in scan.channels.items():  # channels without messages still show
         if cid not in per:
             sch = scan.schemas.get(ch.schema_id)
@@ -152,9 +153,11 @@ def cat(path: Path | str, topics: Sequence[str] = (), start: float | None = None
         end: float | None = None, out: IO[str] | None = None,
         on_damage: Callable[[str], None] | None = None) -> int:
     """Write the messages as JSON lines (``topic, sequence, log_time, data``); returns the count.
+    ``log_time`` is as stored: Unix-epoch nanoseconds (the run's ``log_time_epoch_ns`` plus the
+    loop time).
 
     :param topics: only these topics (all when empty).
-    :param start: [s] log time from (inclusive); :param end: up to (exclusive).
+    :param start: [s] loop time from (inclusive); :param end: up to (exclusive).
     """
     with LogScan(path) as scan:
         return _cat(scan, topics, start, end, out, on_damage)
@@ -169,8 +172,9 @@ def _cat(scan: LogScan, topics: Sequence[str], start: float | None, end: float |
     n = 0
     for m in scan.messages():
         topic = scan.topic(m.channel_id)
-        if (wanted and topic not in wanted) or (lo is not None and m.log_time < lo) or (
-                hi is not None and m.log_time >= hi):
+        t_ns = scan.loop_ns(m.log_time)
+        if (wanted and topic not in wanted) or (lo is not None and t_ns < lo) or (
+                hi is not None and t_ns >= hi):
             continue
         try:
             data = decode_json(m.data)
@@ -279,9 +283,10 @@ def _doctor(scan: LogScan) -> DoctorReport:
         try:
             t_ns = round(schema.to_float(d.get("tick_t")) * 1e9)
         except (LogFormatError, ValueError, OverflowError):
-            t_ns = m.log_time  # a bad tick_t is reported by check()
-        if m.log_time != t_ns:
-            error("time", f"seq {seq}: log_time {m.log_time} ns is not tick_t {d['tick_t']} s")
+            t_ns = scan.loop_ns(m.log_time)  # a bad tick_t is reported by check()
+        if scan.loop_ns(m.log_time) != t_ns:
+            error("time", f"seq {seq}: log_time {m.log_time} ns is not the epoch "
+                  f"{scan.epoch_ns} ns + tick_t {d['tick_t']} s")
         if prev_seq is not None:
             gap = seq - prev_seq - 1 - missed
             if gap > 0:
@@ -448,8 +453,8 @@ def cycle_dicts(scan: LogScan, start: float | None = None,
             if scan.topic(m.channel_id) != CYCLE_TOPIC:
                 continue
             codec, cid = codec_for(scan, m.channel_id), m.channel_id
-        if m.channel_id != cid or (lo is not None and m.log_time < lo) or (
-                hi is not None and m.log_time >= hi):
+        if m.channel_id != cid or (lo is not None and scan.loop_ns(m.log_time) < lo) or (
+                hi is not None and scan.loop_ns(m.log_time) >= hi):
             continue
         assert codec is not None
         yield codec, codec.cycle(m.data)

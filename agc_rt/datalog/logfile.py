@@ -1,8 +1,8 @@
 """``LogFile``: one run's MCAP file(s), written by the writer thread or the writer process.
 
 Never called on the control thread. Per part file: the header, metadata ``run`` and ``config``,
-the schemas and channels (``/agc/cycle``, ``/agc/events``, and ``/can/frames`` from the first
-frame on), then zstd chunks of at most ``chunk_size`` bytes, flushed to the OS every
+the schemas and channels (``/agc/cycle``, ``/agc/events``, ``/agc/log`` and ``/can/frames`` from
+the first frame on), then zstd chunks of at most ``chunk_size`` bytes, flushed to the OS every
 ``flush_every_s`` of log time (or of wall time when the loop is idle), fsync'd every
 ``fsync_every_s``. A part is finished (summary, index, footer) at rotation and on ``close``.
 """
@@ -24,10 +24,17 @@ from agc_rt.types import CycleRecord
 
 CYCLE_TOPIC = "/agc/cycle"
 EVENT_TOPIC = "/agc/events"
+LOG_TOPIC = "/agc/log"  #: the events again, as ``foxglove.Log`` for Foxglove's Log panel
 FRAME_TOPIC = "/can/frames"
 PROFILE = ""  #: no well-known MCAP profile fits; readers key on the schema names
 ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
+
+
+#: metadata ``run`` key: the wall clock [ns since the Unix epoch] at the start of the run. Every
+#: message's ``log_time`` is this plus its loop time, so Foxglove's timeline shows the real date
+#: while ``log_time - epoch`` gives the loop time back exactly (integer nanoseconds).
+EPOCH_KEY = "log_time_epoch_ns"
 
 
 def part_path(first: Path, part: int) -> Path:
@@ -69,6 +76,8 @@ class LogFile:
                  clock: Callable[[], float] = time.monotonic) -> None:
         self.first = Path(path)
         self.cfg, self.meta, self.config_yaml, self.clock = cfg, dict(meta), config_yaml, clock
+        self.meta.setdefault(EPOCH_KEY, str(time.time_ns()))
+        self.epoch_ns = int(self.meta[EPOCH_KEY])
         self.codec = schema.CycleCodec(diag_fields) if diag_fields is not None else None
         self.stats = LogStats(parts=0)
         self.paths: list[Path] = []
@@ -95,6 +104,8 @@ class LogFile:
         self.paths.append(path)
         self.stats.parts = part + 1
         self._events_ch = self._register(EVENT_TOPIC, schema.EVENT_SCHEMA_NAME, schema.event_schema())
+        self._log_ch = self._register(LOG_TOPIC, schema.FOXGLOVE_LOG_SCHEMA_NAME,
+                                      schema.foxglove_log_schema())
         self._frames_ch: int | None = None
         self._cycle_ch: int | None = None
         if self.codec is not None:
@@ -157,7 +168,7 @@ class LogFile:
         seq, t = int(values[0]), float(values[1])
         if self._part_t0 is None:
             self._part_t0 = t
-        ns = _ns(t)
+        ns = self.epoch_ns + _ns(t)
         self._writer.add_message(self._cycle_ch, ns, self.codec.encode_values(values), ns,
                                  seq & 0xFFFFFFFF)
         self.stats.cycles += 1
@@ -170,9 +181,13 @@ class LogFile:
 
     def event(self, t: float, kind: str, message: str, fields: Mapping[str, Any]) -> None:
         assert self._writer is not None
-        data = schema.DEFAULT_BACKEND.dumps(schema.event_dict(t, kind, message, fields))
-        ns = _ns(t)
-        self._writer.add_message(self._events_ch, ns, data, ns, self.stats.events & 0xFFFFFFFF)
+        dumps = schema.DEFAULT_BACKEND.dumps
+        data = dumps(schema.event_dict(t, kind, message, fields))
+        ns = self.epoch_ns + _ns(t)
+        seq = self.stats.events & 0xFFFFFFFF
+        self._writer.add_message(self._events_ch, ns, data, ns, seq)
+        self._writer.add_message(self._log_ch, ns, dumps(schema.foxglove_log_dict(ns, kind, message)),
+                                 ns, seq)
         self.stats.events += 1
 
     def frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:
@@ -181,7 +196,7 @@ class LogFile:
             self._frames_ch = self._register(FRAME_TOPIC, schema.FRAME_SCHEMA_NAME,
                                              schema.frame_schema())
         payload = schema.DEFAULT_BACKEND.dumps(schema.frame_dict(t, can_id, data, is_tx))
-        ns = _ns(t)
+        ns = self.epoch_ns + _ns(t)
         self._writer.add_message(self._frames_ch, ns, payload, ns, self.stats.frames & 0xFFFFFFFF)
         self.stats.frames += 1
 

@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import agc_rt
-from agc_rt.datalog.logfile import LogFile, part_path
+from agc_rt.datalog.logfile import EPOCH_KEY, LogFile, part_path
 from agc_rt.datalog.options import LogConfig
 from agc_rt.datalog.ring import Ring
 from agc_rt.datalog.schema import CycleCodec, json_safe
@@ -81,7 +81,8 @@ class SinkStats:
 
 def run_metadata(cfg: Any | None, writer: str) -> dict[str, str]:
     """The ``run`` metadata: version, git describe, host, seed, clock, wall-clock start."""
-    now = time.time()
+    now_ns = time.time_ns()
+    now = now_ns / 1e9
     meta = {
         "agc_rt_version": agc_rt.__version__,
         "git_describe": git_describe(),
@@ -90,6 +91,7 @@ def run_metadata(cfg: Any | None, writer: str) -> dict[str, str]:
         "pid": str(os.getpid()),
         "writer": writer,
         "started_unix": repr(now),
+        EPOCH_KEY: str(now_ns),
         "started_utc": datetime.datetime.fromtimestamp(now, datetime.timezone.utc)
         .isoformat(timespec="milliseconds"),
     }
@@ -133,6 +135,7 @@ class McapSink:
         self.cfg = cfg = cfg or LogConfig()
         self.path = Path(path)
         meta = dict(meta if meta is not None else run_metadata(None, cfg.writer))
+        meta.setdefault(EPOCH_KEY, str(time.time_ns()))
         meta["writer"] = cfg.writer
         #: wait for room instead of dropping (lockstep: virtual time has no deadline)
         self.wait_when_full = cfg.when_full == "wait"

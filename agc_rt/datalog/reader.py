@@ -24,7 +24,7 @@ from mcap.records import (Attachment, Channel, Chunk, DataEnd, Footer, Header, M
                           Statistics)
 
 from agc_rt.datalog import schema
-from agc_rt.datalog.logfile import CYCLE_TOPIC, EVENT_TOPIC, FRAME_TOPIC
+from agc_rt.datalog.logfile import CYCLE_TOPIC, EPOCH_KEY, EVENT_TOPIC, FRAME_TOPIC
 from agc_rt.datalog.memory_sink import Event, Frame
 from agc_rt.datalog.schema import CycleCodec, LogFormatError, to_float
 
@@ -109,6 +109,19 @@ class LogScan:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    @property
+    def epoch_ns(self) -> int:
+        """[ns] the Unix time that this log's ``log_time`` counts loop time from (metadata
+        ``run.log_time_epoch_ns``; 0 for logs written before log times were on the epoch)."""
+        try:
+            return int(self.metadata.get("run", {}).get(EPOCH_KEY, 0))
+        except ValueError:
+            return 0
+
+    def loop_ns(self, log_time: int) -> int:
+        """[ns] the loop time a message's ``log_time`` stands for."""
+        return log_time - self.epoch_ns
 
     # ---- topics
     def topic(self, channel_id: int) -> str:

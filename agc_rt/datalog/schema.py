@@ -47,6 +47,7 @@ SCHEMA_VERSION = 1
 CYCLE_SCHEMA_NAME = "agc.Cycle"
 EVENT_SCHEMA_NAME = "agc.Event"
 FRAME_SCHEMA_NAME = "can.Frame"
+FOXGLOVE_LOG_SCHEMA_NAME = "foxglove.Log"  #: the name Foxglove's Log panel looks for
 
 NAN = math.nan
 INF_TEXT = {math.inf: "Infinity", -math.inf: "-Infinity"}
@@ -481,3 +482,42 @@ def event_dict(t: float, kind: str, message: str, fields: Mapping[str, Any]) -> 
 def frame_dict(t: float, can_id: int, data: bytes, is_tx: bool) -> dict[str, Any]:
     return {"t": json_safe(float(t)), "id": int(can_id), "data": bytes(data).hex(),
             "tx": bool(is_tx)}
+
+
+# ---- events for Foxglove's Log panel -------------------------------------------------------------
+#: foxglove.Log levels (UNKNOWN 0, DEBUG 1, INFO 2, WARNING 3, ERROR 4, FATAL 5) by event kind
+LOG_LEVELS = {"trip": 4, "error": 4, "overrun": 3, "log": 3, "refused": 3}
+LOG_LEVEL_INFO = 2
+
+
+def foxglove_log_schema() -> dict[str, Any]:
+    """The JSON Schema of Foxglove's ``foxglove.Log`` message (all fields required)."""
+    uint32 = {"type": "integer", "minimum": 0, "maximum": 0xFFFFFFFF}
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": FOXGLOVE_LOG_SCHEMA_NAME,
+        "description": "A log message (an agc_rt event, for Foxglove's Log panel)",
+        "type": "object",
+        "properties": {
+            "timestamp": {"type": "object", "title": "time",
+                          "properties": {"sec": uint32,
+                                         "nsec": {"type": "integer", "minimum": 0,
+                                                  "maximum": 999_999_999}},
+                          "required": ["sec", "nsec"]},
+            "level": {"type": "integer", "minimum": 0, "maximum": 5,
+                      "description": "UNKNOWN 0, DEBUG 1, INFO 2, WARNING 3, ERROR 4, FATAL 5"},
+            "message": {"type": "string"},
+            "name": {"type": "string", "description": "the event kind (agc.Event.kind)"},
+            "file": {"type": "string"},
+            "line": uint32,
+        },
+        "required": ["timestamp", "level", "message", "name", "file", "line"],
+    }
+
+
+def foxglove_log_dict(unix_ns: int, kind: str, message: str) -> dict[str, Any]:
+    """An event as a ``foxglove.Log`` message stamped ``unix_ns`` (its log time)."""
+    sec, nsec = divmod(max(int(unix_ns), 0), 1_000_000_000)
+    return {"timestamp": {"sec": sec, "nsec": nsec},
+            "level": LOG_LEVELS.get(str(kind), LOG_LEVEL_INFO), "message": str(message),
+            "name": str(kind), "file": "", "line": 0}

@@ -54,6 +54,8 @@ def test_a_lockstep_run_logs_every_cycle_exactly(lockstep_log: tuple[Path, Memor
     path, memory = lockstep_log
     with open(path, "rb") as f:
         reader = make_reader(f)
+        run = next(m.metadata for m in reader.iter_metadata() if m.name == "run")
+        epoch = int(run["log_time_epoch_ns"])
         cycles = []
         validator = None
         for sch, ch, msg in reader.iter_messages(topics=["/agc/cycle"]):
@@ -63,7 +65,7 @@ def test_a_lockstep_run_logs_every_cycle_exactly(lockstep_log: tuple[Path, Memor
             cycles.append((msg, d))
     assert [d["tick_seq"] for _, d in cycles] == list(range(1500))
     for (msg, d), rec in zip(cycles, memory.records):
-        assert msg.log_time == round(rec.tick.t * 1e9)
+        assert msg.log_time == epoch + round(rec.tick.t * 1e9)
         for key, value in (("meas_x", rec.meas.x), ("meas_x_true", rec.meas.x_true),
                            ("raw_omega", rec.raw.omega), ("applied_omega", rec.applied.omega),
                            ("diag_u_i", rec.diag["u_i"]), ("t_update", rec.t_update)):

@@ -48,7 +48,7 @@ def cut(src: Path, dst: Path, n_bytes: int) -> Path:
 def test_info_counts_channels_and_duration(log: Path) -> None:
     i = info(log)
     counts = {c.topic: c.messages for c in i.channels}
-    assert counts == {"/agc/cycle": N, "/agc/events": 2, "/can/frames": 1}
+    assert counts == {"/agc/cycle": N, "/agc/events": 2, "/agc/log": 2, "/can/frames": 1}
     assert i.finished and i.damage is None
     assert i.duration_s == pytest.approx(SEQS[-1] * 1e-3, abs=1e-9)
     assert i.config_yaml == "controller: {kind: pid}\n"
@@ -63,7 +63,8 @@ def test_cat_filters_topics_and_time(log: Path, tmp_path: Path) -> None:
     assert n == len(lines) == 100
     assert {x["topic"] for x in lines} == {"/agc/cycle"}
     assert [x["data"]["tick_seq"] for x in lines] == list(range(100, 200))
-    assert lines[0]["log_time"] == 100_000_000
+    epoch = int(info(log).metadata["run"]["log_time_epoch_ns"])
+    assert lines[0]["log_time"] == epoch + 100_000_000  # stored on the Unix epoch
 
 
 def test_doctor_passes_a_whole_log_and_counts_overruns_apart_from_gaps(log: Path) -> None:

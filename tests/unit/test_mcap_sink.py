@@ -79,10 +79,15 @@ def test_every_record_event_and_frame_reaches_the_file(tmp_path: Path, writer: s
     sink.event(3.0, "ignored", "after close")
 
     got = read_back(path)
+    with open(path, "rb") as f:
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    epoch = int(meta["run"]["log_time_epoch_ns"])  # the wall clock when the sink was made
+    assert abs(epoch - time.time_ns()) < 60e9
     cycles = got["/agc/cycle"]
     assert [d["tick_seq"] for _, d in cycles] == list(range(2500))
     for (msg, d), r in zip(cycles, recs):
-        assert msg.log_time == round(r.tick.t * 1e9)
+        assert msg.log_time == epoch + round(r.tick.t * 1e9)  # Unix time; loop time exact
+        assert d["tick_t"] == r.tick.t
         assert bits(d["meas_x"]) == bits(r.meas.x) and bits(d["raw_omega"]) == bits(r.raw.omega)
         assert (d["meas_x_true"] is None) == math.isnan(r.meas.x_true)
     assert [d["kind"] for _, d in got["/agc/events"]] == ["lifecycle", "trip"]
@@ -91,12 +96,35 @@ def test_every_record_event_and_frame_reaches_the_file(tmp_path: Path, writer: s
     frames = got["/can/frames"]
     assert len(frames) == 250 and frames[1][1] == {"t": 0.01, "id": 0x181, "data": "0a0102",
                                                    "tx": False}
-    with open(path, "rb") as f:
-        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert frames[1][0].log_time == epoch + 10_000_000
+    # the events again as foxglove.Log, stamped with their log time, trips at level ERROR
+    logs = got["/agc/log"]
+    assert [(d["name"], d["level"], d["message"]) for _, d in logs] == [
+        ("lifecycle", 2, "active"), ("trip", 4, "stale data for 4 cycles")]
+    for msg, d in logs:
+        assert d["timestamp"]["sec"] * 10**9 + d["timestamp"]["nsec"] == msg.log_time
+    assert logs[1][0].log_time == epoch + 2_500_000_000
     assert meta["run"]["seed"] == "7" and meta["run"]["writer"] == writer
     assert yaml_load(meta["config"]["yaml"]) == tree
     s = sink.stats()
     assert (s.drops, s.cycles, s.flushed, s.parts) == (0, 2500, 2500, 1)
+
+
+def test_the_event_log_messages_are_what_foxglove_sdk_builds_a_log_from(tmp_path: Path) -> None:
+    """The /agc/log messages fit foxglove-sdk's own foxglove.Log type (names, ranges, enum)."""
+    messages = pytest.importorskip("foxglove.messages")
+    levels = {int(m.value): m for m in (messages.LogLevel.Unknown, messages.LogLevel.Debug,
+                                        messages.LogLevel.Info, messages.LogLevel.Warning,
+                                        messages.LogLevel.Error, messages.LogLevel.Fatal)}
+    path = tmp_path / "ev.mcap"
+    sink = McapSink(path, LogConfig(writer="thread"), diag_fields=DIAG)
+    for kind in ("lifecycle", "trip", "error", "overrun", "operator"):
+        sink.event(1.25, kind, f"{kind} happened")
+    sink.close()
+    for msg, d in read_back(path)["/agc/log"]:
+        fields = dict(d, timestamp=messages.Timestamp(**d["timestamp"]), level=levels[d["level"]])
+        text = repr(messages.Log(**fields))
+        assert f"level={d['level']}" in text and d["message"] in text
 
 
 @pytest.mark.parametrize("writer", WRITERS)
