@@ -8,18 +8,26 @@ from pathlib import Path
 from typing import Any, Callable
 
 from agc_rt import registry
-from agc_rt.config import CONFIG_DIR, AppConfig, ConfigError, build, deep_merge, read_yaml
+from agc_rt.config import AppConfig, ConfigError, build, controllers
 from agc_rt.cycle.loop import ControlLoop, LoopResult
 from agc_rt.cycle.metrics import MetricsAccumulator
 from agc_rt.cycle.timing import HardwarePacedPacer, PeriodicPacer, SteppedPacer
-from agc_rt.interfaces import Controller, CycleSink, Hardware, Pacer, ReferenceSource
+from agc_rt.datalog.memory_sink import MemorySink
+from agc_rt.interfaces import (
+    Controller,
+    CycleSink,
+    FrameSink,
+    FrameTap,
+    Hardware,
+    Pacer,
+    ReferenceSource,
+    SyncSource,
+)
 from agc_rt.types import CycleRecord
 
 
 def make_controller(cfg: AppConfig) -> Controller[Any]:
-    cls = registry.load("controller", cfg.kind("controller"))
-    config = build(cls.Config, cfg.options("controller"), "controller")
-    return cls(config, cfg.nominal_model, cfg.loop.dt)  # type: ignore[no-any-return]
+    return controllers.build_controller(cfg)
 
 
 def controller_factory(cfg: AppConfig) -> Callable[[str], Controller[Any]]:
@@ -31,14 +39,8 @@ def controller_factory(cfg: AppConfig) -> Callable[[str], Controller[Any]]:
     def make(kind: str) -> Controller[Any]:
         if kind == cfg.kind("controller"):
             return make_controller(cfg)
-        preset = CONFIG_DIR / "controller" / f"{kind}.yaml"
-        options: dict[str, Any] = read_yaml(preset) if preset.exists() else {}
-        options = dict(options.get("controller", options))
-        options.pop("kind", None)
-        own = cfg.controller.get(kind)
-        if isinstance(own, dict):
-            options = deep_merge(options, own)
-        return make_controller(dataclasses.replace(cfg, controller={"kind": kind, kind: options}))
+        section = controllers.switch_section(cfg, kind)
+        return make_controller(dataclasses.replace(cfg, controller=section))
 
     return make
 
@@ -52,23 +54,25 @@ def make_reference(cfg: AppConfig) -> ReferenceSource:
     return build(cls, options, "reference")  # type: ignore[no-any-return]
 
 
-def make_hardware(cfg: AppConfig) -> Hardware:
+def make_hardware(cfg: AppConfig, frame_tap: FrameTap | None = None) -> Hardware:
+    """The configured hardware; ``frame_tap`` (handed in at construction) sees every CAN frame
+    of the cycle path, on hardware that has any."""
     factory = registry.load("hardware", cfg.kind("hardware"))
-    return factory(cfg)  # type: ignore[no-any-return]
+    return factory(cfg, frame_tap)  # type: ignore[no-any-return]
 
 
 def make_pacer(cfg: AppConfig, hw: Hardware | None = None) -> Pacer:
     """Lockstep, periodic, or paced by the hardware's SYNC (``loop.pacer: hardware``).
 
-    :raises ConfigError: a hardware pacer on hardware without ``wait_sync``.
+    :raises ConfigError: a hardware pacer on hardware that is no :class:`SyncSource`.
     """
     if cfg.loop.clock == "lockstep":
         return SteppedPacer(cfg.loop.dt)
     if cfg.loop.pacer == "hardware":
-        if not hasattr(hw, "wait_sync"):
+        if not isinstance(hw, SyncSource):
             raise ConfigError(f"loop.pacer: hardware kind {cfg.kind('hardware')!r} has no "
                               f"kernel-timed SYNC (wait_sync); use 'periodic'")
-        return HardwarePacedPacer(hw, cfg.loop.dt)  # type: ignore[arg-type]
+        return HardwarePacedPacer(hw, cfg.loop.dt)
     return PeriodicPacer(cfg.loop.dt, cfg.loop.spin)
 
 
@@ -95,6 +99,7 @@ class TeeSink:
 
     def __init__(self, metrics: MetricsAccumulator, sinks: list[CycleSink]) -> None:
         self.metrics, self.sinks = metrics, sinks
+        self.frame_sinks = [s for s in sinks if isinstance(s, FrameSink)]
 
     def put(self, rec: CycleRecord) -> None:
         self.metrics.add(rec)
@@ -106,10 +111,8 @@ class TeeSink:
             s.event(t, kind, message, **fields)
 
     def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:
-        for s in self.sinks:
-            put = getattr(s, "put_frame", None)
-            if put is not None:
-                put(t, can_id, data, is_tx)
+        for s in self.frame_sinks:
+            s.put_frame(t, can_id, data, is_tx)
 
     def close(self) -> None:
         for s in self.sinks:
@@ -126,8 +129,8 @@ class RunOutcome:
     def records(self) -> list[CycleRecord]:
         """The records of the first in-memory sink (empty if none)."""
         for s in self.sinks:
-            if hasattr(s, "records"):
-                return list(getattr(s, "records"))
+            if isinstance(s, MemorySink):
+                return list(s.records)
         return []
 
 
@@ -171,8 +174,11 @@ def assemble(cfg: AppConfig, *, sinks: list[CycleSink] | None = None,
     log_sink = make_sink(cfg, log_path)
     if log_sink is not None:
         all_sinks.append(log_sink)
+    x_final = reference(1.0e9).x if cfg.metrics.step else None
+    metrics = MetricsAccumulator(cfg.metrics, x_final)
+    tee = TeeSink(metrics, all_sinks)
     try:
-        hw = make_hardware(cfg)
+        hw = make_hardware(cfg, tee.put_frame)
     except Exception:
         for s in all_sinks:  # a started log writer must still finish its file
             s.close()
@@ -184,11 +190,6 @@ def assemble(cfg: AppConfig, *, sinks: list[CycleSink] | None = None,
         for s in all_sinks:
             s.close()
         raise
-    x_final = reference(1.0e9).x if cfg.metrics.step else None
-    metrics = MetricsAccumulator(cfg.metrics, x_final)
-    tee = TeeSink(metrics, all_sinks)
-    if hasattr(hw, "frame_tap"):
-        setattr(hw, "frame_tap", tee.put_frame)
     loop_options.setdefault("controller_kind", cfg.kind("controller"))
     loop_options.setdefault("controller_factory", controller_factory(cfg))
     loop = ControlLoop(hw, controller, reference, tee, pacer, cfg.limits, cfg.safety,
@@ -212,7 +213,5 @@ def run(cfg: AppConfig, *, sinks: list[CycleSink] | None = None, log_path: Path 
 
 def run_lockstep(cfg: AppConfig, *, sinks: list[CycleSink] | None = None) -> RunOutcome:
     """Run ``cfg`` in virtual time with an in-memory sink (tools, tests, tuning)."""
-    from agc_rt.datalog.memory_sink import MemorySink
-
     lockstep = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, clock="lockstep"))
     return run(lockstep, sinks=[MemorySink(), *(sinks or [])])

@@ -109,11 +109,6 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
     sys.exit(EXIT_TRIP if outcome.result.trip else EXIT_OK)
 
 
-def _not_built(name: str, issue: str) -> None:
-    click.echo(f"{name}: not built yet ({issue})", err=True)
-    sys.exit(EXIT_USAGE)
-
-
 EXIT_MISMATCH = 1  #: agc-replay: the logged controller did not reproduce the log; doctor: problems
 EXIT_UNREADABLE = 3  #: agc-replay / agc-log: the file cannot be read as an agc_rt log
 

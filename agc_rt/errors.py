@@ -8,7 +8,6 @@
      |    +-- CommTimeout(TimeoutError) configure/activate/SDO time-outs
      |    +-- SdoAbort                  an SDO aborted, with its code and text
      |    +-- DriveFault                CiA 402 FAULT or EMCY during bring-up
-     +-- SafetyTrip                     the loop ended on a TRIP verdict -> exit 1
      +-- NotBuilt(NotImplementedError)  a part of agc_rt that does not exist yet
 """
 
@@ -43,10 +42,6 @@ class SdoAbort(HardwareError):
 
 class DriveFault(HardwareError):
     """The drive reported FAULT or an EMCY during bring-up."""
-
-
-class SafetyTrip(AgcError):
-    """The control loop ended on a TRIP verdict."""
 
 
 class NotBuilt(AgcError, NotImplementedError):

@@ -1,10 +1,20 @@
-"""The Protocols that the loop is written against. Fakes and sims never need to inherit."""
+"""The Protocols that the loop is written against. Fakes and sims never need to inherit.
+
+The hardware contract is :class:`Hardware` plus small optional capabilities, each its own
+runtime-checkable Protocol (:class:`SyncSource`, :class:`FaultResettable`, :class:`EventSource`);
+a part that has one says so by having its methods, and callers ask ``isinstance(hw, SyncSource)``
+once, never ``hasattr``. A frame tap is handed to the hardware factory at construction
+(:data:`FrameTap`), and sinks that record frames are :class:`FrameSink`.
+"""
 
 from __future__ import annotations
 
-from typing import Generic, Mapping, NamedTuple, Protocol, TypeVar
+from typing import Callable, Generic, Mapping, NamedTuple, Protocol, TypeVar, runtime_checkable
 
-from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick
+from agc_rt.types import Command, CycleRecord, Measurement, Reference, SyncEvent, Tick
+
+#: ``tap(t, can_id, data, is_tx)``: called for every CAN frame of the cycle path
+FrameTap = Callable[[float, int, bytes, bool], None]
 
 
 class Hardware(Protocol):
@@ -60,8 +70,42 @@ class ReferenceSource(Protocol):
     def __call__(self, t: float) -> Reference: ...
 
 
+@runtime_checkable
+class SyncSource(Protocol):
+    """Hardware that produces (or observes) a kernel-timed SYNC (``loop.pacer: hardware``)."""
+
+    def wait_sync(self, timeout: float) -> SyncEvent | None:
+        """Block until the next SYNC; None if none came within ``timeout`` [s]."""
+
+
+@runtime_checkable
+class FaultResettable(Protocol):
+    """Hardware whose drive can be asked to leave FAULT (CiA 402 fault reset)."""
+
+    def request_fault_reset(self) -> None:
+        """Ask for the fault reset; the drive leaves FAULT cycles later, or not at all."""
+
+
+@runtime_checkable
+class EventSource(Protocol):
+    """Hardware that notes what it saw (EMCY, controller errors, failed sends) for the log."""
+
+    def drain_events(self) -> list[tuple[float, str]]:
+        """The ``(t, text)`` noted since the last call, oldest first (empty: nothing new)."""
+
+
+@runtime_checkable
+class InstantBus(Protocol):
+    """A bus handle whose peer answers every frame before ``send()`` returns (the simulated mill
+    in lockstep): with ``never_waits`` an empty receive queue means no frame is coming."""
+
+    never_waits: bool
+
+
 class Pacer(Protocol):
     dt: float  #: [s] the nominal period
+    overruns: int  #: ticks that skipped one or more periods
+    missed: int  #: periods skipped in total
 
     def start(self) -> Tick: ...
 
@@ -77,3 +121,11 @@ class CycleSink(Protocol):
         """A low-rate event (lifecycle, trip, EMCY, overrun)."""
 
     def close(self) -> None: ...
+
+
+@runtime_checkable
+class FrameSink(Protocol):
+    """A sink that also records CAN frames (the MCAP log's ``/agc/can``)."""
+
+    def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:
+        """O(1), never blocks, like :meth:`CycleSink.put`."""

@@ -1,4 +1,5 @@
-"""Physical parameters of a pump-controlled AGC cylinder (reference: docs/controls.md sec. 1 and 4).
+"""Physical parameters of a pump-controlled AGC cylinder (docs/plant.md sec. 1 and
+docs/controllers.md sec. 1).
 
 One record serves twice: as the *truth* of the simulated mill (``sim_backend``) and as the
 *nominal model* a controller believes (``agc_rt.control``), usually the truth with mismatch

@@ -21,7 +21,7 @@ CONTROLLERS: dict[str, str] = {
     "fuzzy_imc": "agc_rt.control.fuzzy_imc:FuzzyImcController",
 }
 
-#: each entry is a factory ``build(cfg: AppConfig) -> Hardware``
+#: each entry is a factory ``build(cfg: AppConfig, frame_tap: FrameTap | None) -> Hardware``
 HARDWARE: dict[str, str] = {
     "sim": "sim_backend.inprocess:build_hardware",
     "cia402": "drivers.cia402.plugin:build_hardware",

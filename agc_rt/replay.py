@@ -32,7 +32,7 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 
 from agc_rt import bringup
-from agc_rt.config import AppConfig, apply_set, resolve, yaml_load
+from agc_rt.config import AppConfig, apply_set, controllers, resolve, yaml_load
 from agc_rt.cycle.loop import ControlLoop
 from agc_rt.cycle.metrics import MetricsAccumulator
 from agc_rt.datalog.logfile import CYCLE_TOPIC
@@ -40,7 +40,6 @@ from agc_rt.datalog.logtools import damage_note
 from agc_rt.datalog.reader import LogScan, codec_for
 from agc_rt.datalog.schema import CycleCodec, LogFormatError
 from agc_rt.errors import ConfigError
-from agc_rt.registry import CONTROLLERS
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick
 
 _D = struct.Struct("<d")
@@ -153,9 +152,7 @@ def replay_config(tree: dict[str, Any], controller: str | None = None,
     if controller is not None:
         # keep each kind's own defaults (the side-by-side sub-mappings), not the flat keys that
         # tuned the logged kind
-        logged = tree.get("controller") or {}
-        tree["controller"] = {"kind": controller, **{k: v for k, v in logged.items()
-                                                     if k in CONTROLLERS and isinstance(v, dict)}}
+        tree["controller"] = controllers.defaults_section(tree.get("controller") or {}, controller)
     for s in sets:
         tree = apply_set(tree, s)
     tree.setdefault("loop", {})
@@ -198,7 +195,7 @@ def bad_cycle(codec: CycleCodec, d: Cycle | None, err: Exception) -> LogFormatEr
 class ReplayPacer:
     """The logged ticks, one per ``next``."""
 
-    virtual = True
+    overruns = missed = 0  #: the logged ticks carry their own ``missed``; none happen here
 
     def __init__(self, feed: _Feed, dt: float) -> None:
         self.feed, self.dt = feed, dt

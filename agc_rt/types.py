@@ -115,3 +115,11 @@ class CycleRecord:
     t_read: float = 0.0  #: [s] duration of hw.read
     t_update: float = 0.0  #: [s] duration of controller.update + shaping + assessment
     t_write: float = 0.0  #: [s] duration of hw.write
+
+
+@dataclass(frozen=True, slots=True)
+class SyncEvent:
+    """One SYNC as the hardware saw it."""
+
+    t: float  #: [s] instant of the SYNC on the source's own clock
+    lateness: float = 0.0  #: [s] from the SYNC instant until the loop got it

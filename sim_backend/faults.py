@@ -91,5 +91,15 @@ class FaultPlan:
                 return True
         return False
 
+    def misreported(self, node: str, index: int, subindex: int, t: float) -> Any:
+        """The wrong SDO answer injected for ``node``'s object ``index:subindex`` at ``t``, or
+        None (answer truthfully)."""
+        if not self.faults:
+            return None
+        for f in self.active("misreport", node, t):
+            if f.get("index") == index and f.get("subindex") == subindex:
+                return f.get("value")
+        return None
+
     def __bool__(self) -> bool:
         return bool(self.faults)

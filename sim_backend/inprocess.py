@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from agc_rt.errors import HardwareError
+from agc_rt.interfaces import FrameTap
 from agc_rt.model import CylinderParams
 from agc_rt.types import Command, DriveState, Measurement, Tick
 from sim_backend.plant import PumpCylinderPlant
@@ -108,8 +109,11 @@ def _replace(meas: Measurement, signal: str, value: float) -> Measurement:
     return replace(meas, **{signal: value})
 
 
-def build_hardware(cfg: Any) -> SimHardware:
-    """Registry factory: the in-process mill from an :class:`agc_rt.config.AppConfig`."""
+def build_hardware(cfg: Any, frame_tap: FrameTap | None = None) -> SimHardware:
+    """Registry factory: the in-process mill from an :class:`agc_rt.config.AppConfig`.
+
+    ``frame_tap`` is part of the factory contract; this hardware has no CAN, so it sees no frames.
+    """
     from agc_rt.config import build
 
     sensor_params = build(SensorParams, {"seed": cfg.run.seed, **cfg.sensors}, "sensors")

@@ -103,7 +103,7 @@ class LockstepBus(VirtualBus):
         super().__init__(channel=channel, **kwargs)
         self._mill = mill
         self._wait = wait
-        #: the marker drivers look for: an empty queue here means no frame is coming
+        #: agc_rt.interfaces.InstantBus: an empty queue here means no frame is coming
         self.never_waits = not wait
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
@@ -114,7 +114,7 @@ class LockstepBus(VirtualBus):
         return super().recv(timeout if self._wait else 0.0)
 
 
-class SimulatedMill:
+class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
     """The plant and its CANopen nodes on ``bus``. Use as a context manager, or call :meth:`close`.
 
     :param params: the plant's truth.
@@ -256,6 +256,14 @@ class SimulatedMill:
             node.heartbeat_due(t)
         if self.drive is not None and self.drive.nmt is not Nmt.INITIALISING:
             self.drive._check_master_heartbeat(t)
+
+    def motor_angle(self) -> float:
+        """[rad] the motor shaft's angle (the drive's position encoder reads it)."""
+        return self.plant.state.theta
+
+    def pump_displacement(self) -> float:
+        """[m^3/rad] (the drive's torque reading)."""
+        return self.plant.params.Dp
 
     def now(self) -> float:
         """[s] the simulation clock."""
@@ -458,12 +466,7 @@ class SimulatedMill:
         if value is not None:
             return self.inject(Fault("misreport", node, self._at(at), math.inf,
                                      {"index": index, "subindex": subindex, "value": value}))
-        if not self.faults.faults:
-            return None
-        for f in self.faults.active("misreport", node, self.now()):
-            if f.get("index") == index and f.get("subindex") == subindex:
-                return f.get("value")
-        return None
+        return self.faults.misreported(node, index, subindex, self.now())
 
 
 def serve_virtual_bus(cfg: Any, channel: str, nodes: Mapping[str, int]) -> SimulatedMill:

@@ -19,19 +19,38 @@ import enum
 import math
 import struct
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar, Protocol
 
 import canopen
 from canopen.objectdictionary import ODVariable
 from canopen.sdo import SdoAbortedError
 
-if TYPE_CHECKING:
-    from sim_backend.mill import SimulatedMill
+from sim_backend.faults import FaultPlan
 
 #: the EDS files that ship with the project (one per device kind)
 EDS_DIR = Path(__file__).resolve().parent.parent / "drivers" / "eds"
 
 _TWO_PI = 2.0 * math.pi
+
+
+class NodeHost(Protocol):
+    """What a simulated node needs of the mill that hosts it, and nothing more of it."""
+
+    network: canopen.Network  #: where the node's object dictionary is served
+    faults: FaultPlan  #: the injected faults
+
+    def now(self) -> float:
+        """[s] the simulation clock."""
+
+    def transmit(self, node: SimNode | None, kind: str, can_id: int, data: bytes) -> None:
+        """Send a frame of ``kind`` (``tpdo``, ``heartbeat``, ``emcy``, ``sdo``) through the
+        injected faults."""
+
+    def motor_angle(self) -> float:
+        """[rad] the motor shaft's angle now."""
+
+    def pump_displacement(self) -> float:
+        """[m^3/rad] the pump's displacement (its torque per pressure difference)."""
 
 # CiA 301 data types -> struct format
 _FMT = {0x1: "?", 0x2: "b", 0x3: "h", 0x4: "i", 0x5: "B", 0x6: "H", 0x7: "I", 0x8: "f",
@@ -93,14 +112,14 @@ class SimNode:
     profile: ClassVar[int] = 0
     eds_name: ClassVar[str] = ""
 
-    def __init__(self, name: str, node_id: int, mill: SimulatedMill, eds: Path | None = None) -> None:
-        self.name, self.node_id, self.mill = name, node_id, mill
+    def __init__(self, name: str, node_id: int, host: NodeHost, eds: Path | None = None) -> None:
+        self.name, self.node_id, self.host = name, node_id, host
         od = canopen.import_od(str(eds or EDS_DIR / self.eds_name), node_id)
         self.local = canopen.LocalNode(node_id, od)
-        mill.network.add_node(self.local)
+        host.network.add_node(self.local)
         # NMT and the heartbeat are ours: canopen's NmtSlave sends no boot-up on a reset command
         # and runs its heartbeat as a python-can periodic task in wall time, off the SYNC clock.
-        mill.network.unsubscribe(0, self.local.nmt.on_command)
+        host.network.unsubscribe(0, self.local.nmt.on_command)
         self.local.nmt.start_heartbeat = self._no_periodic_task  # type: ignore[method-assign]
         self.local.nmt.stop_heartbeat = self._no_periodic_task  # type: ignore[method-assign]
         self.local.add_read_callback(self._on_sdo_read)
@@ -153,7 +172,7 @@ class SimNode:
         """Apply a written process value (RPDO or SDO). May raise SdoAbortedError."""
 
     def _on_sdo_read(self, index: int, subindex: int, od: ODVariable) -> Any:
-        fault = self.mill.misreport(self.name, index, subindex)
+        fault = self.host.faults.misreported(self.name, index, subindex, self.host.now())
         if fault is not None:
             return fault
         return self.value(index, subindex)
@@ -183,7 +202,7 @@ class SimNode:
         if reset_application:
             self.reset_application()
         self.nmt = Nmt.PRE_OPERATIONAL
-        self.mill.transmit(self, "heartbeat", 0x700 + self.node_id, b"\x00")  # boot-up
+        self.host.transmit(self, "heartbeat", 0x700 + self.node_id, b"\x00")  # boot-up
 
     def reset_application(self) -> None:
         """Back to power-on values of the profile objects."""
@@ -289,10 +308,10 @@ class SimNode:
                 data = self._tpdo_data(tpdo)
                 if data != tpdo.last:
                     tpdo.last = data
-                    self.mill.transmit(self, "tpdo", tpdo.cob_id, data)
+                    self.host.transmit(self, "tpdo", tpdo.cob_id, data)
             elif tpdo.count >= tt:
                 tpdo.count = 0
-                self.mill.transmit(self, "tpdo", tpdo.cob_id, self._tpdo_data(tpdo))
+                self.host.transmit(self, "tpdo", tpdo.cob_id, self._tpdo_data(tpdo))
 
     def send_event_tpdos(self, t: float) -> None:
         """Event-driven TPDOs (254/255): on change of their data, or when the event timer runs out."""
@@ -307,7 +326,7 @@ class SimNode:
             timer = tpdo.event_ms > 0 and t - tpdo.t_last >= tpdo.event_ms * 1e-3 - 1e-12
             if data != tpdo.last or timer:
                 tpdo.last, tpdo.t_last = data, t
-                self.mill.transmit(self, "tpdo", tpdo.cob_id, data)
+                self.host.transmit(self, "tpdo", tpdo.cob_id, data)
 
     # ---- heartbeat and EMCY ---------------------------------------------------------------------
     def heartbeat_due(self, t: float) -> None:
@@ -321,8 +340,8 @@ class SimNode:
         self.hb_next = t + period if not math.isfinite(self.hb_next) else self.hb_next + period
         if self.hb_next <= t:
             self.hb_next = t + period  # a long pause: keep the period, drop the phase
-        if self.mill.faults.first("heartbeat_stop", self.name, t) is None:
-            self.mill.transmit(self, "heartbeat", 0x700 + self.node_id, bytes((int(self.nmt),)))
+        if self.host.faults.first("heartbeat_stop", self.name, t) is None:
+            self.host.transmit(self, "heartbeat", 0x700 + self.node_id, bytes((int(self.nmt),)))
 
     def emcy(self, code: int, register: int, manufacturer: bytes = b"") -> None:
         """Send an EMCY (COB-ID from 0x1014) and update the error register."""
@@ -332,7 +351,7 @@ class SimNode:
         if cob & 0x80000000 or self.nmt is Nmt.STOPPED:
             return
         data = struct.pack("<HB5s", code, register, manufacturer[:5].ljust(5, b"\0"))
-        self.mill.transmit(self, "emcy", cob & 0x7FF, data)
+        self.host.transmit(self, "emcy", cob & 0x7FF, data)
 
     # ---- the cycle (called by the mill at each SYNC, after the plant step) -----------------------------
     def sample(self, x: float, p1: float, p2: float, omega: float, t: float) -> None:
@@ -396,8 +415,8 @@ class DriveNode(SimNode):
     profile = 402
     eds_name = "agc_drive.eds"
 
-    def __init__(self, name: str, node_id: int, mill: SimulatedMill, eds: Path | None = None) -> None:
-        super().__init__(name, node_id, mill, eds)
+    def __init__(self, name: str, node_id: int, host: NodeHost, eds: Path | None = None) -> None:
+        super().__init__(name, node_id, host, eds)
         self.state = DriveState.SWITCH_ON_DISABLED
         self.controlword = 0
         self.target = 0  #: [velocity units] 0x60FF
@@ -591,7 +610,7 @@ class DriveNode(SimNode):
         self.n = n
         if self.nmt is not Nmt.INITIALISING:
             self._check_master_heartbeat(t)
-        f = self.mill.faults.first("drive_fault", self.name, t)
+        f = self.host.faults.first("drive_fault", self.name, t)
         if f is not None and id(f) not in self._fired:
             self._fired.add(id(f))  # a fault fires once, at its start
             self.fault(int(f.get("code", 0x2310)))
@@ -623,9 +642,9 @@ class DriveNode(SimNode):
         factor = self.velocity_factor
         self.vel_raw = clamp_int(omega / factor, "i")
         rated = self.param(0x6076, 0) * 1e-3  # [N m]
-        torque = self.mill.plant.params.Dp * (p1 - p2)  # ideal pump torque [N m]
+        torque = self.host.pump_displacement() * (p1 - p2)  # ideal pump torque [N m]
         self.torque_raw = clamp_int(1000.0 * torque / rated, "h") if rated > 0 else 0
-        theta = self.mill.plant.state.theta
+        theta = self.host.motor_angle()
         self.pos_raw = clamp_int(theta / _TWO_PI * 65536.0, "i")
         self.ext_pos_raw = clamp_int(x * 1e9, "i")
         self.ext_p_raw = (clamp_int(p1, "i"), clamp_int(p2, "i"))
@@ -645,8 +664,8 @@ class EncoderNode(SimNode):
     profile = 406
     eds_name = "agc_encoder.eds"
 
-    def __init__(self, name: str, node_id: int, mill: SimulatedMill, eds: Path | None = None) -> None:
-        super().__init__(name, node_id, mill, eds)
+    def __init__(self, name: str, node_id: int, host: NodeHost, eds: Path | None = None) -> None:
+        super().__init__(name, node_id, host, eds)
         self.position_raw = 0
         self.alarms = 0
         self._stuck_reported = False
@@ -661,7 +680,7 @@ class EncoderNode(SimNode):
 
     def sample(self, x: float, p1: float, p2: float, omega: float, t: float) -> None:
         step = self.param(0x6005, 1) * 1e-9  # [m]
-        faults = self.mill.faults
+        faults = self.host.faults
         stuck = faults.first("sensor_stuck", self.name, t)
         wild = faults.first("out_of_range", self.name, t)
         if stuck is None and self._stuck_reported:
@@ -706,8 +725,8 @@ class PressureNode(SimNode):
     profile = 404
     eds_name = "agc_pressure.eds"
 
-    def __init__(self, name: str, node_id: int, mill: SimulatedMill, eds: Path | None = None) -> None:
-        super().__init__(name, node_id, mill, eds)
+    def __init__(self, name: str, node_id: int, host: NodeHost, eds: Path | None = None) -> None:
+        super().__init__(name, node_id, host, eds)
         self.pv = [0.0, 0.0]  #: in the physical unit (with decimal digits applied)
         self.status = [0, 0]
         self._reported = [False, False]
@@ -730,7 +749,7 @@ class PressureNode(SimNode):
         return super().value(index, subindex)
 
     def sample(self, x: float, p1: float, p2: float, omega: float, t: float) -> None:
-        faults = self.mill.faults
+        faults = self.host.faults
         stuck = faults.first("sensor_stuck", self.name, t)
         wild = faults.first("out_of_range", self.name, t)
         if stuck is None and wild is None and any(self._reported):

@@ -148,7 +148,7 @@ class RunConfig:
 
 @dataclasses.dataclass(frozen=True, slots=True)
 class MetricsConfig:
-    """Steady-state window and bands for the summary (docs/controls.md 5.3)."""
+    """Steady-state window and bands for the summary (docs/controllers.md sec. 5)."""
 
     window: tuple[float, float | None] = (2.0, None)  #: [s] steady-state window (None = end)
     settle_from: float = 0.0  #: [s] t_ref for settling times

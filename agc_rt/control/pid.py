@@ -1,4 +1,4 @@
-"""Baseline PID: position error -> motor speed command (docs/controls.md 3.1).
+"""Baseline PID: position error -> motor speed command (docs/controllers.md sec. 4 and 5).
 
     e   = x_d - x_m
     D_k = (D_{k-1} + N (e_k - e_{k-1})) / (1 + N T)          filtered derivative [m/s]
@@ -56,7 +56,7 @@ class PidConfig:
 
 
 class PidController:
-    """PID-A of docs/controls.md 3.1, behind the :class:`~agc_rt.interfaces.Controller` protocol."""
+    """The baseline PID (PID-A), behind the :class:`~agc_rt.interfaces.Controller` protocol."""
 
     Config = PidConfig
     diag_fields = ("e", "u_p", "u_i", "u_d", "u_ff", "u_fric", "integral", "saturated")

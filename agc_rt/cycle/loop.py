@@ -1,15 +1,21 @@
 """One control cycle, the lifecycle around it, and the actions an operator may take.
 
-Every cycle, in every state::
+Every cycle, in every state, read -> decide -> write (as ros2_control's read -> update -> write)::
 
     tick = pacer.next()
     meas = hw.read(tick)
-    ACTIVE:    ref = setpoint(t); step = controller.update(...); applied = limits.shape(...)
-               finding = supervisor.assess(...)      OK -> applied, HOLD -> last, else trip
-    STOPPING:  ramp the speed to zero at the slew limit, then disable the drive
-    CONFIGURED / TRIPPED: write the safe command (or, after a ZERO_SPEED trip, zero speed with
-               the drive still enabled); instrument faults still escalate a trip
-    hw.write(out, tick); sink.put(CycleRecord(...)); on_tick(record)   (housekeeping)
+    decision = the state's handler:
+      ACTIVE:    ref = setpoint(t); step = controller.update(...); applied = limits.shape(...)
+                 finding = supervisor.assess(...)      OK -> applied, HOLD -> last, else trip
+      STOPPING:  ramp the speed to zero at the slew limit, then disable the drive
+      CONFIGURED / TRIPPED: the safe command (or, after a ZERO_SPEED trip, zero speed with the
+                 drive still enabled); instrument faults still escalate a trip
+    hw.write(decision.out, tick); the reaction's follow-up (disable after a quick stop)
+    sink.put(CycleRecord(...)); driver events to the log; on_tick(record)   (housekeeping)
+
+Each handler returns a :class:`Decision` and writes nothing; :meth:`ControlLoop._cycle` is the
+one tail that writes and records it, and :meth:`ControlLoop._latch` the one place a trip is
+latched.
 
 The loop never dies of an exception: an exception in a stage becomes that stage's supervisor
 finding; the ``finally`` path always sends the safe command, deactivates and closes the hardware
@@ -25,20 +31,30 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Mapping, NamedTuple
 
 from agc_rt.config import LimitsConfig, SafetyConfig
 from agc_rt.cycle import limits as limits_mod
 from agc_rt.cycle.lifecycle import Lifecycle, Refused, State, StopLatch, Transition
-from agc_rt.cycle.safety import Counters, Finding, Reaction, Rule, Supervisor
+from agc_rt.cycle.safety import Counters, Finding, Reaction, Rule, Stage, Supervisor
 from agc_rt.cycle.setpoint import Move, SetpointReference
 from agc_rt.errors import AgcError
-from agc_rt.interfaces import Controller, CycleSink, Hardware, Pacer, ReferenceSource
+from agc_rt.interfaces import (
+    Controller,
+    CycleSink,
+    EventSource,
+    FaultResettable,
+    Hardware,
+    Pacer,
+    ReferenceSource,
+)
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick, Verdict
 
 SAFE_COMMAND = Command(0.0, enable=False)
 _NO_COMMAND = Command(math.nan, enable=False)  #: "raw" of a cycle without a controller update
 _NAN = math.nan
+_READ, _REFERENCE, _CONTROLLER = Stage.READ, Stage.REFERENCE, Stage.CONTROLLER
+_SUPERVISOR, _WRITE = Stage.SUPERVISOR, Stage.WRITE
 
 
 @dataclass(frozen=True, slots=True)
@@ -47,6 +63,19 @@ class TripInfo:
     rule: str
     reaction: str
     reason: str
+
+
+class Decision(NamedTuple):
+    """What a state's handler decided for one cycle; the cycle's tail writes and records it."""
+
+    ref: Reference
+    raw: Command  #: the controller's unshaped command (NaN without a controller update)
+    out: Command  #: what is written to the hardware
+    clipped: int  #: the limits' clip flags
+    verdict: Verdict
+    reason: str
+    diag: Mapping[str, float]
+    stopped: bool = False  #: the stop ramp reached zero: disable the drive after this write
 
 
 @dataclass
@@ -58,6 +87,29 @@ class LoopResult:
     holds: int = 0
     trips: list[TripInfo] = field(default_factory=list)  #: every trip of the run, in order
     events: list[tuple[float, str, str]] = field(default_factory=list)
+
+
+@dataclass(frozen=True, slots=True)
+class LoopStatus:
+    """What the loop is doing as of its last cycle: the one source of the operator's ``status``
+    reply and the daemon's status line."""
+
+    t: float  #: [s] loop time of the last cycle
+    state: State
+    controller: str  #: the running controller's kind
+    meas: Measurement | None  #: the last measurement (None before the first cycle)
+    x_ref: float  #: [m] the set-point at ``t``
+    omega: float | None  #: [rad/s] the speed written in the last cycle (None before it)
+    drive_enabled: bool
+    move: Move | None  #: the operator's move in progress
+    trip: Finding | None  #: the latched trip
+    trip_t: float | None  #: [s] when the last trip happened
+    cycles: int
+    missed: int  #: periods the pacer skipped in total
+    overruns: int  #: ticks that skipped one or more periods
+    holds: int
+    trips: int  #: trips in this run
+    stale: int  #: consecutive stale samples now
 
 
 class ControlLoop:
@@ -107,10 +159,12 @@ class ControlLoop:
         self.t = 0.0  #: [s] loop time of the last cycle
         self.tick = Tick(0, 0.0, 0.0)  #: the last cycle's tick
         self.last_meas: Measurement | None = None
-        self._stage = "read"
+        self._stage = _READ
         self._exit_after_stop = False
         self._handled_stops = 0
         self._errors_seen: set[str] = set()
+        self._driver_seen: set[str] = set()
+        self._event_source = hw if isinstance(hw, EventSource) else None
         self._deactivate_failed = False
 
     # ---- the run ---------------------------------------------------------------------------
@@ -145,6 +199,8 @@ class ControlLoop:
                 raise
             except Exception as err:  # a broken log must not stop the cylinder's control
                 self._error_once(f"log sink failed: {type(err).__name__}: {err}")
+            if self._event_source is not None:
+                self._drain_driver_events(self._event_source)
             result.cycles += 1
             result.last = rec
             if self.on_tick is not None:
@@ -201,8 +257,9 @@ class ControlLoop:
 
     # ---- one cycle ---------------------------------------------------------------------------
     def _cycle(self, tick: Tick) -> CycleRecord:
+        """read -> decide -> write, and the record of it (the one tail of every state)."""
         perf = time.perf_counter
-        self._stage = "read"
+        self._stage = _READ
         meas: Measurement | None = None
         self.t, self.tick = tick.t, tick
         try:
@@ -212,22 +269,33 @@ class ControlLoop:
             self.last_meas = meas
             state = self.lifecycle.state
             if state is State.ACTIVE:
-                return self._control(tick, meas, t0, t1)
-            if state is State.STOPPING:
-                return self._stopping(tick, meas, t0, t1)
-            return self._idle(tick, meas, t0, t1)
+                d = self._control(tick, meas)
+            elif state is State.STOPPING:
+                d = self._stopping(tick, meas)
+            else:
+                d = self._idle(tick, meas)
+            t2 = perf()
+            self._stage = _WRITE
+            self.hw.write(d.out, tick)
+            if d.verdict is Verdict.TRIP:
+                self._after_trip_write()
+            elif d.stopped:
+                self._deactivate()
+                self.lifecycle.fire(Transition.STOPPED)
+            t3 = perf()
         except Exception as err:  # never die of an exception: the stage's rule decides
             return self._failed(tick, meas, self.supervisor.exception(self._stage, err))
+        return CycleRecord(tick, meas, d.ref, d.raw, d.out, d.clipped, d.verdict, d.reason, d.diag,
+                           t1 - t0, t2 - t1, t3 - t2)
 
-    def _control(self, tick: Tick, meas: Measurement, t0: float, t1: float) -> CycleRecord:
-        perf = time.perf_counter
-        self._stage = "reference"
+    def _control(self, tick: Tick, meas: Measurement) -> Decision:
+        self._stage = _REFERENCE
         ref = self.setpoint(tick.t)
-        self._stage = "controller"
+        self._stage = _CONTROLLER
         if self.ctrl_state is None:
             self.ctrl_state = self.controller.reset(meas, ref)
         step = self.controller.update(self.ctrl_state, meas, ref, tick.dt)
-        self._stage = "supervisor"
+        self._stage = _SUPERVISOR
         applied, clipped = limits_mod.shape(step.command, self.last_applied, tick.dt, self.limits)
         finding, self.counters = self.supervisor.assess(meas, step.command, applied,
                                                         self.last_applied, tick, self.counters)
@@ -239,42 +307,26 @@ class ControlLoop:
             self.result.holds += 1
         else:
             out, verdict, reason = self._begin_trip(finding), Verdict.TRIP, finding.reason
-        t2 = perf()
-        self._write(out, tick)
-        if verdict is Verdict.TRIP:
-            self._after_trip_write()
-        t3 = perf()
-        return CycleRecord(tick, meas, ref, step.command, out, clipped, verdict, reason,
-                           step.diag, t1 - t0, t2 - t1, t3 - t2)
+        return Decision(ref, step.command, out, clipped, verdict, reason, step.diag)
 
-    def _stopping(self, tick: Tick, meas: Measurement, t0: float, t1: float) -> CycleRecord:
-        perf = time.perf_counter
-        self._stage = "supervisor"
+    def _stopping(self, tick: Tick, meas: Measurement) -> Decision:
+        self._stage = _SUPERVISOR
         ref = self.setpoint(tick.t)
         finding = self.supervisor.check_measurement(meas)
+        stopped = False
         if finding is not None and finding.reaction >= Reaction.QUICK_STOP:
             out, verdict, reason = self._begin_trip(finding), Verdict.TRIP, finding.reason
         elif self.last_applied == 0.0:
             # zero speed was written last cycle: now disable the drive and go idle
-            out, verdict, reason = SAFE_COMMAND, Verdict.IDLE, "stopped"
+            out, verdict, reason, stopped = SAFE_COMMAND, Verdict.IDLE, "stopped", True
         else:
             out = Command(self._ramp(self.last_applied, tick.dt))
             verdict, reason = Verdict.IDLE, "stopping"
             self.last_applied = out.omega
-        t2 = perf()
-        self._write(out, tick)
-        if verdict is Verdict.TRIP:
-            self._after_trip_write()
-        elif reason == "stopped":
-            self._deactivate()
-            self.lifecycle.fire(Transition.STOPPED)
-        t3 = perf()
-        return CycleRecord(tick, meas, ref, _NO_COMMAND, out, 0, verdict, reason,
-                           self._diag_nan, t1 - t0, t2 - t1, t3 - t2)
+        return Decision(ref, _NO_COMMAND, out, 0, verdict, reason, self._diag_nan, stopped)
 
-    def _idle(self, tick: Tick, meas: Measurement, t0: float, t1: float) -> CycleRecord:
-        perf = time.perf_counter
-        self._stage = "supervisor"
+    def _idle(self, tick: Tick, meas: Measurement) -> Decision:
+        self._stage = _SUPERVISOR
         ref = self.setpoint(tick.t)
         trip = self.trip
         if self.lifecycle.state is State.TRIPPED and trip is not None:
@@ -290,14 +342,11 @@ class ControlLoop:
             self.last_applied = out.omega
         else:
             out = SAFE_COMMAND
-        t2 = perf()
-        self._write(out, tick)
-        t3 = perf()
-        return CycleRecord(tick, meas, ref, _NO_COMMAND, out, 0, Verdict.IDLE, reason,
-                           self._diag_nan, t1 - t0, t2 - t1, t3 - t2)
+        return Decision(ref, _NO_COMMAND, out, 0, Verdict.IDLE, reason, self._diag_nan)
 
     def _failed(self, tick: Tick, meas: Measurement | None, finding: Finding) -> CycleRecord:
-        """The record of a cycle in which a stage raised."""
+        """The record of a cycle in which a stage raised: the exceptional tail, whose safe
+        command may itself fail (then only logged) and whose record has no timings."""
         meas = meas or Measurement(tick.t, _NAN, _NAN, _NAN, _NAN)
         ref = Reference(_NAN)
         state = self.lifecycle.state
@@ -319,15 +368,19 @@ class ControlLoop:
         return CycleRecord(tick, meas, ref, _NO_COMMAND, out, 0, verdict, reason, self._diag_nan)
 
     # ---- trips and reactions -------------------------------------------------------------------
-    def _begin_trip(self, finding: Finding) -> Command:
-        """Latch ``finding`` and return the first command of its reaction."""
+    def _latch(self, finding: Finding, note: str = "") -> None:
+        """The one place a trip is latched: the loop's trip, the run's record, the log event."""
         self.trip = finding
-        self.lifecycle.fire(Transition.TRIP)
         self.result.trip = finding.reason
         self.result.trips.append(TripInfo(self.t, finding.rule.value, finding.reaction.name,
                                           finding.reason))
-        self.event("trip", finding.reason, rule=finding.rule.value,
-                    reaction=finding.reaction.name)
+        self.event("trip", note + finding.reason, rule=finding.rule.value,
+                   reaction=finding.reaction.name)
+
+    def _begin_trip(self, finding: Finding) -> Command:
+        """Latch ``finding`` and return the first command of its reaction."""
+        self.lifecycle.fire(Transition.TRIP)
+        self._latch(finding)
         if finding.reaction is Reaction.ZERO_SPEED:
             self.last_applied = self._ramp(self.last_applied, self.pacer_dt())
             return Command(self.last_applied)
@@ -343,12 +396,7 @@ class ControlLoop:
 
     def _escalate(self, finding: Finding) -> None:
         """A worse fault while tripped: take the harsher reaction at once."""
-        self.trip = finding
-        self.result.trip = finding.reason
-        self.result.trips.append(TripInfo(self.t, finding.rule.value, finding.reaction.name,
-                                          finding.reason))
-        self.event("trip", f"escalated: {finding.reason}", rule=finding.rule.value,
-                    reaction=finding.reaction.name)
+        self._latch(finding, "escalated: ")
         self.last_applied = 0.0
         if finding.reaction is Reaction.QUICK_STOP:
             self._try_write(SAFE_COMMAND, self.tick)
@@ -369,10 +417,6 @@ class ControlLoop:
             self._deactivate()
 
     # ---- hardware calls ----------------------------------------------------------------------
-    def _write(self, out: Command, tick: Tick) -> None:
-        self._stage = "write"
-        self.hw.write(out, tick)
-
     def _try_write(self, out: Command, tick: Tick) -> None:
         try:
             self.hw.write(out, tick)
@@ -429,14 +473,37 @@ class ControlLoop:
             self._errors_seen.add(message)
             self.event("error", message)
 
+    def _drain_driver_events(self, source: EventSource) -> None:
+        """The driver's notes into the log, each distinct text once (a stuck fault repeats)."""
+        try:
+            noted = source.drain_events()
+        except Exception as err:  # the log must never take the loop down
+            self._error_once(f"driver events failed: {type(err).__name__}: {err}")
+            return
+        for t, text in noted:
+            if text not in self._driver_seen and len(self._driver_seen) < 1000:
+                self._driver_seen.add(text)
+                self.event("driver", text, t_driver=t)
+
     @staticmethod
     def _nan_diag(controller: Controller[Any]) -> dict[str, float]:
-        return {k: _NAN for k in getattr(controller, "diag_fields", ())}
+        return {k: _NAN for k in controller.diag_fields}
 
     # ---- operator actions (loop thread, between cycles) ----------------------------------------
     @property
     def state(self) -> State:
         return self.lifecycle.state
+
+    def status(self) -> LoopStatus:
+        result, rec = self.result, self.result.last
+        return LoopStatus(
+            t=self.t, state=self.lifecycle.state, controller=self.controller_kind,
+            meas=self.last_meas, x_ref=self.setpoint(self.t).x,
+            omega=rec.applied.omega if rec else None, drive_enabled=self.hw_enabled,
+            move=self.setpoint.move, trip=self.trip,
+            trip_t=result.trips[-1].t if result.trips else None, cycles=result.cycles,
+            missed=self.pacer.missed, overruns=self.pacer.overruns, holds=result.holds,
+            trips=len(result.trips), stale=self.counters.stale)
 
     def start(self) -> None:
         """CONFIGURED -> ACTIVE: enable the drive and hold the measured position (bumpless).
@@ -465,8 +532,8 @@ class ControlLoop:
     def reset(self) -> None:
         """TRIPPED -> CONFIGURED: clear the trip; the drive is (left) disabled.
 
-        A drive in FAULT is asked for its fault reset (``Hardware.request_fault_reset`` where
-        the driver has it); ``start`` then waits for the drive to leave FAULT.
+        A drive in FAULT is asked for its fault reset (where the hardware is
+        :class:`~agc_rt.interfaces.FaultResettable`); ``start`` then waits for it to leave FAULT.
 
         :raises Refused: not TRIPPED, or the cause is still present.
         """
@@ -477,10 +544,10 @@ class ControlLoop:
             meas = self.last_meas
             finding = None if meas is None else self.supervisor.check_measurement(
                 meas, enabled=False)
-            fault_reset = getattr(self.hw, "request_fault_reset", None)
-            if finding is None or finding.rule is not Rule.DRIVE_FAULT or fault_reset is None:
+            if finding is None or finding.rule is not Rule.DRIVE_FAULT \
+                    or not isinstance(self.hw, FaultResettable):
                 raise
-            fault_reset()
+            self.hw.request_fault_reset()
             self.event("operator", "drive fault reset requested")
         self._deactivate()
         self.last_applied = 0.0
@@ -521,7 +588,7 @@ class ControlLoop:
         self._diag_nan = self._nan_diag(controller)
         self.ctrl_state = None
         self.event("controller", f"controller {kind}", controller=kind,
-                    diag_fields=list(getattr(controller, "diag_fields", ())))
+                    diag_fields=list(controller.diag_fields))
 
     def _fault_free(self, action: str) -> Measurement:
         meas = self.last_meas

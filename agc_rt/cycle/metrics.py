@@ -1,4 +1,4 @@
-"""Figures of merit of a run (docs/controls.md 5.3), accumulated cycle by cycle.
+"""Figures of merit of a run (docs/controllers.md sec. 5), accumulated cycle by cycle.
 
     e(t) = x(t) - x_d(t)         (true position in simulation, measured position on hardware)
     max_abs_error_um   = max |e| over the steady-state window W

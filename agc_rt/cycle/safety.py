@@ -96,10 +96,20 @@ REACTIONS: dict[Rule, Reaction] = {
     Rule.STALE: Reaction.HOLD,
 }
 
+class Stage(enum.StrEnum):
+    """The part of a cycle that was running when an exception came (names the rule)."""
+
+    READ = "read"
+    REFERENCE = "reference"
+    CONTROLLER = "controller"
+    SUPERVISOR = "supervisor"
+    WRITE = "write"
+
+
 _STAGE_RULES = {
-    "read": Rule.EXCEPTION_READ, "reference": Rule.EXCEPTION_REFERENCE,
-    "controller": Rule.EXCEPTION_CONTROLLER, "supervisor": Rule.EXCEPTION_SUPERVISOR,
-    "write": Rule.EXCEPTION_WRITE,
+    Stage.READ: Rule.EXCEPTION_READ, Stage.REFERENCE: Rule.EXCEPTION_REFERENCE,
+    Stage.CONTROLLER: Rule.EXCEPTION_CONTROLLER, Stage.SUPERVISOR: Rule.EXCEPTION_SUPERVISOR,
+    Stage.WRITE: Rule.EXCEPTION_WRITE,
 }
 _FAULT_STATES = (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE)
 #: states a drive must not be in while the loop commands it (UNKNOWN is judged by staleness)
@@ -149,7 +159,7 @@ class Supervisor:
         self._slew_hi = limits.slew_max * (1.0 + _REL_TOL)
         self._max_saturated = safety.max_saturated_cycles
 
-    def exception(self, stage: str, err: BaseException) -> Finding:
+    def exception(self, stage: Stage | str, err: BaseException) -> Finding:
         """The finding for an exception raised in a stage of the cycle."""
         return Finding(_STAGE_RULES.get(stage, Rule.EXCEPTION_SUPERVISOR),
                        f"exception in {stage}: {type(err).__name__}: {err}")

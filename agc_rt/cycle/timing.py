@@ -20,10 +20,10 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import time
-from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Callable
 
 from agc_rt.errors import CommTimeout
+from agc_rt.interfaces import SyncSource
 from agc_rt.types import Tick
 
 _CLOCK_MONOTONIC = 1  #: <time.h>; the clock time.monotonic_ns() reads on Linux
@@ -75,8 +75,6 @@ def relative_sleeper(clock_ns: ClockNs = time.monotonic_ns) -> SleepUntil:
 class SteppedPacer:
     """Lockstep virtual time: every ``next()`` advances by exactly one period, instantly."""
 
-    virtual = True
-
     def __init__(self, dt: float) -> None:
         self.dt = dt
         self.seq = 0
@@ -101,8 +99,6 @@ class PeriodicPacer:
     :param sleep_until: ``f(deadline_ns)`` sleeping until that instant of ``clock_ns``; default
         ``clock_nanosleep`` with TIMER_ABSTIME, else ``time.sleep``.
     """
-
-    virtual = False
 
     def __init__(self, dt: float, spin: float = 1.0e-4, *, clock_ns: ClockNs = time.monotonic_ns,
                  sleep_until: SleepUntil | None = None) -> None:
@@ -146,21 +142,6 @@ class PeriodicPacer:
         return Tick(self.seq, self.seq * self.dt, self.dt * (1 + missed), late * 1e-9, missed)
 
 
-@dataclass(frozen=True, slots=True)
-class SyncEvent:
-    """One SYNC as the hardware saw it."""
-
-    t: float  #: [s] instant of the SYNC on the source's own clock
-    lateness: float = 0.0  #: [s] from the SYNC instant until the loop got it
-
-
-class SyncSource(Protocol):
-    """Hardware that produces (or observes) a kernel-timed SYNC."""
-
-    def wait_sync(self, timeout: float) -> SyncEvent | None:
-        """Block until the next SYNC; None if none came within ``timeout`` [s]."""
-
-
 class HardwarePacedPacer:
     """Cycles follow the hardware's SYNC (e.g. a CAN_BCM timer), so sampling carries no Python
     jitter; the loop only has to finish within the period.
@@ -172,8 +153,6 @@ class HardwarePacedPacer:
 
     :raises CommTimeout: from :meth:`start` if the first SYNC does not come.
     """
-
-    virtual = False
 
     def __init__(self, source: SyncSource, dt: float, timeout_periods: float = 3.0) -> None:
         self.source, self.dt = source, dt

@@ -165,41 +165,34 @@ class Operator:
 
     # ---- status ------------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
-        loop = self.loop
-        t = loop.t
-        rec = loop.result.last
-        meas = loop.last_meas
-        ref_x = loop.setpoint(t).x
-        move = loop.setpoint.move
-        trip = loop.trip
-        pacer = loop.pacer
+        st = self.loop.status()
+        meas, move, trip, t = st.meas, st.move, st.trip, st.t
         out: dict[str, Any] = {
-            "state": loop.state.value,
+            "state": st.state.value,
             "t": t,
-            "controller": loop.controller_kind,
+            "controller": st.controller,
             "x": meas.x if meas else None,
-            "x_ref": ref_x,
-            "error": (meas.x - ref_x) if meas else None,
-            "omega": rec.applied.omega if rec else None,
+            "x_ref": st.x_ref,
+            "error": (meas.x - st.x_ref) if meas else None,
+            "omega": st.omega,
             "omega_meas": meas.omega if meas else None,
             "p_a": meas.p_a if meas else None,
             "p_b": meas.p_b if meas else None,
             "drive": meas.drive.name if meas else None,
-            "drive_enabled": loop.hw_enabled,
+            "drive_enabled": st.drive_enabled,
             "move": None if move is None else {
                 "x_from": move.x_from, "x_to": move.x_to, "t0": move.t0,
                 "duration": move.duration, "remaining": max(0.0, move.t_end - t)},
             "trip": None if trip is None else {
                 "rule": trip.rule.value, "reaction": trip.reaction.name.lower(),
-                "reason": trip.reason,
-                "t": loop.result.trips[-1].t if loop.result.trips else None},
+                "reason": trip.reason, "t": st.trip_t},
             "counters": {
-                "cycles": loop.result.cycles,
-                "missed": int(getattr(pacer, "missed", 0)),
-                "overruns": int(getattr(pacer, "overruns", 0)),
-                "holds": loop.result.holds,
-                "trips": len(loop.result.trips),
-                "stale": loop.counters.stale,
+                "cycles": st.cycles,
+                "missed": st.missed,
+                "overruns": st.overruns,
+                "holds": st.holds,
+                "trips": st.trips,
+                "stale": st.stale,
             },
         }
         if self.timing is not None:

@@ -16,6 +16,8 @@ hardware or the loop's state.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import gc
 import os
 import sys
@@ -117,21 +119,18 @@ class Housekeeping:
                 "window_compute_max_us": self.win_compute_max * 1e6}
 
     def status_line(self, t: float) -> str:
-        loop = self.loop
-        meas, rec = loop.last_meas, loop.result.last
-        ref = loop.setpoint(t).x
-        pacer = loop.pacer
-        missed, cycles = int(getattr(pacer, "missed", 0)), loop.result.cycles
-        periods = cycles + missed
-        parts = [f"t={t:.1f}s", loop.state.value.upper(), f"ctl={loop.controller_kind}"]
+        st = self.loop.status()
+        meas, ref, missed = st.meas, st.x_ref, st.missed
+        periods = st.cycles + missed
+        parts = [f"t={t:.1f}s", st.state.value.upper(), f"ctl={st.controller}"]
         if meas is not None:
             parts += [f"x={meas.x * 1e3:.4f}mm", f"ref={ref * 1e3:.4f}mm",
-                      f"e={(meas.x - ref) * 1e6:+.2f}um", f"w={rec.applied.omega if rec else 0:.2f}rad/s"]
+                      f"e={(meas.x - ref) * 1e6:+.2f}um", f"w={st.omega or 0:.2f}rad/s"]
         parts += [f"missed={missed}({100.0 * missed / max(periods, 1):.2f}%)",
                   f"late_max={self.win_late_max * 1e6:.0f}us",
                   f"compute_max={self.win_compute_max * 1e6:.0f}us"]
-        if loop.trip is not None:
-            parts.append(f"TRIP[{loop.trip.rule.value}]: {loop.trip.reason}")
+        if st.trip is not None:
+            parts.append(f"TRIP[{st.trip.rule.value}]: {st.trip.reason}")
         return " ".join(parts)
 
     def _status(self, t: float) -> None:
@@ -168,18 +167,14 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
     """
     env = os.environ if env is None else env
     latch = StopLatch()
-    in_main = threading.current_thread() is threading.main_thread()
-    capture = latch.captured() if in_main else None
-    if capture is not None:
-        capture.__enter__()
-    notifier = notifier or SystemdNotifier(env)
-    server: ControlServer | None = None
-    report: rt.RtReport | None = None
-    try:
-        if control_enabled(cfg):  # first: a socket that cannot be made starts nothing
-            path = Path(cfg.control.socket) if cfg.control.socket else default_socket_path(env)
-            server = ControlServer(path, lambda request: {"ok": False, "error": "starting"})
-            server.open()
+    with contextlib.ExitStack() as stack:  # unwinds in reverse: socket, rt setup, notifier, signals
+        if threading.current_thread() is threading.main_thread():
+            stack.enter_context(latch.captured())
+        notifier = notifier or SystemdNotifier(env)
+        stack.callback(notifier.close)
+        reports: list[rt.RtReport] = []
+        stack.callback(_close_reports, reports)
+        server = _control_server(cfg, env, stack)  # first: no socket, nothing started
         parts = bringup.assemble(cfg, sinks=sinks, log_path=log_path, should_stop=should_stop,
                                  stay_tripped=stays_tripped(cfg),
                                  autostart=cfg.control.autostart, latch=latch)
@@ -191,36 +186,50 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
         if server is not None:
             server.handler = operator.handle
         loop.on_tick = house.on_tick
-
-        def ready() -> None:
-            nonlocal report
-            if cfg.loop.clock == "realtime":
-                report = rt.apply(cfg.loop.rt)
-                for line in report.applied:
-                    loop.event("rt", line)
-                for line in report.refused:
-                    loop.event("rt", f"refused: {line}")
-                    if out is not None:
-                        print(f"agc-run: warning: real-time setup: {line} (going on)",
-                              file=out, flush=True)
-            where = f", control socket {server.path}" if server else ""
-            if out is not None:
-                print(f"agc-run: {loop.state.value}: {cfg.kind('hardware')} at "
-                      f"{cfg.loop.rate_hz:g} Hz ({cfg.loop.clock}), controller "
-                      f"{loop.controller_kind}{where}", file=out, flush=True)
-            notifier.ready(f"{loop.state.value}, {cfg.loop.rate_hz:g} Hz")
-
-        loop.on_ready = ready
+        loop.on_ready = functools.partial(_ready, cfg, loop, server, notifier, out, reports)
         if on_assembled is not None:
             on_assembled(parts, operator)
         result = loop.run(cfg.loop.duration)
         notifier.stopping(f"stopped ({result.stopped_by})")
         return RunOutcome(result, parts.summary(result), parts.sinks)
-    finally:
-        if server is not None:
-            server.close()
-        if report is not None:
-            report.close()
-        notifier.close()
-        if capture is not None:
-            capture.__exit__(None, None, None)
+
+
+def _control_server(cfg: AppConfig, env: Mapping[str, str],
+                    stack: contextlib.ExitStack) -> ControlServer | None:
+    """The operator's socket, open and closed with ``stack`` (None when control is off).
+
+    :raises ControlSocketError: it cannot be created.
+    """
+    if not control_enabled(cfg):
+        return None
+    path = Path(cfg.control.socket) if cfg.control.socket else default_socket_path(env)
+    server = ControlServer(path, lambda request: {"ok": False, "error": "starting"})
+    stack.callback(server.close)
+    server.open()
+    return server
+
+
+def _ready(cfg: AppConfig, loop: ControlLoop, server: ControlServer | None,
+           notifier: SystemdNotifier, out: IO[str] | None, reports: list[rt.RtReport]) -> None:
+    """After bring-up, before the first cycle: real-time setup, the start line, READY=1."""
+    if cfg.loop.clock == "realtime":
+        report = rt.apply(cfg.loop.rt)
+        reports.append(report)
+        for line in report.applied:
+            loop.event("rt", line)
+        for line in report.refused:
+            loop.event("rt", f"refused: {line}")
+            if out is not None:
+                print(f"agc-run: warning: real-time setup: {line} (going on)",
+                      file=out, flush=True)
+    where = f", control socket {server.path}" if server else ""
+    if out is not None:
+        print(f"agc-run: {loop.state.value}: {cfg.kind('hardware')} at "
+              f"{cfg.loop.rate_hz:g} Hz ({cfg.loop.clock}), controller "
+              f"{loop.controller_kind}{where}", file=out, flush=True)
+    notifier.ready(f"{loop.state.value}, {cfg.loop.rate_hz:g} Hz")
+
+
+def _close_reports(reports: list[rt.RtReport]) -> None:
+    for report in reports:
+        report.close()

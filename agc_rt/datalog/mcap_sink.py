@@ -502,15 +502,13 @@ def start_time_name(folder: Path, now: float | None = None) -> Path:
 
 
 def diag_fields_of(cfg: Any) -> tuple[str, ...] | None:
-    """The configured controller's ``diag_fields`` when its class declares them."""
-    from agc_rt import registry
+    """The configured controller's ``diag_fields``; None for an unknown kind."""
+    from agc_rt.config import controllers
 
     try:
-        cls = registry.load("controller", cfg.kind("controller"))
-    except Exception:
+        return controllers.diag_fields(cfg.kind("controller"))
+    except Exception:  # an unknown kind is reported by the controller's own build
         return None
-    fields = getattr(cls, "diag_fields", None)
-    return tuple(fields) if isinstance(fields, tuple) else None
 
 
 def build_sink(cfg: Any, path: Path | str | None = None) -> McapSink:

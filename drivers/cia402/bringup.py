@@ -19,6 +19,7 @@ from typing import Mapping
 import can
 
 from agc_rt.errors import CommTimeout, ConfigError, DriveFault, HardwareError
+from agc_rt.interfaces import InstantBus
 from agc_rt.types import DriveState
 from drivers.canopen import od
 from drivers.canopen.cia402 import CW_DISABLE_VOLTAGE, CW_FAULT_RESET, Goal, OpMode, \
@@ -185,8 +186,9 @@ def interpolation_period(dt: float) -> tuple[int, int]:
 
 
 def _never_waits(bus: can.BusABC) -> bool:
-    """A lockstep handle (sim_backend.mill.LockstepBus): an empty queue means nothing will come."""
-    return bool(getattr(bus, "never_waits", False))
+    """A lockstep handle (:class:`~agc_rt.interfaces.InstantBus`): an empty queue means nothing
+    will come."""
+    return isinstance(bus, InstantBus) and bus.never_waits
 
 
 __all__ = ["reset_nodes", "start_nodes", "configure_node", "configure_drive", "enable_by_sdo",

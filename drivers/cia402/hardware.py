@@ -125,6 +125,16 @@ class Cia402Hardware:
         """(t, text) of what the driver noticed, newest last."""
         return self.link.events
 
+    def drain_events(self) -> list[tuple[float, str]]:
+        """:class:`~agc_rt.interfaces.EventSource`: what the driver noticed since the last call
+        (the loop writes them to the log as ``driver`` events)."""
+        events = self.link.events
+        if not events:
+            return []
+        out = list(events)
+        events.clear()
+        return out
+
     @property
     def emcy_code(self) -> int:
         return self.link.emcy_code

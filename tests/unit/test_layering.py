@@ -7,6 +7,8 @@ inside functions and ``TYPE_CHECKING`` imports count like any other: they are de
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from functools import cache
 from pathlib import Path
 
@@ -60,7 +62,6 @@ LAW_FORBIDDEN = ("time", "datetime", "os", "io", "sys", "socket", "select", "sel
 
 #: import circles that exist today and are to be removed (issue 13 item 5); no new ones
 KNOWN_CIRCLES = {
-    frozenset({"sim_backend.mill", "sim_backend.nodes"}),  # the nodes' back-pointer into the mill
     frozenset({"drivers.cia402.hardware", "drivers.cia402.plugin"}),  # a TYPE_CHECKING import
 }
 
@@ -144,6 +145,15 @@ def test_control_laws_import_no_clock_or_io(name: str) -> None:
 def test_config_sections_do_not_import_yaml() -> None:
     roots = {m.split(".")[0] for m in raw_imports(modules()["agc_rt.config.sections"])}
     assert "yaml" not in roots
+
+
+def test_the_cycle_loads_no_yaml_parser() -> None:
+    """The loop, supervisor, limits, metrics and rt setup need the section records only."""
+    code = ("import sys, agc_rt.cycle.loop, agc_rt.cycle.metrics, agc_rt.daemon.rt; "
+            "print(sorted(m for m in sys.modules if m == 'yaml' or m.startswith('agc_rt.config')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                         timeout=60, check=True).stdout
+    assert out.strip() == "['agc_rt.config', 'agc_rt.config.builder', 'agc_rt.config.sections']"
 
 
 def _reaches(start: str, goal: str) -> bool:

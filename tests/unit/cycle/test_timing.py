@@ -12,10 +12,10 @@ from agc_rt.cycle.timing import (
     HardwarePacedPacer,
     PeriodicPacer,
     SteppedPacer,
-    SyncEvent,
     absolute_sleeper,
 )
 from agc_rt.errors import CommTimeout
+from agc_rt.types import SyncEvent
 
 T_NS = 1_000_000  # 1 ms
 SPIN_NS = 100_000
