@@ -10,6 +10,9 @@ messages with the class bits in the arbitration id and details in the data).
 
 from __future__ import annotations
 
+import itertools
+import os
+import time
 from dataclasses import dataclass
 from typing import Any, Final, Sequence
 
@@ -57,20 +60,79 @@ def filters_for(can_ids: Sequence[int]) -> list[dict[str, Any]]:
     return [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in sorted(set(can_ids))]
 
 
+#: interfaces that hand a sender its own frames back (and take no bitrate)
+ECHOING_INTERFACES: Final = frozenset({"udp_multicast"})
+_NO_BITRATE: Final = frozenset({"virtual", "socketcan", "udp_multicast"})
+_handles = itertools.count(1)
+
+
 def open_bus(cfg: BusConfig, can_ids: Sequence[int] | None = None) -> can.BusABC:
-    """A new handle on the configured bus, receiving only ``can_ids`` (all if None).
+    """A new handle on the configured bus, receiving only ``can_ids`` (all if None). On an
+    interface that echoes a sender's frames back to it, the handle drops its own (:class:`NoEcho`).
 
     :raises HardwareError: the interface or channel cannot be opened.
     """
     kwargs: dict[str, Any] = dict(cfg.options or {})
-    if cfg.interface not in ("virtual", "socketcan"):
+    if cfg.interface not in _NO_BITRATE:
         kwargs.setdefault("bitrate", cfg.bitrate)
+    echoing = cfg.interface in ECHOING_INTERFACES
+    filters = filters_for(can_ids) if can_ids is not None and not echoing else None
     try:
-        return can.Bus(interface=cfg.interface, channel=cfg.channel, ignore_config=True,
-                       can_filters=filters_for(can_ids) if can_ids is not None else None, **kwargs)
-    except (can.CanError, OSError, ValueError, ImportError) as err:
+        bus = can.Bus(interface=cfg.interface, channel=cfg.channel, ignore_config=True,
+                      can_filters=filters, **kwargs)
+    except (can.CanError, OSError, ValueError, ImportError, TypeError, NotImplementedError) as err:
         raise HardwareError(f"hardware.bus: cannot open {cfg.interface} channel {cfg.channel!r}: "
                             f"{err}") from err
+    return NoEcho(bus, can_ids) if echoing else bus
+
+
+class NoEcho(can.BusABC):
+    """A handle that never receives the frames it sent itself, and filters what it receives.
+
+    python-can's ``udp_multicast`` delivers every datagram to every member socket on the host,
+    the sender's own included, and all members share one port, so the source address does not
+    tell them apart. This handle writes a tag of its own into ``Message.channel`` of what it
+    sends (udp_multicast carries the field) and drops received frames that carry it. Frames of
+    other handles, in this process or another, pass.
+
+    It also applies the receive filter itself (exact 11-bit ids; error frames pass, as on
+    socketcan): python-can's software filtering returns from ``recv(0)`` at the first frame
+    that does not match, so a drain would stop early and leave the socket's buffer full of
+    other nodes' traffic (bring-up SDO), where the kernel then drops the next TPDOs.
+    """
+
+    def __init__(self, bus: can.BusABC, can_ids: Sequence[int] | None = None) -> None:
+        self.tag = f"{os.getpid()}.{next(_handles)}@{bus.channel_info}"
+        super().__init__(channel=self.tag)
+        self.inner = bus
+        self.channel_info = bus.channel_info
+        self.ids = frozenset(can_ids) if can_ids is not None else None
+        self.echoes = 0  #: own frames dropped
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        msg.channel = self.tag
+        self.inner.send(msg, timeout)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        ids, tag, recv = self.ids, self.tag, self.inner.recv
+        while True:
+            remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
+            msg = recv(remaining)
+            if msg is None:
+                return None, True
+            if msg.channel == tag:
+                self.echoes += 1
+            elif (ids is None or msg.is_error_frame
+                  or (not msg.is_extended_id and msg.arbitration_id in ids)):
+                return msg, True
+
+    def fileno(self) -> int:
+        return self.inner.fileno()
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self.inner.shutdown()
 
 
 @dataclass(frozen=True, slots=True)

@@ -8,22 +8,27 @@ The plant, sensors, seed and initial position come from the same config files as
 (``-c``/``--set``/``--scenario``), and the node ids from its ``hardware`` layout, so both sides
 agree. The mill serves the bus from a thread (threaded mode); ``--clock sync`` (default) runs
 its clock on the SYNC, so an ``agc-run --clock lockstep`` against it is deterministic.
-Exit codes: 0 stopped, 2 usage, 3 the bus or config could not be opened.
+The bus is the one the options name, else the config's ``hardware.bus``, so one site file serves
+both sides (``--bus-option key=value`` adds interface arguments). On ``udp_multicast`` the mill
+never hears its own frames back (:class:`drivers.canbus.NoEcho`). ``--record FILE`` writes what
+the mill did at every SYNC (drive state, output, speed, position) when it stops.
+Exit codes: 0 stopped, 2 usage, 3 the bus, config or record file could not be opened.
 """
 
 from __future__ import annotations
 
+import csv
 import signal
 import sys
 import threading
 from typing import Any
 
-import can
 import click
 
-from agc_rt.config import build, load
+from agc_rt.config import apply_set, build, load
 from agc_rt.errors import AgcError, ConfigError
-from sim_backend.mill import MillNodes, SimulatedMill
+from drivers.canbus import BusConfig, open_bus
+from sim_backend.mill import MillNodes, SimulatedMill, SyncRecord
 from sim_backend.sensors import SensorParams
 
 
@@ -39,30 +44,74 @@ def _node_ids(cfg: Any) -> MillNodes:
     return MillNodes(drive=ids.get("drive"), encoder=ids.get("encoder"), pressure=ids.get("pressure"))
 
 
+def _bus(cfg: Any, interface: str | None, channel: str | None,
+         bus_options: tuple[str, ...]) -> BusConfig:
+    """The bus to serve: the options given, else the config's ``hardware.bus`` (so agc-sim and
+    agc-run read one file), else socketcan vcan0. :raises ConfigError:"""
+    shared: dict[str, Any] = {}
+    if cfg.hardware.get("kind") == "cia402":
+        from drivers.cia402.plugin import parse
+
+        conf, _ = parse(cfg.options("hardware"))
+        if conf.bus.interface != "virtual":  # an in-process channel is no use to another process
+            shared = {"interface": conf.bus.interface, "channel": conf.bus.channel,
+                      "bitrate": conf.bus.bitrate, "options": dict(conf.bus.options or {})}
+    options: dict[str, Any] = dict(shared.get("options", {}))
+    for assignment in bus_options:
+        key, sep, _ = assignment.partition("=")
+        if not sep or not key.strip() or "." in key:
+            raise ConfigError(f"--bus-option {assignment!r}: expected key=value")
+        options = apply_set(options, assignment)
+    return build(BusConfig, {"interface": interface or shared.get("interface", "socketcan"),
+                             "channel": channel or shared.get("channel", "vcan0"),
+                             "bitrate": shared.get("bitrate", 1_000_000),
+                             "options": options or None}, "bus")
+
+
+def _write_record(path: str, history: list[SyncRecord]) -> None:
+    """The mill's record, one line per SYNC (and per free-run step), as CSV."""
+    with open(path, "w", newline="") as f:
+        out = csv.writer(f)
+        out.writerow(["k", "t_s", "synced", "drive", "u_rad_s", "n_rad_s", "x_m"])
+        for r in history:
+            out.writerow([r.k, repr(r.t), int(r.synced), r.drive.name, repr(r.u), repr(r.n),
+                          repr(r.x)])
+
+
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("-c", "--config", "configs", multiple=True, type=click.Path(dir_okay=False),
-              help="YAML config file(s), as for agc-run (plant, sensors, run.seed, run.x0, layout).")
+              help="YAML config file(s), as for agc-run (plant, sensors, run.seed, run.x0, layout, bus).")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="Override one value.")
 @click.option("--scenario", default=None, help="Scenario (its plant and disturbance).")
-@click.option("--interface", default="socketcan", show_default=True, help="python-can interface.")
-@click.option("--channel", default="vcan0", show_default=True, help="CAN channel, e.g. vcan0.")
+@click.option("--interface", default=None,
+              help="python-can interface (default: the config's hardware.bus, else socketcan).")
+@click.option("--channel", default=None,
+              help="CAN channel, e.g. vcan0 (default: the config's hardware.bus, else vcan0).")
+@click.option("--bus-option", "bus_options", multiple=True, metavar="KEY=VALUE",
+              help="Extra keyword argument for can.Bus, e.g. port=43114 (value parsed as YAML).")
 @click.option("--clock", type=click.Choice(["sync", "wall"]), default="sync", show_default=True,
-              help="sync: simulation time = SYNC count x period; wall: heartbeats on the wall clock.")
+              help="sync: simulation time = SYNC count x period; wall: heartbeats, the drive's "
+                   "watchdog and, when no SYNC comes, the plant on the wall clock.")
 @click.option("--duration", type=float, default=None, help="Stop after this many wall-clock seconds.")
-def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None, interface: str,
-         channel: str, clock: str, duration: float | None) -> None:
+@click.option("--record", "record", type=click.Path(dir_okay=False), default=None,
+              help="Write the mill's record (one CSV line per SYNC) here when it stops.")
+def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None,
+         interface: str | None, channel: str | None, bus_options: tuple[str, ...], clock: str,
+         duration: float | None, record: str | None) -> None:
     """Serve the simulated mill (CiA 402 drive, CiA 406 encoder, CiA 404 pressures) on a CAN bus."""
     try:
         cfg = load(configs, sets, scenario)
         sensors = build(SensorParams, {"seed": cfg.run.seed, **cfg.sensors}, "sensors")
         nodes = _node_ids(cfg)
+        bus_cfg = _bus(cfg, interface, channel, bus_options)
+        if record is not None:
+            open(record, "w").close()  # a record that cannot be written fails now, not at the end
+        bus = open_bus(bus_cfg)
+    except OSError as err:
+        click.echo(f"agc-sim: error: cannot write the record {record}: {err.strerror}", err=True)
+        sys.exit(3)
     except AgcError as err:
         click.echo(f"agc-sim: error: {err}", err=True)
-        sys.exit(3)
-    try:
-        bus = can.Bus(interface=interface, channel=channel, ignore_config=True)
-    except (can.CanError, OSError, ValueError, ImportError) as err:
-        click.echo(f"agc-sim: error: cannot open {interface} channel {channel!r}: {err}", err=True)
         sys.exit(3)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -70,7 +119,8 @@ def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None, 
     try:
         mill = SimulatedMill(cfg.plant, bus, sensors=sensors, x0=cfg.run.x0, nodes=nodes,
                              period=cfg.loop.dt, clock=clock,  # type: ignore[arg-type]
-                             substeps=cfg.options("hardware").get("substeps"), own_bus=True)
+                             substeps=cfg.options("hardware").get("substeps"), own_bus=True,
+                             record=record is not None, free_run=clock == "wall")
     except (ConfigError, ValueError) as err:
         bus.shutdown()
         click.echo(f"agc-sim: error: {err}", err=True)
@@ -78,8 +128,15 @@ def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None, 
     with mill:
         mill.start()
         ids = ", ".join(f"{n} {i}" for n, i in nodes.items())
-        click.echo(f"agc-sim: serving {ids} on {interface} {channel} (clock {clock})", err=True)
+        click.echo(f"agc-sim: serving {ids} on {bus_cfg.interface} {bus_cfg.channel} "
+                   f"(clock {clock})", err=True)
         stop.wait(duration)
+    if record is not None:
+        try:
+            _write_record(record, mill.history)
+        except OSError as err:
+            click.echo(f"agc-sim: error: cannot write the record {record}: {err}", err=True)
+            sys.exit(3)
     click.echo(f"agc-sim: stopped after {mill.sync_count} SYNCs", err=True)
 
 

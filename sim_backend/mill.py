@@ -76,6 +76,7 @@ class SyncRecord(NamedTuple):
     u: float  #: [rad/s] drive output for the coming period
     n: float  #: [rad/s] true motor speed at the SYNC
     x: float  #: [m] true piston position at the SYNC
+    synced: bool = True  #: False: a step of the drive's own clock while no SYNC came (free run)
 
 
 class _MillNetwork(canopen.Network):
@@ -126,6 +127,10 @@ class SimulatedMill:
     :param clock: "sync" (simulation time = SYNC count x period) or "wall".
     :param substeps: plant integrator sub-steps per period (None: automatic).
     :param record: keep a :class:`SyncRecord` per SYNC in :attr:`history`.
+    :param free_run: with ``clock="wall"`` in threaded mode: when no SYNC has come for two
+        periods (a master that died), the drive's own control keeps running and the plant
+        advances one period per period of wall time, without PDO exchange, as a real drive
+        and cylinder would.
     :param own_bus: close ``bus`` in :meth:`close`.
     """
 
@@ -133,7 +138,8 @@ class SimulatedMill:
                  sensors: SensorParams | None = None, x0: float | None = None,
                  nodes: MillNodes = MillNodes(), period: float = 1e-3,
                  clock: Literal["sync", "wall"] = "sync", substeps: int | None = None,
-                 record: bool = False, own_bus: bool = False, seed: int = 0) -> None:
+                 record: bool = False, own_bus: bool = False, seed: int = 0,
+                 free_run: bool = False) -> None:
         if clock not in ("sync", "wall"):
             raise ValueError(f"clock: must be 'sync' or 'wall', got {clock!r}")
         if not period > 0:
@@ -158,6 +164,8 @@ class SimulatedMill:
         self.sync_count = 0  #: SYNCs received
         self.t = 0.0  #: [s] simulation time (of the last SYNC, in clock "sync")
         self.record = record
+        self.free_run = free_run
+        self._t_step_wall = 0.0  #: monotonic time of the last plant step (free run)
         self.history: list[SyncRecord] = []
         self.frames_sent = 0
         self.frames_received = 0
@@ -248,6 +256,8 @@ class SimulatedMill:
                     self.on_frame(msg)
                 if self.clock == "wall":
                     self._wall_tick()
+                    if self.free_run:
+                        self._free_steps()
 
     def _wall_tick(self) -> None:
         t = self.now()
@@ -256,6 +266,25 @@ class SimulatedMill:
             node.heartbeat_due(t)
         if self.drive is not None and self.drive.nmt is not Nmt.INITIALISING:
             self.drive._check_master_heartbeat(t)
+
+    def _free_steps(self) -> None:
+        """Free run (see the class docstring): catch the plant up with the wall clock."""
+        drive = self.drive
+        if drive is None or self.sync_count == 0:
+            return  # nothing moves before the master first synchronised the mill
+        dt = self.dt
+        now = time.monotonic()
+        if now - self._t_step_wall < 2.0 * dt:
+            return
+        while self._t_step_wall + dt <= now:
+            self._t_step_wall += dt
+            self.plant.step(drive.u, dt)
+            state = self.plant.state
+            t = self.now()
+            drive.update(t, dt, state.n)
+            if self.record:
+                self.history.append(SyncRecord(self.sync_count - 1, t, drive.state, drive.u,
+                                               state.n, state.x, False))
 
     def now(self) -> float:
         """[s] the simulation clock."""
@@ -331,6 +360,7 @@ class SimulatedMill:
         if k > 0:
             self.plant.step(drive.u if drive is not None else 0.0, dt)
         self.sync_count = k + 1
+        self._t_step_wall = time.monotonic()
         if self.clock == "sync":
             self.t = k * dt
         t = self.now()

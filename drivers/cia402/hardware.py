@@ -81,7 +81,8 @@ class Cia402Hardware:
         # in real time the master waits for the TPDOs as long as the nodes may send them (0x1007);
         # in lockstep on a real bus (another process simulates) it waits generously instead
         window = layout.master.sync_window_us * 1e-6 if paced else config.lockstep_timeout_ms * 1e-3
-        self.link = CyclicLink(layout, self._codecs, window, frame_tap)
+        self.link = CyclicLink(layout, self._codecs, window, config.first_sync_timeout_ms * 1e-3,
+                               frame_tap)
         self._rpdo: PdoCodec | None = None
         for (name, kind, num), codec in self._codecs.items():
             if kind == "rpdo" and "controlword" in codec.signals:

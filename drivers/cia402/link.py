@@ -88,12 +88,14 @@ class CyclicLink:
     :param layout: the bus layout (node ids, heartbeat timing).
     :param codecs: every PDO codec, keyed ``(node name, "rpdo"|"tpdo", number)``.
     :param window: [s] how long :meth:`collect` waits for the TPDOs of one SYNC.
+    :param first_window: [s] the wait until every TPDO has been received once.
     :param frame_tap: called for every frame of the cycle path.
     """
 
     def __init__(self, layout: Layout, codecs: Mapping[tuple[str, str, int], PdoCodec],
-                 window: float, frame_tap: FrameTap | None = None) -> None:
-        self.window = window
+                 window: float, first_window: float = 0.0,
+                 frame_tap: FrameTap | None = None) -> None:
+        self.window, self.first_window = window, first_window
         self.frame_tap = frame_tap
         self.bus: can.BusABC | None = None
         self.stats = LinkStats()
@@ -133,6 +135,7 @@ class CyclicLink:
         self.armed = False
         self.t_frame = -math.inf  #: [s] log time of the last frame tapped
         self.collecting = 0
+        self.primed = False  #: every expected TPDO has been received once
         for slot in self.tpdos:
             slot.fresh, slot.values, slot.t_fresh = False, None, -math.inf
 
@@ -153,8 +156,15 @@ class CyclicLink:
         self.collecting = self.n_expected
 
     def collect(self, bus: can.BusABC, t: float) -> None:
-        """Receive until every expected TPDO is in or the window closes."""
-        deadline = time.perf_counter() + self.window
+        """Receive until every expected TPDO is in or the window closes. Until every TPDO has
+        been heard from once, the window is :attr:`first_window` (a device's first answer
+        after NMT start may be slow; without any value the loop could only trip)."""
+        window = self.window
+        if not self.primed:
+            self.primed = all(slot.values is not None for slot in self.tpdos)
+            if not self.primed:
+                window = max(window, self.first_window)
+        deadline = time.perf_counter() + window
         recv = bus.recv
         while self.collecting > 0:
             remaining = deadline - time.perf_counter()

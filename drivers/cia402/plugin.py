@@ -42,6 +42,7 @@ class Cia402HardwareConfig:
     fault_reset_on_start: bool = False  #: reset a drive found in FAULT at activate()
     deactivate_cycles: int = 500  #: SYNC cycles deactivate() may take to stop and disable
     lockstep_timeout_ms: int = 1000  #: lockstep on a real bus (agc-sim on vcan0): TPDO wait
+    first_sync_timeout_ms: int = 100  #: TPDO wait until each TPDO has come once (first SYNCs)
     master: dict[str, Any] = dataclasses.field(default_factory=dict)
     nodes: dict[str, Any] = dataclasses.field(default_factory=dict)
     drive: dict[str, Any] = dataclasses.field(default_factory=dict)
