@@ -11,7 +11,7 @@ arrived since the last window (late TPDOs, heartbeats, EMCY, error frames), send
 heartbeat when due, sends SYNC(k) and collects the synchronous TPDOs of SYNC(k) until all are in
 or the window (0x1007) closes, then turns them into a :class:`Measurement` in SI units. A missing
 or malformed frame is stale data and a health flag, never an exception; the supervisor
-(agc_rt.safety) judges the facts.
+(agc_rt.cycle.safety) judges the facts.
 """
 
 from __future__ import annotations
