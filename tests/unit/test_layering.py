@@ -50,7 +50,8 @@ ALLOWED: dict[str, set[str]] = {
 #: single modules allowed one more import than their layer, each with its reason
 EXCEPTIONS: dict[str, set[str]] = {
     "sim_backend.plant": {"agc_rt.control.lugre"},  # the plant's friction is the same LuGre model
-    "sim_backend.cli": {"drivers.cia402.plugin"},  # agc-sim shares the driver's node-role map
+    # agc-sim shares the driver's node-role map and its bus opening (udp_multicast: NoEcho)
+    "sim_backend.cli": {"drivers.cia402.plugin", "drivers.canbus"},
 }
 
 #: the control laws are pure: no clock, no I/O, no randomness (bit-exact replay depends on it)
