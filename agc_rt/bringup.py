@@ -52,6 +52,21 @@ def make_reference(cfg: AppConfig) -> ReferenceSource:
     return build(cls, options, "reference")  # type: ignore[no-any-return]
 
 
+def check_reference(cfg: AppConfig, reference: ReferenceSource) -> None:
+    """Refuse a configured reference that leaves the stroke window or asks for more speed or
+    acceleration than the hydraulics deliver (agc_rt.reference_limits), over the run's
+    duration (or the first ``OPEN_HORIZON`` seconds of an open-ended run).
+
+    :raises ConfigError: naming ``reference`` and what is wrong.
+    """
+    from agc_rt.reference_limits import OPEN_HORIZON, ReferenceLimits
+
+    horizon = cfg.loop.duration or OPEN_HORIZON
+    why = ReferenceLimits.of(cfg).violation(reference, 0.0, horizon, cfg.loop.dt)
+    if why is not None:
+        raise ConfigError(f"reference: refused before the start: {why}")
+
+
 def make_hardware(cfg: AppConfig) -> Hardware:
     factory = registry.load("hardware", cfg.kind("hardware"))
     return factory(cfg)  # type: ignore[no-any-return]
@@ -83,7 +98,7 @@ def make_sink(cfg: AppConfig, log_path: Path | None) -> CycleSink | None:
 def validate(cfg: AppConfig) -> None:
     """Build every plugin's config (no bus opened, nothing run). :raises ConfigError:"""
     make_controller(cfg)
-    make_reference(cfg)
+    check_reference(cfg, make_reference(cfg))
     from agc_rt.datalog.options import LogConfig
 
     build(LogConfig, dict(cfg.log), "log")
@@ -140,6 +155,7 @@ class Assembly:
     metrics: MetricsAccumulator
     tee: TeeSink
     sinks: list[CycleSink]
+    log_path: Path | None = None  #: the first part of the run's MCAP log (None: no log)
 
     def summary(self, result: LoopResult) -> dict[str, Any]:
         cfg = self.cfg
@@ -152,6 +168,7 @@ class Assembly:
             "duration_s": result.cycles * cfg.loop.dt,
             "stopped_by": result.stopped_by,
             "trip_reason": result.trip,
+            "log": None if self.log_path is None else str(self.log_path),
             **self.metrics.summary(),
         }
 
@@ -167,6 +184,7 @@ def assemble(cfg: AppConfig, *, sinks: list[CycleSink] | None = None,
     """
     controller = make_controller(cfg)
     reference = make_reference(cfg)
+    check_reference(cfg, reference)
     all_sinks = list(sinks or [])
     log_sink = make_sink(cfg, log_path)
     if log_sink is not None:
@@ -193,7 +211,8 @@ def assemble(cfg: AppConfig, *, sinks: list[CycleSink] | None = None,
     loop_options.setdefault("controller_factory", controller_factory(cfg))
     loop = ControlLoop(hw, controller, reference, tee, pacer, cfg.limits, cfg.safety,
                        should_stop=should_stop, on_tick=on_tick, **loop_options)
-    return Assembly(cfg, loop, metrics, tee, all_sinks)
+    log_file = getattr(log_sink, "path", None) if log_sink is not None else None
+    return Assembly(cfg, loop, metrics, tee, all_sinks, log_file)
 
 
 def run(cfg: AppConfig, *, sinks: list[CycleSink] | None = None, log_path: Path | None = None,

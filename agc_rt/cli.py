@@ -1,6 +1,8 @@
 """Command-line entry points. Each parses, loads config and calls into the library.
 
-Exit codes (the public surface): 0 clean stop, 1 trip, 2 usage, 3 startup failure.
+Exit codes (the public surface, :mod:`agc_rt.console`): 0 clean stop, 1 trip, 2 usage,
+3 start-up failure or unreadable input, 4 internal error. The console scripts are the
+``*_main`` functions: the click command run under :func:`agc_rt.console.main`.
 """
 
 from __future__ import annotations
@@ -12,14 +14,16 @@ from typing import Any
 
 import click
 
+from agc_rt import console
+from agc_rt.console import EXIT_OK, EXIT_STARTUP, EXIT_TRIP, EXIT_USAGE
 from agc_rt.errors import AgcError, ConfigError, HardwareError, NotBuilt
 
-EXIT_OK, EXIT_TRIP, EXIT_USAGE, EXIT_STARTUP = 0, 1, 2, 3
+__all__ = ["EXIT_OK", "EXIT_TRIP", "EXIT_USAGE", "EXIT_STARTUP", "agc_run", "agc_replay",
+           "agc_log", "agc_run_main", "agc_replay_main", "agc_log_main"]
 
 
 def _fail(message: str, code: int) -> None:
-    click.echo(f"agc-run: error: {message}", err=True)
-    sys.exit(code)
+    console.fail("agc-run", message, code)
 
 
 def _fmt(value: Any, unit: str = "", digits: int = 3) -> str:
@@ -48,28 +52,59 @@ def format_summary(s: dict[str, Any]) -> str:
     ]
     for trip in s["trips"]:
         lines.append(f"  TRIP at {trip['t']:.3f} s: {trip['reason']}")
+    lines.append(f"  log {s.get('log') or '(none)'}")
     return "\n".join(lines)
 
 
-@click.command(context_settings={"auto_envvar_prefix": "AGC", "help_option_names": ["-h", "--help"]})
+def _writable_file(path: str, what: str) -> None:
+    """Refuse before the run an output file that could not be written after it.
+
+    :raises ConfigError: the folder does not exist or is not writable, or ``path`` is a folder.
+    """
+    import os
+
+    p = Path(path)
+    folder = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise ConfigError(f"{what} {path}: is a directory")
+    if not folder.is_dir():
+        raise ConfigError(f"{what} {path}: no such directory {str(folder)!r}")
+    if not os.access(folder, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise ConfigError(f"{what} {path}: not writable")
+
+
+@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@console.version_option("agc-run")
+@console.log_level_option("agc-run")
 @click.option("-c", "--config", "configs", multiple=True, type=click.Path(dir_okay=False),
-              help="YAML config file, deep-merged over configs/base.yaml in the order given.")
+              envvar="AGC_CONFIG", show_envvar=True,
+              help="YAML config file, deep-merged over configs/base.yaml in the order given "
+                   "(AGC_CONFIG: files separated by ':').")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
               help="Override one value, e.g. --set controller.wc=30 (value parsed as YAML).")
 @click.option("--scenario", default=None, help="Scenario name from configs/scenarios/ or a YAML file.")
 @click.option("--controller", default=None, help="Controller kind (pid, arc_lugre, arc_lugre_paper, fuzzy_imc).")
 @click.option("--clock", type=click.Choice(["realtime", "lockstep"]), default=None,
               help="realtime: fixed-rate wall clock; lockstep: virtual time as fast as possible.")
-@click.option("--duration", type=float, default=None, help="Run length [s] (default: the scenario's, or until stopped).")
-@click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None, help="Write the MCAP log here.")
+@click.option("--duration", type=console.seconds(), default=None,
+              help="Run length [s] (default: the scenario's, or until stopped).")
+@click.option("--log", "log_path", type=click.Path(dir_okay=False), default=None,
+              help="Write the MCAP log here (refused if the file exists, see --overwrite).")
+@click.option("--overwrite", is_flag=True, help="Let --log replace an existing file.")
+@click.option("--log-dir", default=None, type=click.Path(file_okay=False), envvar="AGC_LOG_DIR",
+              show_envvar=True, help="Folder of the start-time named logs (log.dir).")
 @click.option("--no-log", is_flag=True, help="Do not write an MCAP log.")
+@click.option("--control-socket", default=None, type=click.Path(dir_okay=False),
+              envvar="AGC_CONTROL_SOCKET", show_envvar=True,
+              help="The operator socket (control.socket; agc-ctl reads the same variable).")
 @click.option("--summary", "summary_path", type=click.Path(dir_okay=False), default=None,
               help="Write the run's metrics as JSON to this file.")
 @click.option("--check", is_flag=True, help="Validate the config, print it resolved, and exit (0 or 3).")
 @click.option("-q", "--quiet", is_flag=True, help="No summary on stdout.")
 def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None,
             controller: str | None, clock: str | None, duration: float | None,
-            log_path: str | None, no_log: bool, summary_path: str | None, check: bool,
+            log_path: str | None, overwrite: bool, log_dir: str | None, no_log: bool,
+            control_socket: str | None, summary_path: str | None, check: bool,
             quiet: bool) -> None:
     """Run the AGC position loop. With no arguments: the simulated mill, in real time, until stopped."""
     from agc_rt import bringup
@@ -85,12 +120,25 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
         overrides.append(f"loop.duration={duration}")
     if no_log:
         overrides.append("log.enabled=false")
+    if log_dir:
+        overrides.append(f"log.dir={json.dumps(log_dir)}")
+    if overwrite:
+        overrides.append("log.overwrite=true")
+    if control_socket:
+        overrides.append(f"control.socket={json.dumps(control_socket)}")
     try:
         tree = load_tree(configs, overrides, scenario)
         cfg = resolve(tree)
+        if summary_path:
+            _writable_file(summary_path, "--summary")
+        if log_path and not no_log:
+            _writable_file(log_path, "--log")
+            if Path(log_path).exists() and not overwrite:
+                raise ConfigError(f"--log {log_path}: the file exists (give another name, or "
+                                  f"--overwrite to replace it)")
         if check:
             bringup.validate(cfg)
-            click.echo(yaml_dump(cfg.tree))
+            console.echo(yaml_dump(cfg.tree))
             return
     except (ConfigError, NotBuilt) as err:
         _fail(str(err), EXIT_STARTUP)
@@ -103,11 +151,22 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
     except AgcError as err:
         _fail(str(err), EXIT_STARTUP)
     summary = outcome.summary
+    code = EXIT_TRIP if outcome.result.trip else EXIT_OK
     if summary_path:
-        Path(summary_path).write_text(json.dumps(summary, indent=2) + "\n")
+        try:
+            Path(summary_path).write_text(json.dumps(summary, indent=2) + "\n")
+        except OSError as err:  # checked before the run; the folder went away meanwhile
+            click.echo(f"agc-run: error: --summary {summary_path}: {err.strerror}; the summary "
+                       f"follows on stdout", err=True)
+            quiet, code = False, max(code, EXIT_STARTUP)
     if not quiet:
-        click.echo(format_summary(summary))
-    sys.exit(EXIT_TRIP if outcome.result.trip else EXIT_OK)
+        console.echo(format_summary(summary))
+    sys.exit(code)
+
+
+def agc_run_main() -> None:
+    """The ``agc-run`` console script."""
+    console.main(agc_run, "agc-run")
 
 
 def _not_built(name: str, issue: str) -> None:
@@ -129,6 +188,8 @@ def _warn(tool: str) -> Any:
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@console.version_option("agc-replay")
+@console.log_level_option("agc-replay")
 @click.argument("logs", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--controller", default=None,
               help="Replay another controller kind (its default config) instead of the logged one.")
@@ -159,17 +220,31 @@ def agc_replay(logs: tuple[str, ...], controller: str | None, sets: tuple[str, .
             Path(summary_path).write_text(json.dumps(result.summary(), indent=2) + "\n")
     except (LogFormatError, ConfigError, NotBuilt) as err:
         _tool_fail("agc-replay", str(err))
+    except BrokenPipeError:
+        raise
     except OSError as err:
         _tool_fail("agc-replay", f"{err.filename or ''}: {err.strerror or err}".lstrip(": "))
     if not quiet:
-        click.echo(result.text())
+        console.echo(result.text())
     if result.same_controller and not result.comparison.bit_exact:
         sys.exit(EXIT_MISMATCH)
 
 
+def agc_replay_main() -> None:
+    """The ``agc-replay`` console script."""
+    console.main(agc_replay, "agc-replay")
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@console.version_option("agc-log")
+@console.log_level_option("agc-log")
 def agc_log() -> None:
     """Inspect, check, recover and export agc_rt MCAP logs (finished or not)."""
+
+
+def agc_log_main() -> None:
+    """The ``agc-log`` console script."""
+    console.main(agc_log, "agc-log")
 
 
 def _log_command(fn: Any) -> Any:
@@ -184,15 +259,18 @@ def _log_command(fn: Any) -> Any:
             fn(*args, **kwargs)
         except LogFormatError as err:
             _tool_fail("agc-log", str(err))
+        except BrokenPipeError:  # agc-log cat ... | head: the reader is done, nothing failed
+            console.quiet_stdout()
+            sys.exit(0)
         except OSError as err:
             _tool_fail("agc-log", f"{err.filename or ''}: {err.strerror or err}".lstrip(": "))
-        except BrokenPipeError:  # agc-log cat ... | head
-            sys.exit(0)
 
     return wrapper
 
 
 _LOG_ARG = click.argument("log", type=click.Path(dir_okay=False))
+#: a log time [s]: finite and within what a nanosecond timestamp can hold (uint64)
+_LOG_TIME = console.FiniteFloat(min=0.0, max=1.8e10)
 
 
 @agc_log.command("info")
@@ -213,8 +291,8 @@ def log_info(log: str, as_json: bool, no_config: bool) -> None:
 @agc_log.command("cat")
 @_LOG_ARG
 @click.option("--topic", "topics", multiple=True, help="Only this topic (repeatable).")
-@click.option("--start", type=float, default=None, help="From this log time [s].")
-@click.option("--end", type=float, default=None, help="Up to this log time [s] (exclusive).")
+@click.option("--start", type=_LOG_TIME, default=None, help="From this log time [s].")
+@click.option("--end", type=_LOG_TIME, default=None, help="Up to this log time [s] (exclusive).")
 @_log_command
 def log_cat(log: str, topics: tuple[str, ...], start: float | None, end: float | None) -> None:
     """Messages as JSON lines: topic, sequence, log_time [ns], data."""
@@ -245,7 +323,10 @@ def log_recover(log: str, out: str | None) -> None:
     """Rewrite every readable record of a killed writer's file into a valid, finished file."""
     from agc_rt import logtools
 
-    click.echo(logtools.recover(log, out).text())
+    rep = logtools.recover(log, out)
+    click.echo(rep.text())
+    if not rep.kept:
+        _tool_fail("agc-log", f"{log}: kept nothing: no message of the source was readable")
 
 
 @agc_log.command("export")
@@ -253,8 +334,8 @@ def log_recover(log: str, out: str | None) -> None:
 @click.option("-o", "--out", type=click.Path(dir_okay=False), default=None,
               help="Output .csv or .npz file.")
 @click.option("--fields", default="", help="Comma-separated cycle keys (default: all).")
-@click.option("--start", type=float, default=None, help="From this log time [s].")
-@click.option("--end", type=float, default=None, help="Up to this log time [s] (exclusive).")
+@click.option("--start", type=_LOG_TIME, default=None, help="From this log time [s].")
+@click.option("--end", type=_LOG_TIME, default=None, help="Up to this log time [s] (exclusive).")
 @click.option("--list", "list_fields", is_flag=True, help="List the cycle keys and exit.")
 @_log_command
 def log_export(log: str, out: str | None, fields: str, start: float | None, end: float | None,

@@ -299,8 +299,18 @@ class SafetyConfig:
     omega_max: float = 330.0  #: [rad/s] measured motor speed above this is overspeed
     max_saturated_cycles: int = 3000  #: consecutive cycles of a saturated controller (0 = off)
     max_stall: float = 0.5  #: [s] one gap between cycles longer than this trips (0 = off)
+    #: [m] |reference - position| beyond this for ``following_time`` trips (0 = off);
+    #: docs/daemon.md "Following error" has how the default follows from the plant's numbers
+    max_following_error: float = 50.0e-6
+    following_time: float = 0.05  #: [s] how long the error may stay beyond the bound
 
     def __post_init__(self) -> None:
+        if self.max_following_error < 0:
+            raise ConfigError(f"safety.max_following_error: must be >= 0 m, "
+                              f"got {self.max_following_error}")
+        if not 0 <= self.following_time <= 10.0:
+            raise ConfigError(f"safety.following_time: must be within [0, 10] s, "
+                              f"got {self.following_time}")
         if not self.x_min < self.x_max:
             raise ConfigError(f"safety.x_max: must be > x_min ({self.x_min}), got {self.x_max}")
         if not self.p_min < self.p_max:
@@ -329,6 +339,8 @@ class ControlConfig:
     poll_every: float = 0.01  #: [s] how often the loop serves the socket
     move_margin: float = 1.0e-3  #: [m] moves must end this far inside [safety.x_min, x_max]
     v_max: float | None = None  #: [m/s] peak speed of a move; None: half the pump's at omega_max
+    #: [m/s^2] peak acceleration of a reference or move; None: half the pump's at slew_max
+    a_max: float | None = None
     min_duration: float = 0.01  #: [s] shortest move
     max_duration: float = 3600.0  #: [s] longest move
 
@@ -339,6 +351,8 @@ class ControlConfig:
             raise ConfigError(f"control.move_margin: must be >= 0 m, got {self.move_margin}")
         if self.v_max is not None and self.v_max <= 0:
             raise ConfigError(f"control.v_max: must be > 0 m/s, got {self.v_max}")
+        if self.a_max is not None and self.a_max <= 0:
+            raise ConfigError(f"control.a_max: must be > 0 m/s^2, got {self.a_max}")
         if not 0 < self.min_duration <= self.max_duration:
             raise ConfigError(f"control.max_duration: must be >= min_duration "
                               f"({self.min_duration}) > 0, got {self.max_duration}")

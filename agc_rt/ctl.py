@@ -2,7 +2,7 @@
 
 Positions take a unit suffix (``82.1mm``, ``82100um``, ``0.0821m``; a bare number is metres);
 everything on the wire is SI. Exit codes: 0 done, 1 refused by the daemon, 2 usage,
-3 no daemon or no answer.
+3 no daemon or no answer, 4 internal error (:mod:`agc_rt.console`).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from typing import Any
 
 import click
 
+from agc_rt import console
 from agc_rt.control_socket import ControlClientError, client_socket_paths, request
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_DAEMON = 0, 1, 2, 3
@@ -109,8 +110,9 @@ def _finish(ctx: click.Context, reply: dict[str, Any]) -> None:
         sys.exit(EXIT_REFUSED)
 
 
-@click.group(context_settings={"auto_envvar_prefix": "AGC_CTL",
-                               "help_option_names": ["-h", "--help"]})
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@console.version_option("agc-ctl")
+@console.log_level_option("agc-ctl")
 @click.option("--socket", "socket_path", default=None, type=click.Path(dir_okay=False),
               help="The daemon's control socket (default: $AGC_CONTROL_SOCKET, "
                    "/run/agc/control.sock, $XDG_RUNTIME_DIR/agc-run/control.sock, "
@@ -146,8 +148,8 @@ def status(ctx: click.Context, watch: float | None) -> None:
 
 @main.command()
 @click.argument("position", type=_Position())
-@click.option("-d", "--duration", type=float, default=1.0, show_default=True,
-              help="Length of the S-curve [s].")
+@click.option("-d", "--duration", type=console.seconds(),
+              default=1.0, show_default=True, help="Length of the S-curve [s].")
 @click.option("--wait", is_flag=True, help="Wait until the move is done and print the status.")
 @click.pass_context
 def move(ctx: click.Context, position: float, duration: float, wait: bool) -> None:
@@ -190,3 +192,8 @@ _simple("reset", "Clear a trip (the drive stays disabled until start).")
 def controller(ctx: click.Context, kind: str) -> None:
     """Choose the controller for the next run (while stopped or tripped)."""
     _finish(ctx, _send(ctx, {"cmd": "controller", "kind": kind}))
+
+
+def console_main() -> None:
+    """The ``agc-ctl`` console script."""
+    console.main(main, "agc-ctl")

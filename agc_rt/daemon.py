@@ -17,13 +17,13 @@ hardware or the loop's state.
 from __future__ import annotations
 
 import gc
+import logging
 import os
-import sys
 import threading
 from pathlib import Path
 from typing import IO, Any, Callable, Mapping
 
-from agc_rt import bringup, rt
+from agc_rt import bringup, journal, rt
 from agc_rt.bringup import Assembly, RunOutcome
 from agc_rt.config import AppConfig
 from agc_rt.control_socket import ControlServer, default_socket_path
@@ -31,10 +31,12 @@ from agc_rt.interfaces import CycleSink
 from agc_rt.loop import ControlLoop
 from agc_rt.lifecycle import StopLatch
 from agc_rt.operator import Operator
+from agc_rt.reference_limits import ReferenceLimits, default_v_max  # noqa: F401 - re-exported
 from agc_rt.systemd import SystemdNotifier, WatchdogGate
 from agc_rt.types import CycleRecord
 
 _GC_EVERY = 1.0  #: [s] loop time between collections in ``gc: manual`` mode
+_MISSED_STORM = 0.01  #: a status window that missed this fraction of its periods warns
 
 
 def control_enabled(cfg: AppConfig) -> bool:
@@ -48,12 +50,6 @@ def stays_tripped(cfg: AppConfig) -> bool:
     if cfg.loop.on_trip == "auto":
         return control_enabled(cfg)
     return cfg.loop.on_trip == "wait"
-
-
-def default_v_max(cfg: AppConfig) -> float:
-    """[m/s] half the cylinder speed the pump gives at ``limits.omega_max`` (nominal model)."""
-    m = cfg.nominal_model
-    return 0.5 * m.Dp * cfg.limits.omega_max / m.A1
 
 
 class Housekeeping:
@@ -81,6 +77,8 @@ class Housekeeping:
         self.win_stall_max = 0.0
         self.win_compute_max = 0.0
         self.last_status = ""
+        self.trips_seen = 0
+        self.log_path: str | None = None  #: the run's log file, shown in the status line
 
     def on_tick(self, rec: CycleRecord) -> None:
         tick = rec.tick
@@ -106,8 +104,18 @@ class Housekeeping:
         if self.gc_manual and t >= self.t_gc:
             self.t_gc = tick.t + _GC_EVERY
             gc.collect()
+        if len(self.loop.result.trips) != self.trips_seen:
+            self._report_trips()
         if self.user_tick is not None:
             self.user_tick(rec)
+
+    def _report_trips(self) -> None:
+        """Each new trip once, at error priority (``journalctl -p err``)."""
+        trips = self.loop.result.trips
+        for trip in trips[self.trips_seen:]:
+            journal.say(self.out, logging.ERROR, f"TRIP at t={trip.t:.3f}s [{trip.rule}, "
+                        f"{trip.reaction.lower()}]: {trip.reason}")
+        self.trips_seen = len(trips)
 
     def timing(self) -> dict[str, Any]:
         """The current window's timing, for ``agc-ctl status``."""
@@ -129,6 +137,8 @@ class Housekeeping:
         parts += [f"missed={missed}({100.0 * missed / max(periods, 1):.2f}%)",
                   f"late_max={self.win_late_max * 1e6:.0f}us",
                   f"compute_max={self.win_compute_max * 1e6:.0f}us"]
+        if self.log_path:
+            parts.append(f"log={self.log_path}")
         if loop.trip is not None:
             parts.append(f"TRIP[{loop.trip.rule.value}]: {loop.trip.reason}")
         return " ".join(parts)
@@ -136,12 +146,12 @@ class Housekeeping:
     def _status(self, t: float) -> None:
         line = self.status_line(t)
         self.last_status = line
-        if self.out is not None:
-            try:
-                print(f"agc-run: {line}", file=self.out, flush=True)
-            except (OSError, ValueError):
-                pass
+        journal.say(self.out, logging.INFO, line)
         self.notifier.status(line)
+        if self.win_missed >= _MISSED_STORM * self.status_every * self.cfg.loop.rate_hz:
+            journal.say(self.out, logging.WARNING, f"missed-period storm: {self.win_missed} "
+                        f"periods missed in {self.status_every:g} s (longest gap "
+                        f"{self.win_stall_max * 1e3:.1f} ms)")
         if self.win_overruns:
             # counted and logged; what trips is the supervisor's policy, not this
             self.loop.event("overrun", f"{self.win_overruns} late wake-ups, {self.win_missed} "
@@ -152,8 +162,23 @@ class Housekeeping:
         self.win_missed = self.win_overruns = 0
 
 
+def _logging_refusals(handle: Callable[[Any], dict[str, Any]],
+                      out: IO[str] | None) -> Callable[[Any], dict[str, Any]]:
+    """The operator's handler, with each refused request also a warning in the journal."""
+
+    def handled(request: Any) -> dict[str, Any]:
+        reply = handle(request)
+        if not reply.get("ok"):
+            cmd = request.get("cmd") if isinstance(request, Mapping) else None
+            journal.say(out, logging.WARNING, f"refused {cmd or 'request'}: "
+                        f"{reply.get('error', '')}")
+        return reply
+
+    return handled
+
+
 def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink] | None = None,
-          out: IO[str] | None = sys.stderr, env: Mapping[str, str] | None = None,
+          out: IO[str] | None = journal.LOG, env: Mapping[str, str] | None = None,
           should_stop: Callable[[], bool] | None = None,
           on_tick: Callable[[CycleRecord], None] | None = None,
           on_assembled: Callable[[Assembly, Operator], None] | None = None,
@@ -185,10 +210,12 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
         loop = parts.loop
         house = Housekeeping(cfg, loop, server=server, notifier=notifier, out=out,
                              user_tick=on_tick)
-        operator = Operator(loop, cfg.control, cfg.safety, cfg.control.v_max or default_v_max(cfg),
-                            timing=house.timing)
+        limits = ReferenceLimits.of(cfg)
+        operator = Operator(loop, cfg.control, cfg.safety, limits.v_max, timing=house.timing,
+                            a_max=limits.a_max)
         if server is not None:
-            server.handler = operator.handle
+            server.handler = _logging_refusals(operator.handle, out)
+        house.log_path = None if parts.log_path is None else str(parts.log_path)
         loop.on_tick = house.on_tick
 
         def ready() -> None:
@@ -199,14 +226,12 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
                     loop.event("rt", line)
                 for line in report.refused:
                     loop.event("rt", f"refused: {line}")
-                    if out is not None:
-                        print(f"agc-run: warning: real-time setup: {line} (going on)",
-                              file=out, flush=True)
+                    journal.say(out, logging.WARNING, f"real-time setup: {line} (going on)")
             where = f", control socket {server.path}" if server else ""
-            if out is not None:
-                print(f"agc-run: {loop.state.value}: {cfg.kind('hardware')} at "
-                      f"{cfg.loop.rate_hz:g} Hz ({cfg.loop.clock}), controller "
-                      f"{loop.controller_kind}{where}", file=out, flush=True)
+            logged = f", log {house.log_path}" if house.log_path else ", no log"
+            journal.say(out, logging.INFO, f"{loop.state.value}: {cfg.kind('hardware')} at "
+                        f"{cfg.loop.rate_hz:g} Hz ({cfg.loop.clock}), controller "
+                        f"{loop.controller_kind}{where}{logged}")
             notifier.ready(f"{loop.state.value}, {cfg.loop.rate_hz:g} Hz")
 
         loop.on_ready = ready

@@ -230,7 +230,8 @@ class ControlLoop:
         self._stage = "supervisor"
         applied, clipped = limits_mod.shape(step.command, self.last_applied, tick.dt, self.limits)
         finding, self.counters = self.supervisor.assess(meas, step.command, applied,
-                                                        self.last_applied, tick, self.counters)
+                                                        self.last_applied, tick, self.counters,
+                                                        ref.x)
         if finding is None:
             out, verdict, reason = applied, Verdict.OK, ""
             self.ctrl_state, self.last_applied = step.state, applied.omega

@@ -15,7 +15,7 @@ from typing import Any, Callable, Mapping
 from agc_rt.config import ControlConfig, SafetyConfig
 from agc_rt.lifecycle import Refused, State
 from agc_rt.loop import ControlLoop
-from agc_rt.setpoint import SCURVE_PEAK_SPEED
+from agc_rt.setpoint import SCURVE_PEAK_ACCELERATION, SCURVE_PEAK_SPEED
 
 PROTOCOL = 1
 
@@ -52,12 +52,14 @@ class Operator:
 
     :param v_max: [m/s] peak speed of a move (``control.v_max`` or its default).
     :param timing: extra status fields from the daemon's housekeeping (window lateness etc.).
+    :param a_max: [m/s^2] peak acceleration of a move (None: not checked).
     """
 
     def __init__(self, loop: ControlLoop, control: ControlConfig, safety: SafetyConfig,
-                 v_max: float, timing: Callable[[], dict[str, Any]] | None = None) -> None:
+                 v_max: float, timing: Callable[[], dict[str, Any]] | None = None,
+                 a_max: float | None = None) -> None:
         self.loop, self.control, self.safety = loop, control, safety
-        self.v_max = v_max
+        self.v_max, self.a_max = v_max, a_max
         self.timing = timing
         self.x_lo = safety.x_min + control.move_margin
         self.x_hi = safety.x_max - control.move_margin
@@ -140,6 +142,11 @@ class Operator:
             t_min = SCURVE_PEAK_SPEED * abs(move.x_to - move.x_from) / self.v_max
             raise Refused(f"too fast: peak speed {move.peak_speed * 1e3:.3g} mm/s above "
                           f"{self.v_max * 1e3:.3g} mm/s; take at least {t_min:.3g} s")
+        a_peak = SCURVE_PEAK_ACCELERATION * abs(move.x_to - move.x_from) / duration ** 2
+        if self.a_max is not None and a_peak > self.a_max:
+            t_min = math.sqrt(SCURVE_PEAK_ACCELERATION * abs(move.x_to - move.x_from) / self.a_max)
+            raise Refused(f"too fast: peak acceleration {a_peak:.3g} m/s^2 above "
+                          f"{self.a_max:.3g} m/s^2; take at least {t_min:.3g} s")
         loop.begin_move(move)
         return (f"moving {move.x_from * 1e3:.4f} -> {x * 1e3:.4f} mm in {duration:g} s "
                 f"(peak {move.peak_speed * 1e3:.3g} mm/s)")

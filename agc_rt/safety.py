@@ -58,6 +58,7 @@ class Rule(enum.Enum):
     COMMAND_RATE = "command_rate"
     NON_FINITE_COMMAND = "non_finite_command"
     POSITION = "position"
+    FOLLOWING_ERROR = "following_error"
     PRESSURE_HIGH = "pressure_high"
     SATURATED = "saturated"
     STALE = "stale"
@@ -89,6 +90,7 @@ REACTIONS: dict[Rule, Reaction] = {
     Rule.EXCEPTION_SUPERVISOR: Reaction.QUICK_STOP,
     Rule.NON_FINITE_COMMAND: Reaction.ZERO_SPEED,
     Rule.POSITION: Reaction.ZERO_SPEED,
+    Rule.FOLLOWING_ERROR: Reaction.ZERO_SPEED,
     Rule.PRESSURE_HIGH: Reaction.ZERO_SPEED,
     Rule.SATURATED: Reaction.ZERO_SPEED,
     Rule.EXCEPTION_REFERENCE: Reaction.ZERO_SPEED,
@@ -137,6 +139,9 @@ class Counters:
     overruns: int = 0  #: consecutive ticks that skipped periods
     saturated: int = 0  #: consecutive cycles the controller asked for more than omega_max
     bad_frames: int = 0  #: total malformed frames reported
+    #: [s] time |reference - position| was beyond the bound minus the time it was within
+    #: since the count last was zero
+    following: float = 0.0
 
 
 class Supervisor:
@@ -148,6 +153,11 @@ class Supervisor:
         self._omega_hi = limits.omega_max * (1.0 + _REL_TOL)
         self._slew_hi = limits.slew_max * (1.0 + _REL_TOL)
         self._max_saturated = safety.max_saturated_cycles
+        #: |x_ref - x| beyond this [m] for longer than ``following_time`` trips (inf: off)
+        self._fe_max = safety.max_following_error or math.inf
+        # the count sums tick.dt: a tolerance so that 50 x 1 ms is not "more than 50 ms"
+        self._fe_time = (safety.following_time * (1.0 + _REL_TOL) + 1e-12
+                         if safety.max_following_error else math.inf)
 
     def exception(self, stage: str, err: BaseException) -> Finding:
         """The finding for an exception raised in a stage of the cycle."""
@@ -195,7 +205,8 @@ class Supervisor:
         return None
 
     def assess(self, meas: Measurement, raw: Command, applied: Command, last_omega: float,
-               tick: Tick, counters: Counters) -> tuple[Finding | None, Counters]:
+               tick: Tick, counters: Counters,
+               x_ref: float | None = None) -> tuple[Finding | None, Counters]:
         """Judge one active cycle.
 
         The common, healthy cycle costs a handful of float and int comparisons (IntFlag
@@ -206,6 +217,7 @@ class Supervisor:
         :param raw: the controller's unshaped command.
         :param applied: the shaped command about to be written.
         :param last_omega: [rad/s] the speed applied in the previous cycle.
+        :param x_ref: [m] this cycle's reference position (None: no following-error check).
         :returns: the worst finding (None when the cycle is OK) and the new counters.
         """
         cfg = self.cfg
@@ -215,11 +227,22 @@ class Supervisor:
         omega_raw = raw.omega
         saturated = counters.saturated + 1 if abs(omega_raw) > self._omega_lim else 0
         bad = counters.bad_frames + 1 if health & _BAD_FRAME else counters.bad_frames
-        if (stale, overruns, saturated, bad) == (counters.stale, counters.overruns,
-                                                 counters.saturated, counters.bad_frames):
+        # an up/down count of the time beyond the bound: an error that oscillates through zero
+        # (a controller in a limit cycle) still trips once it is beyond more than within.
+        # NaN counts as beyond (not <=); the measurement rules catch a NaN position first
+        following = counters.following
+        if x_ref is None:
+            following = 0.0
+        elif not abs(x_ref - meas.x) <= self._fe_max:
+            following += tick.dt
+        elif following:
+            following = max(0.0, following - tick.dt)
+        if (stale, overruns, saturated, bad, following) == (
+                counters.stale, counters.overruns, counters.saturated, counters.bad_frames,
+                counters.following):
             new = counters
         else:
-            new = Counters(stale, overruns, saturated, bad)
+            new = Counters(stale, overruns, saturated, bad, following)
         omega = applied.omega
         p_lo, p_hi = cfg.p_min, cfg.p_max
         if (not health & _ALARM_MASK
@@ -232,6 +255,7 @@ class Supervisor:
                 and overruns <= cfg.max_consecutive_overruns
                 and (not cfg.max_stall or tick.dt <= cfg.max_stall)
                 and (not self._max_saturated or saturated <= self._max_saturated)
+                and following <= self._fe_time
                 and (not applied.enable or (
                     -self._omega_hi <= omega <= self._omega_hi
                     and abs(omega - last_omega) <= self._slew_hi * tick.dt + 1e-9))):
@@ -239,10 +263,10 @@ class Supervisor:
                 return Finding(Rule.STALE, f"stale data ({stale} cycle"
                                f"{'s' if stale > 1 else ''})"), new
             return None, new
-        return self._walk(meas, raw, applied, last_omega, tick, new), new
+        return self._walk(meas, raw, applied, last_omega, tick, new, x_ref), new
 
     def _walk(self, meas: Measurement, raw: Command, applied: Command, last_omega: float,
-              tick: Tick, new: Counters) -> Finding | None:
+              tick: Tick, new: Counters, x_ref: float | None = None) -> Finding | None:
         """The slow path: every rule in order of severity; the first that fires."""
         cfg, lim = self.cfg, self.limits
         stale, overruns, saturated = new.stale, new.overruns, new.saturated
@@ -271,6 +295,11 @@ class Supervisor:
             return Finding(Rule.NON_FINITE_COMMAND, f"non-finite controller output omega={raw.omega}")
         if found is not None:
             return found
+        if new.following > self._fe_time and x_ref is not None:
+            return Finding(Rule.FOLLOWING_ERROR, f"following error {(meas.x - x_ref) * 1e6:+.1f} um: "
+                           f"beyond {self._fe_max * 1e6:.4g} um for {new.following * 1e3:.0f} ms "
+                           f"more than within (limit {self._fe_time * 1e3:.0f} ms): the cylinder "
+                           f"does not follow its reference")
         if self._max_saturated and saturated > self._max_saturated:
             return Finding(Rule.SATURATED, f"controller saturated for {saturated} cycles "
                            f"(limit {self._max_saturated}): the target cannot be reached")

@@ -16,6 +16,9 @@ from agc_rt.types import Reference
 
 #: peak |velocity| of the septic S-curve is this times |dx| / T
 SCURVE_PEAK_SPEED = 2.1875
+#: peak |acceleration| is this times |dx| / T^2: max of p''(r) = 420 r^2 (1 - r)^2 (1 - 2r),
+#: at r = (1 - 1/sqrt(5)) / 2
+SCURVE_PEAK_ACCELERATION = 7.513188404399293
 
 
 @dataclass(frozen=True, slots=True)

@@ -30,6 +30,8 @@ safety:
   omega_max: 330.0         # [rad/s] measured motor speed beyond this is overspeed
   max_saturated_cycles: 3000  # controller saturated this long: the target cannot be reached (0 = off)
   max_stall: 0.5           # [s] one gap between cycles longer than this trips (0 = off)
+  max_following_error: 50.0e-6  # [m] |reference - position| beyond this ... (0 = off; docs/daemon.md)
+  following_time: 0.05     # [s] ... for longer than this trips (zero speed)
 run:
   x0: 0.08206              # [m] initial position
   seed: 1

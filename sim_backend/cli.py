@@ -8,7 +8,7 @@ The plant, sensors, seed and initial position come from the same config files as
 (``-c``/``--set``/``--scenario``), and the node ids from its ``hardware`` layout, so both sides
 agree. The mill serves the bus from a thread (threaded mode); ``--clock sync`` (default) runs
 its clock on the SYNC, so an ``agc-run --clock lockstep`` against it is deterministic.
-Exit codes: 0 stopped, 2 usage, 3 the bus or config could not be opened.
+Exit codes: 0 stopped, 2 usage, 3 the bus or config could not be opened, 4 internal error.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from typing import Any
 import can
 import click
 
+from agc_rt import console
 from agc_rt.config import build, load
 from agc_rt.errors import AgcError, ConfigError
 from sim_backend.mill import MillNodes, SimulatedMill
@@ -40,6 +41,8 @@ def _node_ids(cfg: Any) -> MillNodes:
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@console.version_option("agc-sim")
+@console.log_level_option("agc-sim")
 @click.option("-c", "--config", "configs", multiple=True, type=click.Path(dir_okay=False),
               help="YAML config file(s), as for agc-run (plant, sensors, run.seed, run.x0, layout).")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="Override one value.")
@@ -48,7 +51,8 @@ def _node_ids(cfg: Any) -> MillNodes:
 @click.option("--channel", default="vcan0", show_default=True, help="CAN channel, e.g. vcan0.")
 @click.option("--clock", type=click.Choice(["sync", "wall"]), default="sync", show_default=True,
               help="sync: simulation time = SYNC count x period; wall: heartbeats on the wall clock.")
-@click.option("--duration", type=float, default=None, help="Stop after this many wall-clock seconds.")
+@click.option("--duration", type=console.seconds(), default=None,
+              help="Stop after this many wall-clock seconds.")
 def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None, interface: str,
          channel: str, clock: str, duration: float | None) -> None:
     """Serve the simulated mill (CiA 402 drive, CiA 406 encoder, CiA 404 pressures) on a CAN bus."""
@@ -61,7 +65,7 @@ def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None, 
         sys.exit(3)
     try:
         bus = can.Bus(interface=interface, channel=channel, ignore_config=True)
-    except (can.CanError, OSError, ValueError, ImportError) as err:
+    except Exception as err:  # python-can raises many kinds for an unknown interface or channel
         click.echo(f"agc-sim: error: cannot open {interface} channel {channel!r}: {err}", err=True)
         sys.exit(3)
     stop = threading.Event()
@@ -83,5 +87,10 @@ def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None, 
     click.echo(f"agc-sim: stopped after {mill.sync_count} SYNCs", err=True)
 
 
+def console_main() -> None:
+    """The ``agc-sim`` console script."""
+    console.main(main, "agc-sim")
+
+
 if __name__ == "__main__":
-    main()
+    console_main()

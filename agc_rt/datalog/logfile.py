@@ -81,7 +81,10 @@ class LogFile:
     def _open_part(self) -> None:
         part = self.stats.parts
         path = part_path(self.first, part)
-        stream = open(path, "wb")  # noqa: SIM115 - closed in _finish_part
+        # part 0 was created exclusively by the control side (McapSink); a later part must not
+        # replace a file either, unless the user asked to overwrite
+        mode = "wb" if part == 0 or self.cfg.overwrite else "xb"
+        stream = open(path, mode)  # noqa: SIM115 - closed in _finish_part
         w = Writer(stream, chunk_size=self.cfg.chunk_size, compression=CompressionType.ZSTD)
         w.start(profile=PROFILE, library=f"agc_rt {self.meta.get('agc_rt_version', '')}".strip())
         run = {**self.meta, "part": str(part), "first_part": self.first.name,

@@ -106,14 +106,10 @@ def run_metadata(cfg: Any | None, writer: str) -> dict[str, str]:
 
 
 def git_describe() -> str:
-    """``git describe --always --dirty`` of the source tree agc_rt runs from, or ``unknown``."""
-    src = Path(agc_rt.__file__).resolve().parent.parent
-    try:
-        out = subprocess.run(["git", "describe", "--always", "--dirty", "--tags"], cwd=src,
-                             capture_output=True, text=True, timeout=5.0, check=False)
-    except (OSError, subprocess.TimeoutExpired):
-        return "unknown"
-    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else "unknown"
+    """``git describe --always --dirty`` of the checkout agc_rt runs from, or ``unknown``."""
+    from agc_rt.console import source_describe
+
+    return source_describe() or "unknown"
 
 
 class McapSink:
@@ -124,14 +120,19 @@ class McapSink:
     :param meta: ``run`` metadata (see :func:`run_metadata`); strings.
     :param config_yaml: the resolved config to embed (metadata ``config``).
     :param diag_fields: the controller's diag keys (learnt from the first record if None).
+    :param reserved: ``path`` was already created empty by :func:`reserve_name` for this sink.
+    :raises FileExistsError: ``path`` exists and ``cfg.overwrite`` is off (nothing is replaced).
     :raises OSError: the log file cannot be created (or the writer process did not start).
     """
 
     def __init__(self, path: Path | str, cfg: LogConfig | None = None, *,
                  meta: dict[str, str] | None = None, config_yaml: str | None = None,
-                 diag_fields: Sequence[str] | None = None) -> None:
+                 diag_fields: Sequence[str] | None = None, reserved: bool = False) -> None:
         self.cfg = cfg = cfg or LogConfig()
         self.path = Path(path)
+        if not reserved:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            _create(self.path, exclusive=not cfg.overwrite)
         meta = dict(meta if meta is not None else run_metadata(None, cfg.writer))
         meta["writer"] = cfg.writer
         #: wait for room instead of dropping (lockstep: virtual time has no deadline)
@@ -487,6 +488,13 @@ def log_config(cfg: Any) -> LogConfig:
     return build(LogConfig, dict(cfg.log), "log")  # type: ignore[no-any-return]
 
 
+def _create(path: Path, exclusive: bool) -> None:
+    """Create ``path`` empty; ``exclusive``: fail if it exists (O_EXCL: atomic, also between
+    processes and, on NFS v3 and later, between hosts)."""
+    flags = os.O_WRONLY | os.O_CREAT | (os.O_EXCL if exclusive else os.O_TRUNC)
+    os.close(os.open(path, flags, 0o644))
+
+
 def start_time_name(folder: Path, now: float | None = None) -> Path:
     """``folder/agc-YYYYmmdd-HHMMSS.mcap`` (local time), with -2, -3 ... if it exists."""
     stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(time.time() if now is None else now))
@@ -496,6 +504,21 @@ def start_time_name(folder: Path, now: float | None = None) -> Path:
         path = folder / f"agc-{stamp}-{n}.mcap"
         n += 1
     return path
+
+
+def reserve_name(folder: Path, now: float | None = None) -> Path:
+    """A start-time name (:func:`start_time_name`) created empty and exclusively, so that two
+    runs started in the same second, in two processes or on two stands sharing ``folder``,
+    never get the same file: the loser of a race takes the next suffix."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for _ in range(10000):
+        path = start_time_name(folder, now)
+        try:
+            _create(path, exclusive=True)
+            return path
+        except FileExistsError:
+            continue
+    raise OSError(f"{folder}: no free log name for this second")
 
 
 def diag_fields_of(cfg: Any) -> tuple[str, ...] | None:
@@ -523,10 +546,17 @@ def build_sink(cfg: Any, path: Path | str | None = None) -> McapSink:
     opts = log_config(cfg)
     if opts.when_full == "auto":
         opts = dataclasses.replace(opts, when_full="wait" if cfg.loop.clock == "lockstep" else "drop")
-    if path is None:
-        path = Path(opts.path) if opts.path else start_time_name(Path(opts.dir))
+    reserved = path is None and not opts.path
     try:
+        if path is None:
+            path = Path(opts.path) if opts.path else reserve_name(Path(opts.dir))
         return McapSink(path, opts, meta=run_metadata(cfg, opts.writer),
-                        config_yaml=yaml_dump(cfg.tree), diag_fields=diag_fields_of(cfg))
+                        config_yaml=yaml_dump(cfg.tree), diag_fields=diag_fields_of(cfg),
+                        reserved=reserved)
+    except FileExistsError:
+        raise ConfigError(f"log.path: {path} exists; a log is never overwritten (another name, "
+                          f"or agc-run --overwrite)") from None
     except OSError as err:
-        raise ConfigError(f"log.path: cannot write the log {path}: {err}") from err
+        where = path if path is not None else opts.dir
+        raise ConfigError(f"log.path: cannot write the log {where}: "
+                          f"{err.strerror or err}") from err

@@ -33,6 +33,7 @@ class LogConfig:
     #: (virtual time has no deadline to miss) and drops in real time
     when_full: Literal["auto", "drop", "wait"] = "auto"
     frames: bool = True  #: log every CAN frame on /can/frames when the hardware has a bus
+    overwrite: bool = False  #: replace existing files (agc-run --overwrite); else never
 
     def __post_init__(self) -> None:
         if not 1024 <= self.chunk_size <= 64 * 2**20:

@@ -139,3 +139,14 @@ def test_arc_lugre_survives_30_percent_errors_in_each_model_parameter() -> None:
 def test_every_scenario_runs_for_every_controller_kind() -> None:
     assert {k[0] for k in MEASURED} == set(SCENARIOS)
     assert {k[2] for k in MEASURED} == {"pid", "fuzzy_imc", "arc_lugre_paper", "arc_lugre"}
+
+
+def test_the_following_error_monitor_was_on_and_far_from_tripping(matrix: dict) -> None:
+    # issue 10: every shipped scenario x tuned controller, fault-free, under the default
+    # following-error bound (base.yaml) -- none tripped (above); the margin, for the record:
+    bound_um = config_for(Job("step-10um", "nominal", Variant("pid", "pid"))) \
+        .safety.max_following_error * 1e6
+    assert bound_um == 50.0
+    motion = [r["summary"]["max_tracking_error_um"] for r in matrix.values()
+              if r["summary"]["max_tracking_error_um"] is not None]
+    assert motion and max(motion) < bound_um / 10

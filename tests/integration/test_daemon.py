@@ -316,8 +316,13 @@ def test_host_stalls_are_counted_and_logged_not_tripped(cfg_factory: Callable[..
         "1 late wake-ups, 45 periods missed, longest gap 46.0 ms",
         "2 late wake-ups, 42 periods missed, longest gap 31.0 ms"]
     lines = out.getvalue().splitlines()
-    assert len(lines) == 3 and lines[-1].startswith("agc-run: t=1.0s ACTIVE ctl=pid")
-    assert "missed=87(" in lines[-1]
+    status = [line for line in lines if "ACTIVE" in line]
+    assert len(status) == 3 and status[-1].startswith("agc-run: t=1.0s ACTIVE ctl=pid")
+    assert "missed=87(" in status[-1]
+    # each window that missed more than 1 % of its periods is also a warning (journal priority 4)
+    assert [line for line in lines if "ACTIVE" not in line] == [
+        "agc-run: warning: missed-period storm: 45 periods missed in 0.5 s (longest gap 46.0 ms)",
+        "agc-run: warning: missed-period storm: 42 periods missed in 0.5 s (longest gap 31.0 ms)"]
 
 
 def test_a_stall_beyond_the_policy_quick_stops() -> None:
@@ -421,7 +426,8 @@ def test_serve_notifies_systemd_and_pets_the_watchdog_from_the_loop(
     assert got.count("WATCHDOG=1") == 10  # every 0.1 s of loop time
     assert sum(g.startswith("STATUS=t=") for g in got) == 4
     assert got[-1] == "STOPPING=1\nSTATUS=stopped (duration)"
-    assert out.getvalue().splitlines()[0] == "agc-run: active: sim at 1000 Hz (lockstep), controller pid"
+    assert out.getvalue().splitlines()[0] == \
+        "agc-run: active: sim at 1000 Hz (lockstep), controller pid, no log"
 
 
 def test_a_loop_that_cannot_keep_its_rate_stops_petting(cfg_factory: Callable[..., AppConfig]) -> None:

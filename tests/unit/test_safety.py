@@ -209,3 +209,50 @@ def test_exceptions_map_to_their_stage_rule(stage: str, rule: Rule, reaction: Re
     finding = SUP.exception(stage, OSError("cable"))
     assert (finding.rule, finding.reaction) == (rule, reaction)
     assert finding.reason == f"exception in {stage}: OSError: cable"
+
+
+# ---- following error (issue 10) ------------------------------------------------------------
+FE = SafetyConfig(max_following_error=50e-6, following_time=0.05)
+FE_SUP = Supervisor(FE, LIM)
+
+
+def follow(errors_um: list[float]) -> tuple[int | None, Finding | None]:
+    """Feed one error per 1 ms cycle; the cycle index of the first finding and the finding."""
+    counters = Counters()
+    for i, e in enumerate(errors_um):
+        meas = with_(x=GOOD.x + e * 1e-6)
+        finding, counters = FE_SUP.assess(meas, Command(1.0), Command(1.0), 1.0, Tick(i, i * DT, DT),
+                                          counters, GOOD.x)
+        if finding is not None:
+            return i, finding
+    return None, None
+
+
+def test_following_error_beyond_the_bound_for_the_time_trips_to_zero_speed() -> None:
+    at, finding = follow([10.0] * 100 + [60.0] * 200)
+    # 50 ms beyond the bound are tolerated; the 51st cycle beyond trips
+    assert at == 100 + 50 and finding is not None
+    assert finding.rule is Rule.FOLLOWING_ERROR and finding.reaction is Reaction.ZERO_SPEED
+    assert finding.reason.startswith("following error +60.0 um: beyond 50 um for 51 ms")
+
+
+def test_following_error_within_the_bound_or_briefly_beyond_never_trips() -> None:
+    assert follow([49.9, -49.9] * 500) == (None, None)
+    assert follow(([80.0] * 40 + [0.0] * 40) * 20) == (None, None)  # bursts shorter than the time
+
+
+def test_an_error_oscillating_through_zero_still_trips() -> None:
+    # a limit cycle of +-142 um (the issue's kp_flow=1e30): beyond 50 um 77 % of the time
+    errors = [142.0 * math.sin(2 * math.pi * 13.0 * i * DT) for i in range(2000)]
+    at, finding = follow(errors)
+    assert finding is not None and finding.rule is Rule.FOLLOWING_ERROR
+    assert at is not None and at < 200
+
+
+def test_following_error_off_and_without_a_reference() -> None:
+    off = Supervisor(SafetyConfig(max_following_error=0.0), LIM)
+    far = with_(x=GOOD.x + 0.01)
+    assert off.assess(far, Command(1.0), Command(1.0), 1.0, TICK, Counters(following=9.0),
+                      GOOD.x)[0] is None
+    assert FE_SUP.assess(far, Command(1.0), Command(1.0), 1.0, TICK, Counters(following=9.0))[0] \
+        is None  # no reference given (not an active cycle): nothing to follow

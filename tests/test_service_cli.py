@@ -1,0 +1,195 @@
+"""Issue 10, the console scripts as a user meets them: every bad input gives one line on stderr
+and its exit code (0 clean, 1 trip, 2 usage, 3 start-up failure or unreadable input, 4 internal
+error), nothing already on disk is lost, and a closed stdout ends quietly.
+
+The scripts run in-process through :func:`agc_rt.console.main`, the same function the installed
+entry points call (tests/test_wheel.py runs the installed ones).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import click
+import pytest
+
+from agc_rt import console
+from agc_rt.cli import agc_log, agc_run
+from agc_rt.ctl import main as agc_ctl
+
+ROOT = Path(__file__).resolve().parents[1]
+SIM = ("--set", "hardware.kind=sim", "--clock", "lockstep")
+
+
+def call(command: click.Command, name: str, *args: str,
+         capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as ex:
+        console.main(command, name, list(args))
+    out, err = capsys.readouterr()
+    return int(ex.value.code or 0), out, err
+
+
+def one_line(err: str, prefix: str) -> str:
+    lines = [line for line in err.splitlines() if not line.startswith(f"{prefix}: t=")
+             and ": active:" not in line]
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"{prefix}: error: ") or lines[0].startswith(f"{prefix}: internal")
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_an_unexpected_exception_is_one_line_and_exit_4(capsys: pytest.CaptureFixture[str]) -> None:
+    @click.command()
+    def broken() -> None:
+        raise KeyError("the bug")
+
+    code, _, err = call(broken, "agc-run", capsys=capsys)
+    assert code == console.EXIT_INTERNAL == 4
+    line = one_line(err, "agc-run")
+    assert line.startswith("agc-run: internal error: KeyError: 'the bug'")
+
+
+def test_version_on_every_command(capsys: pytest.CaptureFixture[str]) -> None:
+    from sim_backend.cli import main as agc_sim
+
+    from agc_rt.cli import agc_replay
+
+    for command, name in ((agc_run, "agc-run"), (agc_log, "agc-log"), (agc_replay, "agc-replay"),
+                          (agc_ctl, "agc-ctl"), (agc_sim, "agc-sim")):
+        code, out, _ = call(command, name, "--version", capsys=capsys)
+        assert code == 0
+        assert out.startswith(f"{name} 0.1.0 (")  # version, then git describe or "not a checkout"
+
+
+def test_undocumented_environment_variables_change_nothing(capsys: pytest.CaptureFixture[str],
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("AGC_CHECK", "1")  # click's auto_envvar_prefix made this a --check
+    monkeypatch.setenv("AGC_QUIET", "1")
+    code, out, _ = call(agc_run, "agc-run", *SIM, "--duration", "0.2", "--no-log", capsys=capsys)
+    assert code == 0 and out.startswith("scenario hold")  # a run with its summary, not a check
+
+
+@pytest.mark.parametrize(("args", "code", "needle"), [
+    (("--duration", "1e308"), 2, "--duration"),
+    (("--duration", "nan"), 2, "not a finite number"),
+    (("--set", "reference={kind: sine, amplitude: 1.0e9}", "--duration", "1"), 3,
+     "reference: refused before the start: position"),
+    (("--set", "run.x0=0.5", "--duration", "1"), 3, "outside the window [1.000, 99.000] mm"),
+    (("--summary", "no/such/dir/s.json", "--duration", "0.1"), 3, "no such directory"),
+])
+def test_bad_run_input_is_one_line_with_its_code(args: tuple[str, ...], code: int, needle: str,
+                                                 capsys: pytest.CaptureFixture[str],
+                                                 tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    got, out, err = call(agc_run, "agc-run", *SIM, "--no-log", *args, capsys=capsys)
+    assert got == code, err
+    assert needle in one_line(err, "agc-run")
+    assert out == ""  # refused before the start: no run, no summary
+
+
+def test_check_refuses_what_the_run_refuses(capsys: pytest.CaptureFixture[str]) -> None:
+    for sets in (["reference={kind: sine, amplitude: 1.0e9}"], ["run.x0=0.5"]):
+        code, _, err = call(agc_run, "agc-run", "--check", "--set", sets[0], capsys=capsys)
+        assert code == 3 and "reference: refused before the start" in one_line(err, "agc-run")
+
+
+def test_a_diverging_controller_trips_on_the_following_error(capsys: pytest.CaptureFixture[str],
+                                                             tmp_path: Path) -> None:
+    summary = tmp_path / "s.json"
+    code, out, err = call(agc_run, "agc-run", *SIM, "--no-log", "--duration", "3", "--set",
+                          "controller.kp_flow=1e30", "--summary", str(summary), capsys=capsys)
+    assert code == 1  # a trip, not a clean stop at 142 um
+    trips = json.loads(summary.read_text())["trips"]
+    assert len(trips) == 1 and trips[0]["reason"].startswith("following error")
+    assert trips[0]["t"] < 0.5 and "does not follow its reference" in trips[0]["reason"]
+    assert "agc-run: error: TRIP at t=" in err  # the journal's error priority
+
+
+def test_log_files_are_never_overwritten(capsys: pytest.CaptureFixture[str],
+                                         tmp_path: Path) -> None:
+    log = tmp_path / "run.mcap"
+    code, out, err = call(agc_run, "agc-run", *SIM, "--duration", "0.2", "--log", str(log),
+                          capsys=capsys)
+    assert code == 0 and f"log {log}" in out and f"log {log}" in err  # summary and start line
+    before = log.read_bytes()
+    code, out, err = call(agc_run, "agc-run", *SIM, "--duration", "0.2", "--log", str(log),
+                          capsys=capsys)
+    assert code == 3 and "the file exists" in one_line(err, "agc-run")
+    assert log.read_bytes() == before
+    code, _, _ = call(agc_run, "agc-run", *SIM, "--duration", "0.3", "--log", str(log),
+                      "--overwrite", "-q", capsys=capsys)
+    assert code == 0 and log.read_bytes() != before
+
+
+def test_default_names_never_collide_even_in_the_same_second(tmp_path: Path) -> None:
+    from agc_rt.datalog.mcap_sink import reserve_name
+
+    now = 1.8e9
+    names = [reserve_name(tmp_path, now) for _ in range(3)]
+    assert len(set(names)) == 3 and all(p.exists() for p in names)
+    assert [p.name for p in names][1:] == [names[0].stem + "-2.mcap", names[0].stem + "-3.mcap"]
+
+
+def test_two_processes_started_together_write_two_whole_logs(tmp_path: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-c", "from agc_rt.cli import agc_run_main; agc_run_main()", *SIM,
+           "--duration", "0.3", "-q"]
+    procs = [subprocess.Popen(cmd, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    errs = [p.communicate(timeout=120)[1] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], errs
+    logs = sorted((tmp_path / "logs").glob("*.mcap"))
+    assert len(logs) == 2
+    from agc_rt import logtools
+
+    for log in logs:
+        info = logtools.info(str(log))
+        assert info.finished
+        assert [c.messages for c in info.channels if c.topic == "/agc/cycle"] == [300]
+
+
+def test_log_tools_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    log = tmp_path / "run.mcap"
+    assert call(agc_run, "agc-run", *SIM, "--duration", "0.2", "--log", str(log), "-q",
+                capsys=capsys)[0] == 0
+    code, _, err = call(agc_log, "agc-log", "cat", str(log), "--end", "1e300", capsys=capsys)
+    assert code == 2 and "--end" in one_line(err, "agc-log")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(log.read_bytes()[:600])  # the header and metadata, no message
+    code, out, err = call(agc_log, "agc-log", "recover", str(cut), capsys=capsys)
+    assert code == 3 and "kept nothing" in out and "kept nothing" in one_line(err, "agc-log")
+
+
+def test_a_closed_stdout_ends_quietly(tmp_path: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    log = tmp_path / "run.mcap"
+    subprocess.run([sys.executable, "-c", "from agc_rt.cli import agc_run_main; agc_run_main()",
+                    *SIM, "--duration", "0.5", "--log", str(log), "-q"], env=env, check=True,
+                   capture_output=True)
+    r = subprocess.run(f"{sys.executable} -c 'from agc_rt.cli import agc_log_main; agc_log_main()'"
+                       f" cat {log} | head -2", shell=True, env=env, capture_output=True,
+                       text=True, executable="/bin/bash")
+    assert len(r.stdout.splitlines()) == 2 and r.stderr == ""
+    r = subprocess.run(f"set -o pipefail; {sys.executable} -c 'from agc_rt.cli import "
+                       f"agc_log_main; agc_log_main()' cat {log} | head -2 >/dev/null",
+                       shell=True, env=env, capture_output=True, text=True,
+                       executable="/bin/bash")
+    assert r.returncode == 0 and r.stderr == ""
+
+
+def test_agc_ctl_refuses_a_non_finite_duration(capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = call(agc_ctl, "agc-ctl", "move", "82.1mm", "-d", "nan", capsys=capsys)
+    assert code == 2 and "not a finite number" in one_line(err, "agc-ctl")
+
+
+def test_agc_sim_on_an_unknown_interface_is_exit_3(capsys: pytest.CaptureFixture[str]) -> None:
+    from sim_backend.cli import main as agc_sim
+
+    code, _, err = call(agc_sim, "agc-sim", "--interface", "bogus", "--duration", "0.1",
+                        capsys=capsys)
+    assert code == 3 and "cannot open bogus" in one_line(err, "agc-sim")
