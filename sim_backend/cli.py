@@ -21,7 +21,7 @@ from typing import Any
 import can
 import click
 
-from agc_rt import console
+import agc_rt.console as console
 from agc_rt.config import build, load
 from agc_rt.errors import AgcError, ConfigError
 from sim_backend.mill import MillNodes, SimulatedMill

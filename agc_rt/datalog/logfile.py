@@ -10,6 +10,7 @@ frame on), then zstd chunks of at most ``chunk_size`` bytes, flushed to the OS e
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import os
 import time
@@ -18,9 +19,11 @@ from typing import IO, Any, Callable, Mapping, Sequence
 
 from mcap.writer import CompressionType, Writer
 
-from agc_rt.datalog import schema
+from agc_rt.datalog import retention, schema
 from agc_rt.datalog.options import LogConfig
 from agc_rt.types import CycleRecord
+
+log = logging.getLogger(__name__)
 
 CYCLE_TOPIC = "/agc/cycle"
 EVENT_TOPIC = "/agc/events"
@@ -28,6 +31,10 @@ FRAME_TOPIC = "/can/frames"
 PROFILE = ""  #: no well-known MCAP profile fits; readers key on the schema names
 ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
+RETENTION_EVERY = 1.0  #: [s] wall time between retention checks while a part is written
+#: [B] low free space rotates only a part at least this big (a disk that stays full must not
+#: turn into a rotation every second)
+MIN_PART_FOR_SPACE = 1_000_000
 
 
 def part_path(first: Path, part: int) -> Path:
@@ -75,6 +82,12 @@ class LogFile:
         self._stream: IO[bytes] | None = None
         self._writer: Writer | None = None
         self.first.parent.mkdir(parents=True, exist_ok=True)
+        self._t_last = 0.0  #: [s] log time of the last cycle (retention events carry it)
+        policy = retention.Retention(
+            self.first.parent, cfg.keep_gb, cfg.keep_days, cfg.min_free_gb,
+            None if cfg.rotate_mb is None else cfg.rotate_mb * 1e6, self._deleted)
+        self.retention = policy if policy.active else None
+        self._retention_wall = clock()
         self._open_part()
 
     # ---- parts
@@ -106,8 +119,18 @@ class LogFile:
         self._part_bytes0 = self.stats.bytes
         self._last_flush_t: float | None = None
         self._last_flush_wall = self._last_fsync_wall = self.clock()
+        retention.hold(stream)  # retention (here or in another run) never deletes this part
         self.flush()  # header, metadata and schemas reach the disk before any cycle
+        if self.retention is not None:
+            self.retention.check(opening=True)
 
+    def _deleted(self, d: retention.Deletion) -> None:
+        """Each file retention deleted is an event in the current part (and a journal line)."""
+        log.info("log retention: deleted %s (%.1f MB) for log.%s", d.path, d.size / 1e6, d.why)
+        self.event(self._t_last, "retention",
+                   f"deleted {d.path.name} ({d.size / 1e6:.1f} MB, {d.age_s / 86400:.2f} days "
+                   f"old) for log.{d.why}", {"file": d.path.name, "bytes": d.size,
+                                              "age_s": d.age_s, "rule": d.why})
     def _register(self, topic: str, name: str, json_schema: dict[str, Any]) -> int:
         assert self._writer is not None
         sid = self._writer.register_schema(name=name, encoding=SCHEMA_ENCODING,
@@ -137,7 +160,11 @@ class LogFile:
         too_big = cfg.rotate_mb is not None and self._stream.tell() >= cfg.rotate_mb * 1e6
         too_long = (cfg.rotate_s is not None and self._part_t0 is not None
                     and t - self._part_t0 >= cfg.rotate_s)
-        if too_big or too_long:
+        low_space = False
+        if self.retention is not None and self.clock() - self._retention_wall >= RETENTION_EVERY:
+            self._retention_wall = self.clock()
+            low_space = self.retention.check() and self._stream.tell() >= MIN_PART_FOR_SPACE
+        if too_big or too_long or low_space:
             self._finish_part()
             self._open_part()
 
@@ -158,6 +185,7 @@ class LogFile:
         """One cycle from its flat values (``CycleCodec.keys`` order: seq and t first)."""
         assert self._writer is not None and self.codec is not None and self._cycle_ch is not None
         seq, t = int(values[0]), float(values[1])
+        self._t_last = t
         if self._part_t0 is None:
             self._part_t0 = t
         ns = _ns(t)

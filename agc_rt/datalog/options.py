@@ -34,6 +34,11 @@ class LogConfig:
     when_full: Literal["auto", "drop", "wait"] = "auto"
     frames: bool = True  #: log every CAN frame on /can/frames when the hardware has a bus
     overwrite: bool = False  #: replace existing files (agc-run --overwrite); else never
+    #: retention of the log folder (agc_rt.datalog.retention; None = no bound): the folder's
+    #: total [GB], the age of a finished part [days], the free space kept on its disk [GB]
+    keep_gb: float | None = None
+    keep_days: float | None = None
+    min_free_gb: float | None = 1.0
 
     def __post_init__(self) -> None:
         if not 1024 <= self.chunk_size <= 64 * 2**20:
@@ -48,5 +53,13 @@ class LogConfig:
                 raise ConfigError(f"log.{name}: must be > 0 or null, got {value}")
         if not 16 <= self.queue_size <= 2**22:
             raise ConfigError(f"log.queue_size: must be within [16, 4194304], got {self.queue_size}")
+        for name in ("keep_gb", "keep_days", "min_free_gb"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"log.{name}: must be > 0 or null, got {value}")
+        if self.keep_gb is not None and (
+                self.rotate_mb is None or self.rotate_mb * 1e6 * 3 > self.keep_gb * 1e9):
+            raise ConfigError(f"log.keep_gb: must hold at least 3 parts of log.rotate_mb "
+                              f"({self.rotate_mb} MB), got {self.keep_gb} GB")
         if self.path is not None and not self.path.strip():
             raise ConfigError("log.path: must not be empty (use null for a start-time name)")

@@ -161,7 +161,9 @@ def lower_priority() -> None:
 def main(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    from agc_rt import journal
 
+    journal.setup("agc-run log writer", "info")  # retention deletions reach the journal too
     pipe = _Pipe(sys.stdin.fileno())
     try:
         start = pipe.read_blocking()

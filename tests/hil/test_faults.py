@@ -27,7 +27,10 @@ from sim_backend.nodes import DriveState
 
 T_FAULT = 0.1
 K_FAULT = 100
-SETS = ("controller.kind=pid", "reference.kind=hold", "reference.x0=0.085", "loop.duration=0.5")
+#: a 3 mm step at t = 0 drives the cylinder fast into the fault; the following-error rule would
+#: trip on that step first, so it is off here (tests/unit/test_safety.py has it)
+SETS = ("controller.kind=pid", "reference.kind=hold", "reference.x0=0.085", "loop.duration=0.5",
+        "safety.max_following_error=0")
 SAFE = (DriveState.SWITCH_ON_DISABLED, DriveState.FAULT)
 
 

@@ -78,8 +78,9 @@ def record(fault: str, **fields: Any) -> None:
 def test_sigterm_ramps_down_disables_and_finishes_the_log(tmp_path: Path) -> None:
     # the PID drives the piston 30 mm (reference.x0): the motor runs near the command limit
     # for about a second when the signal comes
+    # (a 27 mm step at t = 0: the following-error rule would trip on it, so it is off here)
     proc = agc_run(tmp_path, "--duration", "100000", "--set", "controller.kind=pid",
-                   "--set", "reference.x0=0.055")
+                   "--set", "reference.x0=0.055", "--set", "safety.max_following_error=0")
     try:
         assert proc.stderr is not None
         wait_status(proc.stderr, 0.1)

@@ -16,7 +16,8 @@ ALLOWED = {
     "drivers": ("agc_rt.types", "agc_rt.interfaces", "agc_rt.errors", "agc_rt.model",
                 "agc_rt.config", "drivers"),
     "sim_backend": ("agc_rt.types", "agc_rt.interfaces", "agc_rt.errors", "agc_rt.model",
-                    "agc_rt.config", "agc_rt.control.lugre", "agc_rt.cli", "sim_backend",
+                    "agc_rt.config", "agc_rt.control.lugre", "agc_rt.cli", "agc_rt.console",
+                    "sim_backend",
                     "drivers"),
     "agc_rt": ("agc_rt",),
 }
