@@ -9,10 +9,10 @@ from typing import Any, Callable
 
 from agc_rt import registry
 from agc_rt.config import CONFIG_DIR, AppConfig, ConfigError, build, deep_merge, read_yaml
+from agc_rt.cycle.loop import ControlLoop, LoopResult
+from agc_rt.cycle.metrics import MetricsAccumulator
+from agc_rt.cycle.timing import HardwarePacedPacer, PeriodicPacer, SteppedPacer
 from agc_rt.interfaces import Controller, CycleSink, Hardware, Pacer, ReferenceSource
-from agc_rt.loop import ControlLoop, LoopResult
-from agc_rt.metrics import MetricsAccumulator
-from agc_rt.timing import HardwarePacedPacer, PeriodicPacer, SteppedPacer
 from agc_rt.types import CycleRecord
 
 
@@ -54,12 +54,12 @@ def make_reference(cfg: AppConfig) -> ReferenceSource:
 
 def check_reference(cfg: AppConfig, reference: ReferenceSource) -> None:
     """Refuse a configured reference that leaves the stroke window or asks for more speed or
-    acceleration than the hydraulics deliver (agc_rt.reference_limits), over the run's
+    acceleration than the hydraulics deliver (agc_rt.cycle.reference_limits), over the run's
     duration (or the first ``OPEN_HORIZON`` seconds of an open-ended run).
 
     :raises ConfigError: naming ``reference`` and what is wrong.
     """
-    from agc_rt.reference_limits import OPEN_HORIZON, ReferenceLimits
+    from agc_rt.cycle.reference_limits import OPEN_HORIZON, ReferenceLimits
 
     horizon = cfg.loop.duration or OPEN_HORIZON
     why = ReferenceLimits.of(cfg).violation(reference, 0.0, horizon, cfg.loop.dt)

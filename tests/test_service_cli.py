@@ -145,7 +145,7 @@ def test_two_processes_started_together_write_two_whole_logs(tmp_path: Path) -> 
     assert [p.returncode for p in procs] == [0, 0], errs
     logs = sorted((tmp_path / "logs").glob("*.mcap"))
     assert len(logs) == 2
-    from agc_rt import logtools
+    from agc_rt.datalog import logtools
 
     for log in logs:
         info = logtools.info(str(log))
