@@ -22,6 +22,11 @@ def make_controller(cfg: AppConfig) -> Controller[Any]:
     return cls(config, cfg.nominal_model, cfg.loop.dt)  # type: ignore[no-any-return]
 
 
+def controller_config(kind: str, options: dict[str, Any]) -> Any:
+    """The Config record a ``kind`` controller is built from. :raises ConfigError:"""
+    return build(registry.load("controller", kind).Config, options, "controller")
+
+
 def controller_factory(cfg: AppConfig) -> Callable[[str], Controller[Any]]:
     """``kind -> Controller`` for choosing the controller at run time. The configured kind gets
     its configured options; another kind gets ``configs/controller/<kind>.yaml`` if it exists,
@@ -31,16 +36,31 @@ def controller_factory(cfg: AppConfig) -> Callable[[str], Controller[Any]]:
     def make(kind: str) -> Controller[Any]:
         if kind == cfg.kind("controller"):
             return make_controller(cfg)
-        preset = CONFIG_DIR / "controller" / f"{kind}.yaml"
-        options: dict[str, Any] = read_yaml(preset) if preset.exists() else {}
-        options = dict(options.get("controller", options))
-        options.pop("kind", None)
-        own = cfg.controller.get(kind)
-        if isinstance(own, dict):
-            options = deep_merge(options, own)
-        return make_controller(dataclasses.replace(cfg, controller={"kind": kind, kind: options}))
+        return build_controller(cfg, kind, controller_options(cfg, kind))
 
     return make
+
+
+def controller_options(cfg: AppConfig, kind: str) -> dict[str, Any]:
+    """The options :func:`controller_factory` builds ``kind`` with (see there)."""
+    if kind == cfg.kind("controller"):
+        return dict(cfg.options("controller"))
+    preset = CONFIG_DIR / "controller" / f"{kind}.yaml"
+    options: dict[str, Any] = read_yaml(preset) if preset.exists() else {}
+    options = dict(options.get("controller", options))
+    options.pop("kind", None)
+    own = cfg.controller.get(kind)
+    if isinstance(own, dict):
+        options = deep_merge(options, own)
+    return options
+
+
+def build_controller(cfg: AppConfig, kind: str, options: dict[str, Any]) -> Controller[Any]:
+    """A ``kind`` controller from ``options``, validated like the config file's section.
+
+    :raises ConfigError: unknown kind or a bad option (the message names the key).
+    """
+    return make_controller(dataclasses.replace(cfg, controller={"kind": kind, kind: options}))
 
 
 def make_reference(cfg: AppConfig) -> ReferenceSource:

@@ -120,7 +120,7 @@ def _finish(ctx: click.Context, reply: dict[str, Any]) -> None:
               help="Seconds to wait for an answer.")
 @click.pass_context
 def main(ctx: click.Context, socket_path: str | None, as_json: bool, timeout: float) -> None:
-    """Command a running agc-run: status, move, hold, stop, start, reset, controller."""
+    """Command a running agc-run: status, move, hold, stop, start, reset, controller, get, set."""
     ctx.obj = {"socket": socket_path, "json": as_json, "timeout": timeout}
 
 
@@ -190,3 +190,29 @@ _simple("reset", "Clear a trip (the drive stays disabled until start).")
 def controller(ctx: click.Context, kind: str) -> None:
     """Choose the controller for the next run (while stopped or tripped)."""
     _finish(ctx, _send(ctx, {"cmd": "controller", "kind": kind}))
+
+
+@main.command()
+@click.argument("name", required=False)
+@click.pass_context
+def get(ctx: click.Context, name: str | None) -> None:
+    """Print a run-time parameter (e.g. controller.k1), or all that can be set now."""
+    reply = _send(ctx, {"cmd": "get", "name": name} if name else {"cmd": "params"})
+    if reply.get("ok") and not ctx.obj["json"]:
+        value = reply.get("message")
+        if isinstance(value, dict):
+            click.echo("\n".join(f"{k:<28} {'derived' if v is None else format(v, '.6g')}"
+                                  for k, v in value.items()))
+        else:
+            click.echo("derived" if value is None else format(value, ".6g"))
+        return
+    _finish(ctx, reply)
+
+
+@main.command(name="set")
+@click.argument("name")
+@click.argument("value", type=float)
+@click.pass_context
+def set_param(ctx: click.Context, name: str, value: float) -> None:
+    """Set a run-time parameter from the next cycle (e.g. agc-ctl set controller.kp_flow 250)."""
+    _finish(ctx, _send(ctx, {"cmd": "set", "name": name, "value": value}))

@@ -31,6 +31,7 @@ from agc_rt.interfaces import CycleSink
 from agc_rt.loop import ControlLoop
 from agc_rt.lifecycle import StopLatch
 from agc_rt.operator import Operator
+from agc_rt.params import RuntimeParams
 from agc_rt.systemd import SystemdNotifier, WatchdogGate
 from agc_rt.types import CycleRecord
 
@@ -186,7 +187,7 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
         house = Housekeeping(cfg, loop, server=server, notifier=notifier, out=out,
                              user_tick=on_tick)
         operator = Operator(loop, cfg.control, cfg.safety, cfg.control.v_max or default_v_max(cfg),
-                            timing=house.timing)
+                            timing=house.timing, params=RuntimeParams(loop, cfg))
         if server is not None:
             server.handler = operator.handle
         loop.on_tick = house.on_tick

@@ -37,6 +37,10 @@ from agc_rt.setpoint import Move, SetpointReference
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick, Verdict
 
 SAFE_COMMAND = Command(0.0, enable=False)
+#: [s] a controller switch while active fades the old command into the new one with this time
+#: constant (bumpless hand-over; ``set_controller``), until the difference is below HANDOVER_END
+HANDOVER_TAU = 0.05
+HANDOVER_END = 1.0e-6  #: [rad/s]
 _NO_COMMAND = Command(math.nan, enable=False)  #: "raw" of a cycle without a controller update
 _NAN = math.nan
 
@@ -112,6 +116,10 @@ class ControlLoop:
         self._handled_stops = 0
         self._errors_seen: set[str] = set()
         self._deactivate_failed = False
+        #: [rad/s] after a controller switch while active: the old command minus the new one,
+        #: added to the new controller's command and faded out (None: no hand-over running;
+        #: nan: to be measured at the first cycle of the new controller)
+        self._handover: float | None = None
 
     # ---- the run ---------------------------------------------------------------------------
     def run(self, duration: float | None = None) -> LoopResult:
@@ -227,6 +235,8 @@ class ControlLoop:
         if self.ctrl_state is None:
             self.ctrl_state = self.controller.reset(meas, ref)
         step = self.controller.update(self.ctrl_state, meas, ref, tick.dt)
+        if self._handover is not None:
+            step = step._replace(command=self._handover_command(step.command))
         self._stage = "supervisor"
         applied, clipped = limits_mod.shape(step.command, self.last_applied, tick.dt, self.limits)
         finding, self.counters = self.supervisor.assess(meas, step.command, applied,
@@ -452,6 +462,7 @@ class ControlLoop:
                 from err
         self.setpoint.hold(meas.x)
         self.ctrl_state, self.counters, self.last_applied = None, Counters(), 0.0
+        self._handover = None
         self.lifecycle.fire(Transition.START)
 
     def stop(self) -> None:
@@ -507,10 +518,18 @@ class ControlLoop:
                     f"{move.duration:g} s", x_to=move.x_to, duration=move.duration)
 
     def set_controller(self, kind: str) -> None:
-        """Choose the controller for the next run. :raises Refused: active, or unknown kind."""
-        if self.lifecycle.state not in (State.CONFIGURED, State.TRIPPED):
-            raise Refused(f"cannot change the controller while {self.lifecycle.state.value} "
-                          f"(stop first)")
+        """Choose the controller: for the next run, or, while ACTIVE and holding (the set-point
+        at rest), from the next cycle on: the new controller starts from the measured state as
+        at ``start`` (its ``reset``: bumpless at rest).
+
+        :raises Refused: stopping, moving, or an unknown kind.
+        """
+        state = self.lifecycle.state
+        if state is State.ACTIVE and self.setpoint.moving(self.t):
+            raise Refused("cannot change the controller while the set-point is moving; wait, "
+                          "or send hold")
+        if state not in (State.CONFIGURED, State.TRIPPED, State.ACTIVE):
+            raise Refused(f"cannot change the controller while {state.value}")
         if self.controller_factory is None:
             raise Refused("this loop cannot build controllers")
         try:
@@ -520,8 +539,27 @@ class ControlLoop:
         self.controller, self.controller_kind = controller, kind
         self._diag_nan = self._nan_diag(controller)
         self.ctrl_state = None
-        self.event("controller", f"controller {kind}", controller=kind,
-                    diag_fields=list(getattr(controller, "diag_fields", ())))
+        self._handover = _NAN if state is State.ACTIVE else None
+        now = " (active: takes over at the next cycle)" if state is State.ACTIVE else ""
+        self.event("controller", f"controller {kind}{now}", controller=kind,
+                    diag_fields=list(getattr(controller, "diag_fields", ())),
+                    seq=self.tick.seq, active=state is State.ACTIVE)
+
+    def _handover_command(self, cmd: Command) -> Command:
+        """The new controller's command plus the fading difference to the old one's."""
+        offset = self._handover
+        assert offset is not None
+        if offset != offset:  # the first cycle: continue from the last applied command
+            offset = self.last_applied - cmd.omega if math.isfinite(cmd.omega) else 0.0
+        else:
+            offset *= math.exp(-self.pacer_dt() / HANDOVER_TAU)
+        self._handover = offset if abs(offset) > HANDOVER_END else None
+        return Command(cmd.omega + offset, cmd.enable)
+
+    def retune(self, controller: Controller[Any], state: Any) -> None:
+        """Run ``controller`` (same kind, new parameters) from the next cycle, continuing from
+        ``state`` (see :mod:`agc_rt.params`). Between cycles only."""
+        self.controller, self.ctrl_state = controller, state
 
     def _fault_free(self, action: str) -> Measurement:
         meas = self.last_meas

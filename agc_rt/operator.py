@@ -15,6 +15,7 @@ from typing import Any, Callable, Mapping
 from agc_rt.config import ControlConfig, SafetyConfig
 from agc_rt.lifecycle import Refused, State
 from agc_rt.loop import ControlLoop
+from agc_rt.params import RuntimeParams
 from agc_rt.setpoint import SCURVE_PEAK_SPEED
 
 PROTOCOL = 1
@@ -28,6 +29,9 @@ COMMANDS: dict[str, dict[str, str]] = {
     "start": {},
     "reset": {},
     "controller": {"kind": "string"},
+    "params": {},
+    "get": {"name": "string"},
+    "set": {"name": "string", "value": "number"},
 }
 
 
@@ -52,20 +56,37 @@ class Operator:
 
     :param v_max: [m/s] peak speed of a move (``control.v_max`` or its default).
     :param timing: extra status fields from the daemon's housekeeping (window lateness etc.).
+    :param params: the run-time parameters (``get``, ``set``, ``params``); None refuses them.
     """
 
     def __init__(self, loop: ControlLoop, control: ControlConfig, safety: SafetyConfig,
-                 v_max: float, timing: Callable[[], dict[str, Any]] | None = None) -> None:
+                 v_max: float, timing: Callable[[], dict[str, Any]] | None = None,
+                 params: RuntimeParams | None = None) -> None:
         self.loop, self.control, self.safety = loop, control, safety
         self.v_max = v_max
         self.timing = timing
-        self.x_lo = safety.x_min + control.move_margin
-        self.x_hi = safety.x_max - control.move_margin
+        self.params = params
+        self._by = ""
+
+    @property
+    def x_lo(self) -> float:
+        """[m] lowest move target (the position limits can change at run time)."""
+        return self.loop.safety.x_min + self.control.move_margin
+
+    @property
+    def x_hi(self) -> float:
+        return self.loop.safety.x_max - self.control.move_margin
 
     # ---- the entry point -------------------------------------------------------------------
-    def handle(self, request: Any) -> dict[str, Any]:
-        """Answer one request. Never raises."""
+    def handle(self, request: Any, by: str = "") -> dict[str, Any]:
+        """Answer one request. Never raises.
+
+        :param by: who asks (e.g. ``opcua:alice@127.0.0.1:50123``); when given, the request and
+            its outcome are logged as a ``request`` event with it.
+        """
         rid = request.get("id") if isinstance(request, Mapping) else None
+        cmd: Any = request.get("cmd") if isinstance(request, Mapping) else None
+        self._by = by
         try:
             cmd, args = self.parse(request)
             message = getattr(self, f"do_{cmd}")(**args)
@@ -74,6 +95,10 @@ class Operator:
             reply = {"ok": False, "error": str(err)}
         except Exception as err:  # a bug must not take the loop down
             reply = {"ok": False, "error": f"internal error: {type(err).__name__}: {err}"}
+        finally:
+            self._by = ""
+        if by:
+            self._log_request(by, cmd, request, reply)
         try:
             reply["status"] = self.status()
         except Exception as err:
@@ -83,6 +108,14 @@ class Operator:
         if rid is not None:
             reply["id"] = rid if _json_safe(rid) else None  # NaN/inf cannot be echoed in JSON
         return reply
+
+    def _log_request(self, by: str, cmd: Any, request: Any, reply: Mapping[str, Any]) -> None:
+        args = {k: v for k, v in request.items() if k not in ("cmd", "id")} \
+            if isinstance(request, Mapping) else {}
+        outcome = "done" if reply["ok"] else f"refused: {reply['error']}"
+        self.loop.event("request", f"{cmd} by {by}: {outcome}", by=by, cmd=str(cmd),
+                        args=args if _json_safe(args) else str(args), ok=bool(reply["ok"]),
+                        error=reply.get("error", ""))
 
     @staticmethod
     def parse(request: Any) -> tuple[str, dict[str, Any]]:
@@ -161,7 +194,23 @@ class Operator:
 
     def do_controller(self, kind: str) -> str:
         self.loop.set_controller(kind)
+        if self.loop.state is State.ACTIVE:
+            return f"controller {kind} takes over at the next cycle, holding the set-point"
         return f"controller {kind} chosen for the next run (send start)"
+
+    def _params(self) -> RuntimeParams:
+        if self.params is None:
+            raise Refused("run-time parameters are not available here")
+        return self.params
+
+    def do_params(self) -> dict[str, float | None]:
+        return self._params().all()
+
+    def do_get(self, name: str) -> float | None:
+        return self._params().get(name)
+
+    def do_set(self, name: str, value: float) -> str:
+        return self._params().set(name, value, by=self._by or "control socket")
 
     # ---- status ------------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:

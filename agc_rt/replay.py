@@ -34,12 +34,16 @@ import numpy as np
 from agc_rt import bringup
 from agc_rt.config import AppConfig, apply_set, resolve, yaml_load
 from agc_rt.datalog.logfile import CYCLE_TOPIC
-from agc_rt.datalog.reader import LogScan, codec_for
+from agc_rt.datalog.logfile import EVENT_TOPIC
+from agc_rt.datalog.memory_sink import Event
+from agc_rt.datalog.reader import LogScan, codec_for, decode_event
 from agc_rt.registry import CONTROLLERS
 from agc_rt.datalog.schema import CycleCodec, LogFormatError
 from agc_rt.errors import ConfigError
 from agc_rt.logtools import damage_note
+from agc_rt.lifecycle import Refused
 from agc_rt.loop import ControlLoop
+from agc_rt.params import EVENT as PARAM_EVENT, RuntimeParams
 from agc_rt.metrics import MetricsAccumulator
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick
 
@@ -301,6 +305,7 @@ class ReplayComparison:
         self.keep = keep_series
         self._diag_keys = [f"diag_{k}" for k in codec.diag_fields]
         self._diag_same_keys: bool | None = None
+        self._diag_keyset = set(codec.diag_fields)
         self.cols: dict[str, array] = {k: array("d") for k in  # type: ignore[type-arg]
                                        ("raw", "applied", "old_raw", "old_applied")}
         self.ints: dict[str, array] = {k: array("q") for k in  # type: ignore[type-arg]
@@ -332,7 +337,11 @@ class ReplayComparison:
             if self._diag_same_keys is None:
                 self._diag_same_keys = tuple(rec.diag) == self.codec.diag_fields
             if self._diag_same_keys:
-                self.diag_new.extend(rec.diag.values())
+                if rec.diag.keys() == self._diag_keyset:
+                    self.diag_new.extend(rec.diag.values())
+                else:  # after a controller switch: the log's layout, NaN where a key is missing
+                    self.diag_new.extend([rec.diag.get(k, math.nan)  # type: ignore[misc]
+                                          for k in self.codec.diag_fields])
                 self.diag_old.extend([v[k] for k in self._diag_keys])
         if self.metrics is not None:
             self.metrics.add(self.codec.unflatten(v))
@@ -478,7 +487,14 @@ def _replay(run: LoggedRun, cycles: Iterator[Cycle], notes: list[str],
     sink = ReplayComparison(feed, run.codec, keep_series, metrics)
     loop = ControlLoop(ReplayHardware(feed), ctrl, ReplayReference(feed), sink,
                        ReplayPacer(feed, cfg.loop.dt), cfg.limits, cfg.safety,
-                       should_stop=lambda: feed.at_end)
+                       should_stop=lambda: feed.at_end, controller_kind=cfg.kind("controller"),
+                       controller_factory=bringup.controller_factory(cfg))
+    changes = runtime_changes(run.paths)
+    if changes and same:
+        loop.on_tick = _apply_changes(loop, RuntimeParams(loop, cfg), changes, notes)
+    elif changes:
+        notes.append(f"{sum(map(len, changes.values()))} run-time change(s) in the log not "
+                     f"applied: they were made to the logged controller and config")
     t0 = time.perf_counter()
     result = loop.run(None)  # closes the sink: the last block is compared
     elapsed = time.perf_counter() - t0
@@ -489,6 +505,47 @@ def _replay(run: LoggedRun, cycles: Iterator[Cycle], notes: list[str],
     return ReplayResult(run, cfg.kind("controller"), same, sink.cmp, logged, stopped,
                         result.trip, metrics.summary() if metrics else {}, duration, elapsed,
                         notes, sink.series)
+
+
+RUNTIME_EVENTS = (PARAM_EVENT, "controller")  #: the events a replay re-applies
+
+
+def runtime_changes(paths: Sequence[Path]) -> dict[int, list[Event]]:
+    """The parameter changes and controller switches of a log, by the ``seq`` of the cycle
+    after which the loop made them (a pass over the events of every part)."""
+    out: dict[int, list[Event]] = {}
+    for path in paths:
+        with LogScan(path) as scan:
+            for m in scan.messages():
+                if scan.topic(m.channel_id) != EVENT_TOPIC:
+                    continue
+                try:
+                    ev = decode_event(m.data)
+                except LogFormatError:
+                    continue  # a damaged event: doctor reports it
+                seq = ev.fields.get("seq")
+                if ev.kind in RUNTIME_EVENTS and isinstance(seq, int):
+                    out.setdefault(seq, []).append(ev)
+    return out
+
+
+def _apply_changes(loop: ControlLoop, params: RuntimeParams, changes: dict[int, list[Event]],
+                   notes: list[str]) -> Any:
+    """The replay loop's ``on_tick``: after cycle ``seq``, make that cycle's logged changes."""
+
+    def on_tick(rec: CycleRecord) -> None:
+        for ev in changes.get(rec.tick.seq, ()):
+            try:
+                if ev.kind == PARAM_EVENT:
+                    params.set(str(ev.fields["name"]), ev.fields["value"],
+                               by=f"replay of {ev.fields.get('by', '')}")
+                else:
+                    loop.set_controller(str(ev.fields["controller"]))
+            except (Refused, KeyError) as err:
+                notes.append(f"seq {rec.tick.seq}: the logged change {ev.message!r} could not "
+                             f"be made again: {err}")
+
+    return on_tick
 
 
 def _count(it: Iterator[Any]) -> int:

@@ -160,8 +160,8 @@ def test_stop_reset_start_and_controller_choice_over_the_socket(
         assert code == 0 and "chosen for the next run" in out, err
         code, out, _ = ctl(sock_path, "start")
         assert code == 0 and out.startswith("active: holding ")  # where the cylinder stands
-        code, _, err = ctl(sock_path, "controller", "pid")
-        assert code == 1 and "cannot change the controller while active (stop first)" in err
+        code, out, err = ctl(sock_path, "controller", "fuzzy_imc")  # holding: hands over now
+        assert code == 0 and "takes over at the next cycle" in out, err
         code, out, _ = ctl(sock_path, "stop")
         assert code == 0 and out.startswith("stopping")
         stopped = wait_status(sock_path, lambda s: s["state"] == "configured")
@@ -195,8 +195,6 @@ BAD = [
     ("too long", {"cmd": "move", "x": 0.0821, "duration": 1e5}, "duration 100000 s outside"),
     ("reset active", {"cmd": "reset"}, "cannot reset while active"),
     ("start active", {"cmd": "start"}, "cannot start while active"),
-    ("controller active", {"cmd": "controller", "kind": "pid"},
-     "cannot change the controller while active (stop first)"),
     ("empty kind", {"cmd": "controller", "kind": ""},
      "bad request: controller.kind must be a non-empty string"),
 ]
@@ -226,6 +224,9 @@ def test_bad_requests_are_refused_with_a_reason_and_change_nothing(
             before = snapshot(op)
             replies["while moving"] = (op.handle({"cmd": "move", "x": 0.0823, "duration": 0.5}),
                                        before, snapshot(op))
+            before = snapshot(op)
+            replies["controller while moving"] = (op.handle({"cmd": "controller", "kind": "pid"}),
+                                                  before, snapshot(op))
 
     def assembled(parts: Assembly, op: Operator) -> None:
         box["op"] = op
@@ -242,6 +243,10 @@ def test_bad_requests_are_refused_with_a_reason_and_change_nothing(
     moving, before, after = replies["while moving"]
     assert not moving["ok"] and before == after
     assert moving["error"].startswith("the set-point is moving for 0.5 s more; wait, or send hold")
+    switch, before, after = replies["controller while moving"]
+    assert not switch["ok"] and before == after
+    assert switch["error"] == ("cannot change the controller while the set-point is moving; "
+                               "wait, or send hold")
     assert outcome.result.trips == []
 
 

@@ -1,0 +1,221 @@
+"""Parameters changed at run time: a whitelist, validated like the config, applied between cycles.
+
+A name is the dotted config key: ``controller.<option>`` for the running controller's options,
+``limits.<field>`` and ``safety.<field>`` for the supervisor's (:data:`SUPERVISOR`). Only the
+names in :data:`CONTROLLER` (per kind) and :data:`SUPERVISOR` can be set; docs/daemon.md lists
+them with their rules.
+
+:meth:`RuntimeParams.set` runs on the loop thread between two cycles (the operator's requests
+do), so a change takes effect at the next cycle boundary. It
+
+1. checks the name against the whitelist and the value (a finite number);
+2. builds the new controller (``bringup.build_controller``) or the new ``limits`` / ``safety``
+   section (``dataclasses.replace``, which runs the section's own checks), so a value is
+   accepted or refused by exactly the rules a config file meets;
+3. refuses what is unsafe now, with the reason: any change while the set-point is moving (the
+   integral hand-over below assumes a resting reference), a position limit that the set-point
+   or the cylinder is beyond, a pressure limit below a chamber's pressure, a command limit below
+   the running command or above the overspeed limit;
+4. hands the controller's state over bumplessly: the state record carries over unchanged
+   (observers, estimates, filters), and where a gain scales an integral (PID ``kp/ki/kd/wc``,
+   ARC ``kp_flow/ki_flow``) the integral is rescaled so that the command of the last cycle's
+   error is unchanged (``ki' I' = ki I + (kp - kp') e``);
+5. logs an event ``param`` with ``name, value, old, seq`` (the last cycle before the change)
+   and who asked (``by``), which ``agc-replay`` applies after the same cycle, so a log with
+   changes still replays bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable
+
+from agc_rt import bringup
+from agc_rt.config import AppConfig, ConfigError
+from agc_rt.control.arc import ArcState
+from agc_rt.control.pid import PidController, PidState
+from agc_rt.interfaces import Controller
+from agc_rt.lifecycle import Refused, State
+from agc_rt.loop import ControlLoop
+from agc_rt.safety import Supervisor
+
+#: controller kind -> the options that can be set while running (all numbers)
+CONTROLLER: dict[str, tuple[str, ...]] = {
+    "pid": ("wc", "kp", "ki", "kd", "n_filter", "k_ff", "u_max"),
+    "arc_lugre": ("k1", "k2s1", "k3s1", "kp_flow", "ki_flow", "eso_omega", "gamma1", "gamma2",
+                  "u_max"),
+    "arc_lugre_paper": ("k1", "k2s1", "k3s1", "eso_omega", "gamma1", "gamma2", "u_max"),
+    "fuzzy_imc": ("lambda0", "e_norm", "ed_norm", "lambda_tau", "eso_omega", "u_max"),
+}
+#: the supervisor's parameters that can be set while running
+SUPERVISOR: tuple[str, ...] = ("limits.omega_max", "limits.slew_max", "safety.x_min",
+                               "safety.x_max", "safety.p_max", "safety.omega_max")
+
+EVENT = "param"  #: the kind of the event each change logs
+
+
+def _number(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise Refused(f"{name}: must be a finite number, got {value!r}")
+    return float(value)
+
+
+class RuntimeParams:
+    """Reads and sets the whitelisted parameters of one running :class:`ControlLoop`.
+
+    :param cfg: the resolved config the loop was built from (the controllers' options).
+    :param move_margin: [m] ``control.move_margin``: moves end this far inside the position
+        limits, so a new limit must leave the set-point that far inside too.
+    """
+
+    def __init__(self, loop: ControlLoop, cfg: AppConfig) -> None:
+        self.loop, self.cfg = loop, cfg
+        self.move_margin = cfg.control.move_margin
+        #: kind -> its options as changed at run time (a switched-to kind starts from its preset)
+        self._options: dict[str, dict[str, Any]] = {}
+
+    # ---- reading -------------------------------------------------------------------------------
+    def names(self) -> list[str]:
+        """What can be set now (the running controller's whitelist, then the supervisor's)."""
+        kind = self.loop.controller_kind
+        return [f"controller.{k}" for k in CONTROLLER.get(kind, ())] + list(SUPERVISOR)
+
+    def get(self, name: str) -> float | None:
+        """The value in force (None: derived, e.g. PID ``kp`` from ``wc``). :raises Refused:"""
+        section, field = self._split(name)
+        if section == "controller":
+            value = self.options().get(field, self._default(field))
+        else:
+            value = getattr(getattr(self.loop, section), field)
+        return None if value is None else float(value)
+
+    def all(self) -> dict[str, float | None]:
+        return {n: self.get(n) for n in self.names()}
+
+    def options(self) -> dict[str, Any]:
+        """The running controller's options (config, then the changes made at run time)."""
+        kind = self.loop.controller_kind
+        if kind not in self._options:
+            self._options[kind] = bringup.controller_options(self.cfg, kind)
+        return self._options[kind]
+
+    def _default(self, field: str) -> Any:
+        """The Config class default of an option the config does not set."""
+        config = bringup.controller_config(self.loop.controller_kind, self.options())
+        return getattr(config, field, None)
+
+    def _split(self, name: str) -> tuple[str, str]:
+        if not isinstance(name, str) or name not in self.names():
+            raise Refused(f"{name!r} cannot be set at run time (settable now: "
+                          f"{', '.join(self.names())})")
+        section, _, field = name.partition(".")
+        return section, field
+
+    # ---- setting -------------------------------------------------------------------------------
+    def set(self, name: str, value: Any, by: str = "") -> str:
+        """Apply ``name = value`` from the next cycle on. Returns what was done.
+
+        :raises Refused: not whitelisted, not valid, or unsafe now; nothing was changed.
+        """
+        section, field = self._split(name)
+        value = _number(name, value)
+        loop = self.loop
+        if loop.state is State.ACTIVE and loop.setpoint.moving(loop.t):
+            raise Refused(f"cannot set {name} while the set-point is moving; wait, or send hold")
+        old = self.get(name)
+        if section == "controller":
+            self._set_controller(field, value)
+        else:
+            self._set_supervisor(section, field, value)
+        loop.event(EVENT, f"{name} = {value:g} (was {'derived' if old is None else f'{old:g}'})",
+                   name=name, value=value, old=old, seq=loop.tick.seq,
+                   controller=loop.controller_kind, by=by)
+        return f"{name} = {value:g} from the next cycle (was {old})"
+
+    def _set_controller(self, field: str, value: float) -> None:
+        loop, kind = self.loop, self.loop.controller_kind
+        options = {**self.options(), field: value}
+        try:
+            new = bringup.build_controller(self.cfg, kind, options)
+        except ConfigError as err:
+            raise Refused(f"controller.{field}: {err}") from None
+        state = loop.ctrl_state
+        if state is not None:
+            state = hand_over(loop.controller, new, state, self._last_error())
+        loop.retune(new, state)
+        self._options[kind] = options
+
+    def _last_error(self) -> float:
+        """[m] x_d - x of the last cycle (0 before any measurement)."""
+        meas = self.loop.last_meas
+        return 0.0 if meas is None else self.loop.setpoint(self.loop.t).x - meas.x
+
+    def _set_supervisor(self, section: str, field: str, value: float) -> None:
+        loop = self.loop
+        try:
+            new = dataclasses.replace(getattr(loop, section), **{field: value})
+        except ConfigError as err:
+            raise Refused(str(err)) from None
+        limits = new if section == "limits" else loop.limits
+        safety = new if section == "safety" else loop.safety
+        why = self._unsafe(limits, safety)
+        if why:
+            raise Refused(f"{section}.{field} = {value:g} refused: {why}")
+        loop.limits, loop.safety = limits, safety
+        loop.supervisor = Supervisor(safety, limits)
+
+    def _unsafe(self, limits: Any, safety: Any) -> str:
+        loop, meas = self.loop, self.loop.last_meas
+        ref = loop.setpoint(loop.t).x
+        lo, hi = safety.x_min + self.move_margin, safety.x_max - self.move_margin
+        if not lo <= ref <= hi:
+            return (f"the set-point {ref * 1e3:.4f} mm would be outside the allowed range "
+                    f"[{lo * 1e3:.4f}, {hi * 1e3:.4f}] mm")
+        if meas is not None:
+            if not safety.x_min <= meas.x <= safety.x_max:
+                return f"the cylinder is at {meas.x * 1e3:.4f} mm, outside the new limits"
+            p = max(meas.p_a, meas.p_b)
+            if p >= safety.p_max:
+                return f"a chamber is at {p / 1e6:.3f} MPa, above the new pressure limit"
+        if abs(loop.last_applied) > limits.omega_max:
+            return (f"the running command {loop.last_applied:.2f} rad/s is above the new "
+                    f"command limit")
+        if limits.omega_max >= safety.omega_max:
+            return (f"the command limit {limits.omega_max:g} rad/s must stay below the overspeed "
+                    f"limit safety.omega_max {safety.omega_max:g} rad/s")
+        return ""
+
+
+# ---- the bumpless hand-over of a controller's state ------------------------------------------------
+def _pid(old: PidController, new: PidController, state: PidState, e: float) -> PidState:
+    if new.ki <= 0.0:
+        return state
+    i = (old.ki * state.i + (old.kp - new.kp) * state.e_prev
+         + (old.cfg.kd - new.cfg.kd) * state.d) / new.ki
+    return dataclasses.replace(state, i=i)
+
+
+def _arc(old: Any, new: Any, state: ArcState, e: float) -> ArcState:
+    ki_o, ki_n = old._ki_flow, new._ki_flow  # noqa: SLF001 - the law's own gains
+    if ki_n <= 0.0 or (ki_o == ki_n and old._kp_flow == new._kp_flow):  # noqa: SLF001
+        return state
+    if getattr(new.config, "kI", 0.0) != 0.0:  # ie1 also feeds e2: leave it alone
+        return state
+    e1 = -e  # ARC's e1 is x - x_d
+    ie1 = (ki_o * state.ie1 + (old._kp_flow - new._kp_flow) * e1) / ki_n  # noqa: SLF001
+    return dataclasses.replace(state, ie1=ie1)
+
+
+#: state type -> its hand-over (other controllers keep their state as it is)
+_HAND_OVER: dict[type, Callable[[Any, Any, Any, float], Any]] = {PidState: _pid, ArcState: _arc}
+
+
+def hand_over(old: Controller[Any], new: Controller[Any], state: Any, e: float) -> Any:
+    """``state`` for ``new`` so that its first command continues ``old``'s (see the module doc).
+
+    :param e: [m] x_d - x of the last cycle.
+    """
+    fn = _HAND_OVER.get(type(state))
+    return state if fn is None else fn(old, new, state, e)
+
