@@ -79,6 +79,16 @@ class PidController:
         v1, v2 = m.volumes(x)
         return m.beta_e * m.Dp * (m.A1 / v1 + (0.0 if m.preset == "R" else m.A2 / v2))
 
+    def retuned(self, old: PidController, state: PidState) -> PidState:
+        """Bumpless gain change (:class:`~agc_rt.interfaces.Retunable`): the integral is rescaled
+        so that the command on the last error is unchanged,
+        ``ki' I' = ki I + (kp - kp') e + (kd - kd') D`` (``I`` kept when ``ki' = 0``)."""
+        if self.ki <= 0.0:
+            return state
+        i = (old.ki * state.i + (old.kp - self.kp) * state.e_prev
+             + (old.cfg.kd - self.cfg.kd) * state.d) / self.ki
+        return PidState(state.e_prev, state.d, i, state.f_ff_prev)
+
     def reset(self, meas: Measurement, ref: Reference) -> PidState:
         # bumpless: the integral starts at the speed that feeds the leakage at this load
         dp = meas.p_a - (self.model.p_acc if self.model.preset == "R" else meas.p_b)

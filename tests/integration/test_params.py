@@ -9,11 +9,11 @@ from typing import Any, Callable
 
 import pytest
 
-from agc_rt import daemon
+from agc_rt.daemon import service as daemon
 from agc_rt.bringup import Assembly
 from agc_rt.config import AppConfig
 from agc_rt.datalog.reader import LogScan, decode_event
-from agc_rt.operator import Operator
+from agc_rt.daemon.operator import Operator
 from agc_rt.replay import replay
 from agc_rt.types import CycleRecord
 

@@ -17,7 +17,7 @@ and closes the sink, so the log is finished on every exit path.
 
 The operator actions (:meth:`ControlLoop.start`, ``stop``, ``reset``, ``hold``, ``begin_move``,
 ``set_controller``) are called on the loop thread between cycles (from ``on_tick``); each checks
-the lifecycle and raises :class:`~agc_rt.lifecycle.Refused` having changed nothing.
+the lifecycle and raises :class:`~agc_rt.cycle.lifecycle.Refused` having changed nothing.
 """
 
 from __future__ import annotations
@@ -27,13 +27,13 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from agc_rt import limits as limits_mod
 from agc_rt.config import LimitsConfig, SafetyConfig
+from agc_rt.cycle import limits as limits_mod
+from agc_rt.cycle.lifecycle import Lifecycle, Refused, State, StopLatch, Transition
+from agc_rt.cycle.safety import Counters, Finding, Reaction, Rule, Supervisor
+from agc_rt.cycle.setpoint import Move, SetpointReference
 from agc_rt.errors import AgcError
 from agc_rt.interfaces import Controller, CycleSink, Hardware, Pacer, ReferenceSource
-from agc_rt.lifecycle import Lifecycle, Refused, State, StopLatch, Transition
-from agc_rt.safety import Counters, Finding, Reaction, Rule, Supervisor
-from agc_rt.setpoint import Move, SetpointReference
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick, Verdict
 
 SAFE_COMMAND = Command(0.0, enable=False)
@@ -558,8 +558,11 @@ class ControlLoop:
 
     def retune(self, controller: Controller[Any], state: Any) -> None:
         """Run ``controller`` (same kind, new parameters) from the next cycle, continuing from
-        ``state`` (see :mod:`agc_rt.params`). Between cycles only."""
+        ``state`` (see :mod:`agc_rt.daemon.params`); while active the step between the old and
+        the new command fades out as after a switch. Between cycles only."""
         self.controller, self.ctrl_state = controller, state
+        if self.lifecycle.state is State.ACTIVE and state is not None:
+            self._handover = _NAN
 
     def _fault_free(self, action: str) -> Measurement:
         meas = self.last_meas

@@ -17,9 +17,11 @@ do), so a change takes effect at the next cycle boundary. It
    or the cylinder is beyond, a pressure limit below a chamber's pressure, a command limit below
    the running command or above the overspeed limit;
 4. hands the controller's state over bumplessly: the state record carries over unchanged
-   (observers, estimates, filters), and where a gain scales an integral (PID ``kp/ki/kd/wc``,
-   ARC ``kp_flow/ki_flow``) the integral is rescaled so that the command of the last cycle's
-   error is unchanged (``ki' I' = ki I + (kp - kp') e``);
+   (observers, estimates, filters); a law that knows how (:class:`~agc_rt.interfaces.Retunable`:
+   PID rescales its integral, ``ki' I' = ki I + (kp - kp') e + (kd - kd') D``) makes it
+   consistent with the new gains; and the loop fades whatever step is left between the old
+   command and the new one out over ``HANDOVER_TAU`` (:meth:`ControlLoop.retune`), as for a
+   controller switch;
 5. logs an event ``param`` with ``name, value, old, seq`` (the last cycle before the change)
    and who asked (``by``), which ``agc-replay`` applies after the same cycle, so a log with
    changes still replays bit for bit.
@@ -33,12 +35,10 @@ from typing import Any, Callable
 
 from agc_rt import bringup
 from agc_rt.config import AppConfig, ConfigError
-from agc_rt.control.arc import ArcState
-from agc_rt.control.pid import PidController, PidState
-from agc_rt.interfaces import Controller
-from agc_rt.lifecycle import Refused, State
-from agc_rt.loop import ControlLoop
-from agc_rt.safety import Supervisor
+from agc_rt.cycle.lifecycle import Refused, State
+from agc_rt.cycle.loop import ControlLoop
+from agc_rt.cycle.safety import Supervisor
+from agc_rt.interfaces import Retunable
 
 #: controller kind -> the options that can be set while running (all numbers)
 CONTROLLER: dict[str, tuple[str, ...]] = {
@@ -141,15 +141,10 @@ class RuntimeParams:
         except ConfigError as err:
             raise Refused(f"controller.{field}: {err}") from None
         state = loop.ctrl_state
-        if state is not None:
-            state = hand_over(loop.controller, new, state, self._last_error())
+        if state is not None and isinstance(new, Retunable):
+            state = new.retuned(loop.controller, state)
         loop.retune(new, state)
         self._options[kind] = options
-
-    def _last_error(self) -> float:
-        """[m] x_d - x of the last cycle (0 before any measurement)."""
-        meas = self.loop.last_meas
-        return 0.0 if meas is None else self.loop.setpoint(self.loop.t).x - meas.x
 
     def _set_supervisor(self, section: str, field: str, value: float) -> None:
         loop = self.loop
@@ -185,37 +180,3 @@ class RuntimeParams:
             return (f"the command limit {limits.omega_max:g} rad/s must stay below the overspeed "
                     f"limit safety.omega_max {safety.omega_max:g} rad/s")
         return ""
-
-
-# ---- the bumpless hand-over of a controller's state ------------------------------------------------
-def _pid(old: PidController, new: PidController, state: PidState, e: float) -> PidState:
-    if new.ki <= 0.0:
-        return state
-    i = (old.ki * state.i + (old.kp - new.kp) * state.e_prev
-         + (old.cfg.kd - new.cfg.kd) * state.d) / new.ki
-    return dataclasses.replace(state, i=i)
-
-
-def _arc(old: Any, new: Any, state: ArcState, e: float) -> ArcState:
-    ki_o, ki_n = old._ki_flow, new._ki_flow  # noqa: SLF001 - the law's own gains
-    if ki_n <= 0.0 or (ki_o == ki_n and old._kp_flow == new._kp_flow):  # noqa: SLF001
-        return state
-    if getattr(new.config, "kI", 0.0) != 0.0:  # ie1 also feeds e2: leave it alone
-        return state
-    e1 = -e  # ARC's e1 is x - x_d
-    ie1 = (ki_o * state.ie1 + (old._kp_flow - new._kp_flow) * e1) / ki_n  # noqa: SLF001
-    return dataclasses.replace(state, ie1=ie1)
-
-
-#: state type -> its hand-over (other controllers keep their state as it is)
-_HAND_OVER: dict[type, Callable[[Any, Any, Any, float], Any]] = {PidState: _pid, ArcState: _arc}
-
-
-def hand_over(old: Controller[Any], new: Controller[Any], state: Any, e: float) -> Any:
-    """``state`` for ``new`` so that its first command continues ``old``'s (see the module doc).
-
-    :param e: [m] x_d - x of the last cycle.
-    """
-    fn = _HAND_OVER.get(type(state))
-    return state if fn is None else fn(old, new, state, e)
-
