@@ -48,6 +48,8 @@ class AppConfig:
     log: Mapping[str, Any]  #: {enabled: bool, dir: ..., <sink options>}
     control: ControlConfig  #: operator control socket options
     tree: Mapping[str, Any]  #: the whole merged tree (what --check prints and the log embeds)
+    #: the OPC UA server's options (parsed by agc_rt.daemon.opcua_link.parse_config)
+    opcua: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     @property
     def nominal_model(self) -> CylinderParams:
@@ -82,7 +84,7 @@ class AppConfig:
 
 
 _SECTIONS = {"loop", "limits", "safety", "plant", "model", "run", "metrics", "scenario", "controller",
-             "reference", "hardware", "sensors", "log", "control"}
+             "reference", "hardware", "sensors", "log", "control", "opcua"}
 
 
 def _plant(data: Any) -> CylinderParams:
@@ -120,6 +122,7 @@ def resolve(tree: Mapping[str, Any]) -> AppConfig:
         log=section("log"),
         control=build(ControlConfig, section("control"), "control"),
         tree=copy.deepcopy(dict(tree)),
+        opcua=section("opcua"),
     )
     cfg.nominal_model  # validates the mismatch keys
     return cfg

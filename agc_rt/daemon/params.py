@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Callable
+from typing import Any
 
 from agc_rt import bringup
 from agc_rt.config import AppConfig, ConfigError
@@ -74,6 +74,7 @@ class RuntimeParams:
         self.move_margin = cfg.control.move_margin
         #: kind -> its options as changed at run time (a switched-to kind starts from its preset)
         self._options: dict[str, dict[str, Any]] = {}
+        self._built: dict[str, Any] = {}
 
     # ---- reading -------------------------------------------------------------------------------
     def names(self) -> list[str]:
@@ -85,7 +86,7 @@ class RuntimeParams:
         """The value in force (None: derived, e.g. PID ``kp`` from ``wc``). :raises Refused:"""
         section, field = self._split(name)
         if section == "controller":
-            value = self.options().get(field, self._default(field))
+            value = getattr(self._config(), field, None)
         else:
             value = getattr(getattr(self.loop, section), field)
         return None if value is None else float(value)
@@ -100,10 +101,12 @@ class RuntimeParams:
             self._options[kind] = bringup.controller_options(self.cfg, kind)
         return self._options[kind]
 
-    def _default(self, field: str) -> Any:
-        """The Config class default of an option the config does not set."""
-        config = bringup.controller_config(self.loop.controller_kind, self.options())
-        return getattr(config, field, None)
+    def _config(self) -> Any:
+        """The running controller's Config record (options and the class defaults), cached."""
+        kind = self.loop.controller_kind
+        if self._built.get(kind) is None:
+            self._built[kind] = bringup.controller_config(kind, self.options())
+        return self._built[kind]
 
     def _split(self, name: str) -> tuple[str, str]:
         if not isinstance(name, str) or name not in self.names():
@@ -139,12 +142,13 @@ class RuntimeParams:
         try:
             new = bringup.build_controller(self.cfg, kind, options)
         except ConfigError as err:
-            raise Refused(f"controller.{field}: {err}") from None
+            raise Refused(str(err)) from None
         state = loop.ctrl_state
         if state is not None and isinstance(new, Retunable):
             state = new.retuned(loop.controller, state)
         loop.retune(new, state)
         self._options[kind] = options
+        self._built[kind] = None
 
     def _set_supervisor(self, section: str, field: str, value: float) -> None:
         loop = self.loop

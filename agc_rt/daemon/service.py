@@ -33,7 +33,9 @@ from agc_rt.daemon.control_socket import ControlServer, default_socket_path
 from agc_rt.daemon.operator import Operator
 from agc_rt.daemon.systemd import SystemdNotifier, WatchdogGate
 from agc_rt.interfaces import CycleSink
+from agc_rt.daemon.opcua_link import OpcUaLink, parse_config
 from agc_rt.daemon.params import RuntimeParams
+from agc_rt.datalog.mcap_sink import McapSink
 from agc_rt.types import CycleRecord
 
 _GC_EVERY = 1.0  #: [s] loop time between collections in ``gc: manual`` mode
@@ -63,7 +65,8 @@ class Housekeeping:
 
     def __init__(self, cfg: AppConfig, loop: ControlLoop, *, server: ControlServer | None = None,
                  notifier: SystemdNotifier | None = None, out: IO[str] | None = None,
-                 user_tick: Callable[[CycleRecord], None] | None = None) -> None:
+                 user_tick: Callable[[CycleRecord], None] | None = None,
+                 opcua: OpcUaLink | None = None) -> None:
         notifier = notifier or SystemdNotifier({})
         self.cfg, self.loop = cfg, loop
         self.server, self.notifier, self.out = server, notifier, out
@@ -74,7 +77,13 @@ class Housekeeping:
             and cfg.loop.clock == "realtime"
         self.gate = (WatchdogGate(notifier.watchdog_interval, cfg.loop.dt)
                      if notifier.watchdog_interval else None)
-        self.t_poll = self.t_status = self.t_gc = 0.0
+        self.t_poll = self.t_status = self.t_gc = self.t_opcua = 0.0
+        self.opcua = opcua
+        self.opcua_every = 1.0 / opcua.cfg.rate_hz if opcua is not None else 0.0
+        #: set by serve: the operator's handler and the status snapshot for OPC UA
+        self.handle: Callable[[Any, str], Any] | None = None
+        self.snapshot: Callable[[], dict[str, Any]] | None = None
+        self._opcua_said = False
         self.slack = 0.5 * cfg.loop.dt  #: [s] so that rounding of k * dt never skips a cycle
         # the window since the last status line
         self.win_late_max = 0.0
@@ -102,6 +111,8 @@ class Housekeeping:
         if self.server is not None and t >= self.t_poll:
             self.t_poll = tick.t + self.poll_every
             self.server.poll()
+        if self.opcua is not None:
+            self._serve_opcua(tick.t, t)
         if self.status_every and t >= self.t_status:
             self.t_status = tick.t + self.status_every
             self._status(tick.t)
@@ -110,6 +121,22 @@ class Housekeeping:
             gc.collect()
         if self.user_tick is not None:
             self.user_tick(rec)
+
+    def _serve_opcua(self, now: float, t: float) -> None:
+        """Requests at the control socket's poll rate, the status at ``opcua.rate_hz``."""
+        link = self.opcua
+        assert link is not None
+        if t >= self.t_opcua and self.snapshot is not None:
+            self.t_opcua = now + self.opcua_every
+            link.publish(self.snapshot())
+        if self.handle is not None and t >= self.t_poll_opcua:
+            self.t_poll_opcua = now + self.poll_every
+            link.poll(self.handle)
+        if link.ended and not self._opcua_said:
+            self._opcua_said = True
+            self.loop.event("error", f"opcua: {link.ended}; the loop goes on without it")
+
+    t_poll_opcua = 0.0
 
     def timing(self) -> dict[str, Any]:
         """The current window's timing, for ``agc-ctl status``."""
@@ -175,20 +202,29 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
         capture.__enter__()
     notifier = notifier or SystemdNotifier(env)
     server: ControlServer | None = None
+    opcua: OpcUaLink | None = None
     report: rt.RtReport | None = None
     try:
         if control_enabled(cfg):  # first: a socket that cannot be made starts nothing
             path = Path(cfg.control.socket) if cfg.control.socket else default_socket_path(env)
             server = ControlServer(path, lambda request: {"ok": False, "error": "starting"})
             server.open()
+        opcua_cfg = parse_config(cfg.opcua)
+        if opcua_cfg.enabled:  # as early: a server that cannot serve starts nothing
+            opcua = OpcUaLink(opcua_cfg)
+            opcua.open()
         parts = bringup.assemble(cfg, sinks=sinks, log_path=log_path, should_stop=should_stop,
                                  stay_tripped=stays_tripped(cfg),
                                  autostart=cfg.control.autostart, latch=latch)
         loop = parts.loop
         house = Housekeeping(cfg, loop, server=server, notifier=notifier, out=out,
-                             user_tick=on_tick)
+                             user_tick=on_tick, opcua=opcua)
+        params = RuntimeParams(loop, cfg)
         operator = Operator(loop, cfg.control, cfg.safety, cfg.control.v_max or default_v_max(cfg),
-                            timing=house.timing, params=RuntimeParams(loop, cfg))
+                            timing=house.timing, params=params)
+        if opcua is not None:
+            house.handle = operator.handle
+            house.snapshot = _snapshot(operator, params, log_file(parts.sinks))
         if server is not None:
             server.handler = operator.handle
         loop.on_tick = house.on_tick
@@ -205,6 +241,7 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
                         print(f"agc-run: warning: real-time setup: {line} (going on)",
                               file=out, flush=True)
             where = f", control socket {server.path}" if server else ""
+            where += f", OPC UA {opcua.endpoint}" if opcua else ""
             if out is not None:
                 print(f"agc-run: {loop.state.value}: {cfg.kind('hardware')} at "
                       f"{cfg.loop.rate_hz:g} Hz ({cfg.loop.clock}), controller "
@@ -220,8 +257,29 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
     finally:
         if server is not None:
             server.close()
+        if opcua is not None:
+            opcua.close()
         if report is not None:
             report.close()
         notifier.close()
         if capture is not None:
             capture.__exit__(None, None, None)
+
+
+def log_file(sinks: list[CycleSink]) -> str:
+    """The path of the run's MCAP log ("" when not logging)."""
+    return next((str(s.path) for s in sinks if isinstance(s, McapSink)), "")
+
+
+def _snapshot(operator: Operator, params: RuntimeParams, log_path: str
+              ) -> Callable[[], dict[str, Any]]:
+    """The status snapshot the OPC UA server publishes (the control socket's status, the
+    parameter values, the log path)."""
+
+    def snapshot() -> dict[str, Any]:
+        status = operator.status()
+        status["params"] = params.all()
+        status["log_path"] = log_path
+        return status
+
+    return snapshot

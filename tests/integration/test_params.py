@@ -31,7 +31,7 @@ REFUSED: list[tuple[int, dict[str, Any], str]] = [
     (200, {"cmd": "set", "name": "controller.friction_ff", "value": 1.0},
      "'controller.friction_ff' cannot be set at run time (settable now: controller.wc"),
     (200, {"cmd": "set", "name": "controller.kp", "value": -5.0},
-     "controller.kp: controller.kp: must be >= 0, got -5.0"),
+     "controller.kp: must be >= 0, got -5.0"),
     (200, {"cmd": "set", "name": "controller.kp", "value": float("inf")},
      "bad request: set.value must be a finite number"),
     (200, {"cmd": "set", "name": "safety.x_max", "value": 0.080},

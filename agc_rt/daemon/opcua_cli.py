@@ -1,0 +1,80 @@
+"""``agc-opcua``: make the OPC UA server's certificates and the users' password hashes.
+
+    agc-opcua certs /etc/agc/opcua --host mill-ctl-1      # server-cert.der, server-key.pem,
+                                                          # client-cert.der, client-key.pem
+    agc-opcua passwd                                      # prompts; prints the hash for
+                                                          # opcua.users.<name>.password
+
+Exit codes: 0 done, 2 usage, 3 the files cannot be written or asyncua is not installed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import sys
+from pathlib import Path
+
+import click
+
+from agc_rt.daemon.opcua_link import hash_password
+
+EXIT_FAILED = 3
+
+
+async def make_certs(folder: Path, host: str, app_uri: str) -> list[Path]:
+    from asyncua.crypto.cert_gen import setup_self_signed_certificate
+    from cryptography.x509.oid import ExtendedKeyUsageOID
+
+    folder.mkdir(parents=True, exist_ok=True)
+    made = []
+    for role, use, uri in (("server", ExtendedKeyUsageOID.SERVER_AUTH, app_uri),
+                           ("client", ExtendedKeyUsageOID.CLIENT_AUTH, "urn:agc-rt:client")):
+        key, cert = folder / f"{role}-key.pem", folder / f"{role}-cert.der"
+        # RSA-2048, valid one year, the host in the subject alternative names
+        await setup_self_signed_certificate(key, cert, uri, host, [use],
+                                            {"organizationName": "agc_rt", "commonName": f"agc_rt {role}"})
+        key.chmod(0o600)
+        made += [cert, key]
+    return made
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+def main() -> None:
+    """Certificates and password hashes for agc-run's OPC UA server (docs/opcua.md)."""
+
+
+@main.command()
+@click.argument("folder", type=click.Path(file_okay=False))
+@click.option("--host", required=True, help="The host name or address clients connect to.")
+@click.option("--app-uri", default="urn:agc-rt:server", show_default=True,
+              help="Must equal opcua.application_uri.")
+def certs(folder: str, host: str, app_uri: str) -> None:
+    """Self-signed server and client certificates (DER) and keys (PEM, mode 0600) in FOLDER."""
+    try:
+        made = asyncio.run(make_certs(Path(folder), host, app_uri))
+    except ImportError:
+        click.echo("agc-opcua: needs asyncua (pip install 'agc_rt[plant]')", err=True)
+        sys.exit(EXIT_FAILED)
+    except OSError as err:
+        click.echo(f"agc-opcua: cannot write {folder}: {err.strerror}", err=True)
+        sys.exit(EXIT_FAILED)
+    for path in made:
+        click.echo(str(path))
+    click.echo(f"set opcua.certificate: {made[0]} and opcua.private_key: {made[1]}")
+
+
+@main.command()
+@click.option("--stdin", "from_stdin", is_flag=True, help="Read the password from stdin.")
+def passwd(from_stdin: bool) -> None:
+    """Print the hash of a password for opcua.users.<name>.password."""
+    if from_stdin:
+        password = sys.stdin.readline().rstrip("\n")
+    else:
+        password = click.prompt("password", hide_input=True, confirmation_prompt=True)
+    if not password:
+        raise click.UsageError("empty password")
+    click.echo(hash_password(password))
+
+
+if __name__ == "__main__":
+    main()
