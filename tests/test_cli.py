@@ -51,8 +51,9 @@ def test_exit_codes_clean_stop_and_trip(tmp_path: Path) -> None:
     (("loop.pacer=hardware",), "loop.pacer: hardware kind 'sim' has no kernel-timed SYNC"),
 ])
 def test_bad_daemon_settings_exit_3_naming_the_key(sets: tuple[str, ...], message: str) -> None:
+    # no control socket: the default path is shared by every agc-run on the host
     args = ["--clock", "realtime" if "pacer" in sets[0] else "lockstep", "--no-log", "--duration",
-            "0.1"]
+            "0.1", "--set", "control.enabled=false"]
     for s in sets:
         args += ["--set", s]
     result = run(*args)
