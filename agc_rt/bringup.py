@@ -16,6 +16,7 @@ from agc_rt.datalog.memory_sink import MemorySink
 from agc_rt.interfaces import (
     Controller,
     CycleSink,
+    FileSink,
     FrameSink,
     FrameTap,
     Hardware,
@@ -31,16 +32,13 @@ def make_controller(cfg: AppConfig) -> Controller[Any]:
 
 
 def controller_factory(cfg: AppConfig) -> Callable[[str], Controller[Any]]:
-    """``kind -> Controller`` for choosing the controller at run time. The configured kind gets
-    its configured options; another kind gets ``configs/controller/<kind>.yaml`` if it exists,
-    under its own sub-mapping of the ``controller`` section (``controller.<kind>``) if the config
-    has one; the flat keys, which belong to the configured kind, are left out."""
+    """``kind -> Controller`` for choosing the controller at run time, with the options
+    :func:`agc_rt.config.controllers.options_for` gives the kind."""
 
     def make(kind: str) -> Controller[Any]:
         if kind == cfg.kind("controller"):
             return make_controller(cfg)
-        section = controllers.switch_section(cfg, kind)
-        return make_controller(dataclasses.replace(cfg, controller=section))
+        return controllers.build_controller(cfg, kind, controllers.options_for(cfg, kind))
 
     return make
 
@@ -52,6 +50,21 @@ def make_reference(cfg: AppConfig) -> ReferenceSource:
     if "x0" in names and "x0" not in options:
         options["x0"] = cfg.run.x0
     return build(cls, options, "reference")  # type: ignore[no-any-return]
+
+
+def check_reference(cfg: AppConfig, reference: ReferenceSource) -> None:
+    """Refuse a configured reference that leaves the stroke window or asks for more speed or
+    acceleration than the hydraulics deliver (agc_rt.cycle.reference_limits), over the run's
+    duration (or the first ``OPEN_HORIZON`` seconds of an open-ended run).
+
+    :raises ConfigError: naming ``reference`` and what is wrong.
+    """
+    from agc_rt.cycle.reference_limits import OPEN_HORIZON, ReferenceLimits
+
+    horizon = cfg.loop.duration or OPEN_HORIZON
+    why = ReferenceLimits.of(cfg).violation(reference, 0.0, horizon, cfg.loop.dt)
+    if why is not None:
+        raise ConfigError(f"reference: refused before the start: {why}")
 
 
 def make_hardware(cfg: AppConfig, frame_tap: FrameTap | None = None) -> Hardware:
@@ -87,7 +100,7 @@ def make_sink(cfg: AppConfig, log_path: Path | None) -> CycleSink | None:
 def validate(cfg: AppConfig) -> None:
     """Build every plugin's config (no bus opened, nothing run). :raises ConfigError:"""
     make_controller(cfg)
-    make_reference(cfg)
+    check_reference(cfg, make_reference(cfg))
     from agc_rt.datalog.options import LogConfig
 
     build(LogConfig, dict(cfg.log), "log")
@@ -143,6 +156,7 @@ class Assembly:
     metrics: MetricsAccumulator
     tee: TeeSink
     sinks: list[CycleSink]
+    log_path: Path | None = None  #: the first part of the run's MCAP log (None: no log)
 
     def summary(self, result: LoopResult) -> dict[str, Any]:
         cfg = self.cfg
@@ -155,6 +169,7 @@ class Assembly:
             "duration_s": result.cycles * cfg.loop.dt,
             "stopped_by": result.stopped_by,
             "trip_reason": result.trip,
+            "log": None if self.log_path is None else str(self.log_path),
             **self.metrics.summary(),
         }
 
@@ -170,6 +185,7 @@ def assemble(cfg: AppConfig, *, sinks: list[CycleSink] | None = None,
     """
     controller = make_controller(cfg)
     reference = make_reference(cfg)
+    check_reference(cfg, reference)
     all_sinks = list(sinks or [])
     log_sink = make_sink(cfg, log_path)
     if log_sink is not None:
@@ -194,7 +210,8 @@ def assemble(cfg: AppConfig, *, sinks: list[CycleSink] | None = None,
     loop_options.setdefault("controller_factory", controller_factory(cfg))
     loop = ControlLoop(hw, controller, reference, tee, pacer, cfg.limits, cfg.safety,
                        should_stop=should_stop, on_tick=on_tick, **loop_options)
-    return Assembly(cfg, loop, metrics, tee, all_sinks)
+    log_file = log_sink.path if isinstance(log_sink, FileSink) else None
+    return Assembly(cfg, loop, metrics, tee, all_sinks, log_file)
 
 
 def run(cfg: AppConfig, *, sinks: list[CycleSink] | None = None, log_path: Path | None = None,

@@ -9,7 +9,8 @@ once, never ``hasattr``. A frame tap is handed to the hardware factory at constr
 
 from __future__ import annotations
 
-from typing import Callable, Generic, Mapping, NamedTuple, Protocol, TypeVar, runtime_checkable
+import os
+from typing import Any, Callable, Generic, Mapping, NamedTuple, Protocol, TypeVar, runtime_checkable
 
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, SyncEvent, Tick
 
@@ -64,6 +65,15 @@ class Controller(Protocol[S]):
 
     def update(self, state: S, meas: Measurement, ref: Reference, dt: float) -> Step[S]:
         """One control step. Pure: no clock, no I/O. Never raises for numeric reasons."""
+
+
+@runtime_checkable
+class Retunable(Protocol[S]):
+    """A controller that can take over the state of the same law with other parameters."""
+
+    def retuned(self, old: Any, state: S) -> S:
+        """``old``'s ``state`` made consistent with this controller's parameters, so that its
+        first command continues ``old``'s (e.g. an integral rescaled to a new integral gain)."""
 
 
 class ReferenceSource(Protocol):
@@ -121,6 +131,13 @@ class CycleSink(Protocol):
         """A low-rate event (lifecycle, trip, EMCY, overrun)."""
 
     def close(self) -> None: ...
+
+
+@runtime_checkable
+class FileSink(Protocol):
+    """A sink that writes a file (the MCAP log): its path, for the operator and the journal."""
+
+    path: os.PathLike[str]  #: the (first part's) file
 
 
 @runtime_checkable

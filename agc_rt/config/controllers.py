@@ -1,19 +1,20 @@
 """The one place a controller kind is resolved: its class, its options and its shipped overlay.
 
 A ``controller`` section holds the configured kind's flat options beside one sub-mapping per kind
-(``controller.<kind>``, the shipped defaults in base.yaml). Three callers need a kind resolved:
+(``controller.<kind>``, the shipped defaults in base.yaml). The callers that need a kind resolved:
 
-* the run (:func:`build_controller`): the configured kind with its options;
-* a run-time switch (``agc-ctl controller KIND``, :func:`switch_section`): another kind gets its
-  overlay ``configs/controller/<kind>.yaml`` (the tuned gains) under its own sub-mapping;
-* a replay with another kind (:func:`defaults_section`): that kind's sub-mapping only, without
+* the run (:func:`build_controller` of the configured kind);
+* a run-time switch or retune (``agc-ctl controller KIND``, parameters set at run time):
+  :func:`options_for` gives another kind its overlay ``configs/controller/<kind>.yaml`` (the
+  tuned gains) under its own sub-mapping, and :func:`build_controller` builds it from them;
+* a replay with another kind (:func:`defaults_section`): that kind's sub-mappings only, without
   the flat keys that tuned the logged kind;
-
-and the log's schema needs the kind's ``diag_fields`` before the first cycle (:func:`diag_fields`).
+* the log's schema, before the first cycle (:func:`diag_fields`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Mapping
 
 from agc_rt import registry
@@ -33,11 +34,23 @@ def diag_fields(kind: str) -> tuple[str, ...]:
     return tuple(controller_class(kind).diag_fields)
 
 
-def build_controller(cfg: AppConfig) -> Controller[Any]:
-    """The configured controller, on the nominal model, at the loop's period."""
-    cls = controller_class(cfg.kind("controller"))
-    config = build(cls.Config, cfg.options("controller"), "controller")
-    return cls(config, cfg.nominal_model, cfg.loop.dt)  # type: ignore[no-any-return]
+def config_for(kind: str, options: Mapping[str, Any]) -> Any:
+    """The ``Config`` record a ``kind`` controller is built from. :raises ConfigError:"""
+    return build(controller_class(kind).Config, dict(options), "controller")
+
+
+def build_controller(cfg: AppConfig, kind: str | None = None,
+                     options: Mapping[str, Any] | None = None) -> Controller[Any]:
+    """The configured controller, or a ``kind`` controller from ``options`` (validated like the
+    config file's section), on the nominal model at the loop's period.
+
+    :raises ConfigError: unknown kind or a bad option (the message names the key).
+    """
+    if kind is not None:
+        cfg = dataclasses.replace(cfg, controller={"kind": kind, kind: dict(options or {})})
+    kind = cfg.kind("controller")
+    config = config_for(kind, cfg.options("controller"))
+    return controller_class(kind)(config, cfg.nominal_model, cfg.loop.dt)  # type: ignore[no-any-return]
 
 
 def overlay(kind: str) -> dict[str, Any]:
@@ -49,15 +62,17 @@ def overlay(kind: str) -> dict[str, Any]:
     return options
 
 
-def switch_section(cfg: AppConfig, kind: str) -> dict[str, Any]:
-    """The ``controller`` section for switching a run to another ``kind``: its overlay, then its
-    own sub-mapping of the configured section on top; the flat keys (the configured kind's) are
-    left out."""
+def options_for(cfg: AppConfig, kind: str) -> dict[str, Any]:
+    """The options ``kind`` runs with in the run ``cfg``: the configured kind its configured
+    options; another kind its overlay, then its own sub-mapping of the configured section on top
+    (the flat keys, the configured kind's, are left out)."""
+    if kind == cfg.kind("controller"):
+        return dict(cfg.options("controller"))
     options = overlay(kind)
     own = cfg.controller.get(kind)
     if isinstance(own, dict):
         options = deep_merge(options, own)
-    return {"kind": kind, kind: options}
+    return options
 
 
 def defaults_section(section: Mapping[str, Any], kind: str) -> dict[str, Any]:

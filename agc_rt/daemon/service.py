@@ -19,13 +19,13 @@ from __future__ import annotations
 import contextlib
 import functools
 import gc
+import logging
 import os
-import sys
 import threading
 from pathlib import Path
 from typing import IO, Any, Callable, Mapping
 
-from agc_rt import bringup
+from agc_rt import bringup, journal
 from agc_rt.bringup import Assembly, RunOutcome
 from agc_rt.config import AppConfig
 from agc_rt.cycle.lifecycle import StopLatch
@@ -35,9 +35,14 @@ from agc_rt.daemon.control_socket import ControlServer, default_socket_path
 from agc_rt.daemon.operator import Operator
 from agc_rt.daemon.systemd import SystemdNotifier, WatchdogGate
 from agc_rt.interfaces import CycleSink
+from agc_rt.cycle.reference_limits import ReferenceLimits, default_v_max  # noqa: F401
+from agc_rt.daemon.opcua_link import OpcUaLink, parse_config
+from agc_rt.daemon.params import RuntimeParams
+from agc_rt.datalog.mcap_sink import McapSink
 from agc_rt.types import CycleRecord
 
 _GC_EVERY = 1.0  #: [s] loop time between collections in ``gc: manual`` mode
+_MISSED_STORM = 0.01  #: a status window that missed this fraction of its periods warns
 
 
 def control_enabled(cfg: AppConfig) -> bool:
@@ -53,18 +58,13 @@ def stays_tripped(cfg: AppConfig) -> bool:
     return cfg.loop.on_trip == "wait"
 
 
-def default_v_max(cfg: AppConfig) -> float:
-    """[m/s] half the cylinder speed the pump gives at ``limits.omega_max`` (nominal model)."""
-    m = cfg.nominal_model
-    return 0.5 * m.Dp * cfg.limits.omega_max / m.A1
-
-
 class Housekeeping:
     """Everything the daemon does between cycles, driven by loop time (``tick.t``)."""
 
     def __init__(self, cfg: AppConfig, loop: ControlLoop, *, server: ControlServer | None = None,
                  notifier: SystemdNotifier | None = None, out: IO[str] | None = None,
-                 user_tick: Callable[[CycleRecord], None] | None = None) -> None:
+                 user_tick: Callable[[CycleRecord], None] | None = None,
+                 opcua: OpcUaLink | None = None) -> None:
         notifier = notifier or SystemdNotifier({})
         self.cfg, self.loop = cfg, loop
         self.server, self.notifier, self.out = server, notifier, out
@@ -75,7 +75,13 @@ class Housekeeping:
             and cfg.loop.clock == "realtime"
         self.gate = (WatchdogGate(notifier.watchdog_interval, cfg.loop.dt)
                      if notifier.watchdog_interval else None)
-        self.t_poll = self.t_status = self.t_gc = 0.0
+        self.t_poll = self.t_status = self.t_gc = self.t_opcua = 0.0
+        self.opcua = opcua
+        self.opcua_every = 1.0 / opcua.cfg.rate_hz if opcua is not None else 0.0
+        #: set by serve: the operator's handler and the status snapshot for OPC UA
+        self.handle: Callable[[Any, str], Any] | None = None
+        self.snapshot: Callable[[], dict[str, Any]] | None = None
+        self._opcua_said = False
         self.slack = 0.5 * cfg.loop.dt  #: [s] so that rounding of k * dt never skips a cycle
         # the window since the last status line
         self.win_late_max = 0.0
@@ -84,6 +90,8 @@ class Housekeeping:
         self.win_stall_max = 0.0
         self.win_compute_max = 0.0
         self.last_status = ""
+        self.trips_seen = 0
+        self.log_path: str | None = None  #: the run's log file, shown in the status line
 
     def on_tick(self, rec: CycleRecord) -> None:
         tick = rec.tick
@@ -103,14 +111,42 @@ class Housekeeping:
         if self.server is not None and t >= self.t_poll:
             self.t_poll = tick.t + self.poll_every
             self.server.poll()
+        if self.opcua is not None:
+            self._serve_opcua(tick.t, t)
         if self.status_every and t >= self.t_status:
             self.t_status = tick.t + self.status_every
             self._status(tick.t)
         if self.gc_manual and t >= self.t_gc:
             self.t_gc = tick.t + _GC_EVERY
             gc.collect()
+        if len(self.loop.result.trips) != self.trips_seen:
+            self._report_trips()
         if self.user_tick is not None:
             self.user_tick(rec)
+
+    def _report_trips(self) -> None:
+        """Each new trip once, at error priority (``journalctl -p err``)."""
+        trips = self.loop.result.trips
+        for trip in trips[self.trips_seen:]:
+            journal.say(self.out, logging.ERROR, f"TRIP at t={trip.t:.3f}s [{trip.rule}, "
+                        f"{trip.reaction.lower()}]: {trip.reason}")
+        self.trips_seen = len(trips)
+
+    def _serve_opcua(self, now: float, t: float) -> None:
+        """Requests at the control socket's poll rate, the status at ``opcua.rate_hz``."""
+        link = self.opcua
+        assert link is not None
+        if t >= self.t_opcua and self.snapshot is not None:
+            self.t_opcua = now + self.opcua_every
+            link.publish(self.snapshot())
+        if self.handle is not None and t >= self.t_poll_opcua:
+            self.t_poll_opcua = now + self.poll_every
+            link.poll(self.handle)
+        if link.ended and not self._opcua_said:
+            self._opcua_said = True
+            self.loop.event("error", f"opcua: {link.ended}; the loop goes on without it")
+
+    t_poll_opcua = 0.0
 
     def timing(self) -> dict[str, Any]:
         """The current window's timing, for ``agc-ctl status``."""
@@ -129,6 +165,8 @@ class Housekeeping:
         parts += [f"missed={missed}({100.0 * missed / max(periods, 1):.2f}%)",
                   f"late_max={self.win_late_max * 1e6:.0f}us",
                   f"compute_max={self.win_compute_max * 1e6:.0f}us"]
+        if self.log_path:
+            parts.append(f"log={self.log_path}")
         if st.trip is not None:
             parts.append(f"TRIP[{st.trip.rule.value}]: {st.trip.reason}")
         return " ".join(parts)
@@ -136,12 +174,12 @@ class Housekeeping:
     def _status(self, t: float) -> None:
         line = self.status_line(t)
         self.last_status = line
-        if self.out is not None:
-            try:
-                print(f"agc-run: {line}", file=self.out, flush=True)
-            except (OSError, ValueError):
-                pass
+        journal.say(self.out, logging.INFO, line)
         self.notifier.status(line)
+        if self.win_missed >= _MISSED_STORM * self.status_every * self.cfg.loop.rate_hz:
+            journal.say(self.out, logging.WARNING, f"missed-period storm: {self.win_missed} "
+                        f"periods missed in {self.status_every:g} s (longest gap "
+                        f"{self.win_stall_max * 1e3:.1f} ms)")
         if self.win_overruns:
             # counted and logged; what trips is the supervisor's policy, not this
             self.loop.event("overrun", f"{self.win_overruns} late wake-ups, {self.win_missed} "
@@ -152,8 +190,23 @@ class Housekeeping:
         self.win_missed = self.win_overruns = 0
 
 
+def _logging_refusals(handle: Callable[[Any], dict[str, Any]],
+                      out: IO[str] | None) -> Callable[[Any], dict[str, Any]]:
+    """The operator's handler, with each refused request also a warning in the journal."""
+
+    def handled(request: Any) -> dict[str, Any]:
+        reply = handle(request)
+        if not reply.get("ok"):
+            cmd = request.get("cmd") if isinstance(request, Mapping) else None
+            journal.say(out, logging.WARNING, f"refused {cmd or 'request'}: "
+                        f"{reply.get('error', '')}")
+        return reply
+
+    return handled
+
+
 def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink] | None = None,
-          out: IO[str] | None = sys.stderr, env: Mapping[str, str] | None = None,
+          out: IO[str] | None = journal.LOG, env: Mapping[str, str] | None = None,
           should_stop: Callable[[], bool] | None = None,
           on_tick: Callable[[CycleRecord], None] | None = None,
           on_assembled: Callable[[Assembly, Operator], None] | None = None,
@@ -167,7 +220,7 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
     """
     env = os.environ if env is None else env
     latch = StopLatch()
-    with contextlib.ExitStack() as stack:  # unwinds in reverse: socket, rt setup, notifier, signals
+    with contextlib.ExitStack() as stack:  # unwinds backwards: servers, rt, notifier, signals
         if threading.current_thread() is threading.main_thread():
             stack.enter_context(latch.captured())
         notifier = notifier or SystemdNotifier(env)
@@ -175,18 +228,26 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
         reports: list[rt.RtReport] = []
         stack.callback(_close_reports, reports)
         server = _control_server(cfg, env, stack)  # first: no socket, nothing started
+        opcua = _opcua_link(cfg, stack)  # as early: a server that cannot serve starts nothing
         parts = bringup.assemble(cfg, sinks=sinks, log_path=log_path, should_stop=should_stop,
                                  stay_tripped=stays_tripped(cfg),
                                  autostart=cfg.control.autostart, latch=latch)
         loop = parts.loop
         house = Housekeeping(cfg, loop, server=server, notifier=notifier, out=out,
-                             user_tick=on_tick)
-        operator = Operator(loop, cfg.control, cfg.safety, cfg.control.v_max or default_v_max(cfg),
-                            timing=house.timing)
+                             user_tick=on_tick, opcua=opcua)
+        limits = ReferenceLimits.of(cfg)
+        params = RuntimeParams(loop, cfg)
+        operator = Operator(loop, cfg.control, cfg.safety, limits.v_max, timing=house.timing,
+                            params=params, a_max=limits.a_max)
+        if opcua is not None:
+            house.handle = operator.handle
+            house.snapshot = _snapshot(operator, params, log_file(parts.sinks))
         if server is not None:
-            server.handler = operator.handle
+            server.handler = _logging_refusals(operator.handle, out)
+        house.log_path = None if parts.log_path is None else str(parts.log_path)
         loop.on_tick = house.on_tick
-        loop.on_ready = functools.partial(_ready, cfg, loop, server, notifier, out, reports)
+        loop.on_ready = functools.partial(_ready, cfg, loop, server, opcua, house, notifier, out,
+                                          reports)
         if on_assembled is not None:
             on_assembled(parts, operator)
         result = loop.run(cfg.loop.duration)
@@ -209,8 +270,20 @@ def _control_server(cfg: AppConfig, env: Mapping[str, str],
     return server
 
 
+def _opcua_link(cfg: AppConfig, stack: contextlib.ExitStack) -> OpcUaLink | None:
+    """The OPC UA server, open and closed with ``stack`` (None when ``opcua`` is off)."""
+    opcua_cfg = parse_config(cfg.opcua)
+    if not opcua_cfg.enabled:
+        return None
+    opcua = OpcUaLink(opcua_cfg)
+    stack.callback(opcua.close)
+    opcua.open()
+    return opcua
+
+
 def _ready(cfg: AppConfig, loop: ControlLoop, server: ControlServer | None,
-           notifier: SystemdNotifier, out: IO[str] | None, reports: list[rt.RtReport]) -> None:
+           opcua: OpcUaLink | None, house: Housekeeping, notifier: SystemdNotifier,
+           out: IO[str] | None, reports: list[rt.RtReport]) -> None:
     """After bring-up, before the first cycle: real-time setup, the start line, READY=1."""
     if cfg.loop.clock == "realtime":
         report = rt.apply(cfg.loop.rt)
@@ -219,17 +292,35 @@ def _ready(cfg: AppConfig, loop: ControlLoop, server: ControlServer | None,
             loop.event("rt", line)
         for line in report.refused:
             loop.event("rt", f"refused: {line}")
-            if out is not None:
-                print(f"agc-run: warning: real-time setup: {line} (going on)",
-                      file=out, flush=True)
+            journal.say(out, logging.WARNING, f"real-time setup: {line} (going on)")
     where = f", control socket {server.path}" if server else ""
-    if out is not None:
-        print(f"agc-run: {loop.state.value}: {cfg.kind('hardware')} at "
-              f"{cfg.loop.rate_hz:g} Hz ({cfg.loop.clock}), controller "
-              f"{loop.controller_kind}{where}", file=out, flush=True)
+    where += f", OPC UA {opcua.endpoint}" if opcua else ""
+    logged = f", log {house.log_path}" if house.log_path else ", no log"
+    journal.say(out, logging.INFO, f"{loop.state.value}: {cfg.kind('hardware')} at "
+                f"{cfg.loop.rate_hz:g} Hz ({cfg.loop.clock}), controller "
+                f"{loop.controller_kind}{where}{logged}")
     notifier.ready(f"{loop.state.value}, {cfg.loop.rate_hz:g} Hz")
 
 
 def _close_reports(reports: list[rt.RtReport]) -> None:
     for report in reports:
         report.close()
+
+
+def log_file(sinks: list[CycleSink]) -> str:
+    """The path of the run's MCAP log ("" when not logging)."""
+    return next((str(s.path) for s in sinks if isinstance(s, McapSink)), "")
+
+
+def _snapshot(operator: Operator, params: RuntimeParams, log_path: str
+              ) -> Callable[[], dict[str, Any]]:
+    """The status snapshot the OPC UA server publishes (the control socket's status, the
+    parameter values, the log path)."""
+
+    def snapshot() -> dict[str, Any]:
+        status = operator.status()
+        status["params"] = params.all()
+        status["log_path"] = log_path
+        return status
+
+    return snapshot
