@@ -26,6 +26,7 @@ import math
 import struct
 import time
 from array import array
+from operator import itemgetter
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
@@ -300,6 +301,8 @@ class ReplayComparison:
         self.events: list[tuple[float, str, str]] = []
         self.keep = keep_series
         self._diag_keys = [f"diag_{k}" for k in codec.diag_fields]
+        self._diag_of = itemgetter(*self._diag_keys) if len(self._diag_keys) > 1 else (
+            lambda v: [v[k] for k in self._diag_keys])
         self._diag_same_keys: bool | None = None
         self.cols: dict[str, array] = {k: array("d") for k in  # type: ignore[type-arg]
                                        ("raw", "applied", "old_raw", "old_applied")}
@@ -333,9 +336,9 @@ class ReplayComparison:
                 self._diag_same_keys = tuple(rec.diag) == self.codec.diag_fields
             if self._diag_same_keys:
                 self.diag_new.extend(rec.diag.values())
-                self.diag_old.extend([v[k] for k in self._diag_keys])
+                self.diag_old.extend(self._diag_of(v))
         if self.metrics is not None:
-            self.metrics.add(self.codec.unflatten(v))
+            self.metrics.add(self.codec.unflatten_without_diag(v))
         if self.keep:
             s = self.series
             s["t"].append(rec.tick.t)

@@ -1,20 +1,30 @@
 """Benchmark: the lockstep closed loop's real-time factor and the per-cycle cost of its parts.
 
     python tools/bench_sim.py [--scenario step-10um] [--controller pid] [--seconds 6] [--repeat 3]
+    python tools/bench_sim.py --arc [--scenario step-10um] [--seconds 4]   # ARC before vs after
 
 Prints, for one run: simulated seconds per wall second of the whole lockstep loop (plant, sensors,
 controller, limits, supervisor, metrics, in-memory log), and the cost in microseconds of one plant
 period, one sensor sample and one controller update measured alone. Ratios are within one run,
 since these machines are shared and noisy. Not part of the test suite.
+
+``--arc`` compares the ARC update as it was (the frozen readable form, tests/unit/arc_reference.py)
+with the current one, both on the inputs of one closed-loop ``arc_lugre`` run, interleaved, and
+PID beside them: the update alone (the minimum over many 200-update bursts, which filters out the
+other jobs on a shared host), then the replay of one lockstep log with each (real time factor, best
+of the repetitions, every command checked bit for bit).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
+from typing import Any, Sequence
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -31,13 +41,99 @@ def per_call_us(fn, n: int) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
+def burst_us(ctrl: Any, inputs: list[tuple[Any, Any, float]], bursts: int) -> float:
+    """The fastest per-update cost over ``bursts`` runs through ``inputs`` (state carried)."""
+    best = math.inf
+    for _ in range(bursts):
+        state = ctrl.reset(inputs[0][0], inputs[0][1])
+        update = ctrl.update
+        t0 = time.perf_counter()
+        for meas, ref, dt in inputs:
+            state = update(state, meas, ref, dt).state
+        best = min(best, (time.perf_counter() - t0) / len(inputs))
+    return best * 1e6
+
+
+def arc_before_after(args: argparse.Namespace) -> None:
+    from agc_rt import replay as replay_mod
+    from tests.unit.arc_reference import reference_of
+
+    def closed_loop(kind: str, extra: Sequence[str] = ()) -> tuple[Any, list[Any]]:
+        cfg = load([], [f"controller.kind={kind}", f"loop.duration={args.seconds}",
+                        "hardware.kind=sim", *extra], args.scenario)
+        out = bringup.run_lockstep(cfg)
+        mid = len(out.records) // 2  # 200 updates from the middle of the run, state carried
+        rows = [(r.meas, r.ref, r.tick.dt) for r in out.records[mid - 100:mid + 100]]
+        return bringup.make_controller(cfg), rows
+
+    arc, arc_in = closed_loop("arc_lugre")
+    pid, pid_in = closed_loop("pid")
+    old = reference_of(arc)
+    us: dict[str, list[float]] = {"ARC before": [], "ARC after": [], "PID": []}
+    for _ in range(args.bursts // 10):  # interleaved, so all three see the same host
+        us["ARC before"].append(burst_us(old, arc_in, 10))
+        us["ARC after"].append(burst_us(arc, arc_in, 10))
+        us["PID"].append(burst_us(pid, pid_in, 10))
+    before = min(us["ARC before"])
+    table(f"ARC update on {args.scenario} closed-loop inputs, Python {sys.version.split()[0]}, "
+          f"best of {args.bursts} bursts of 200 updates", ("update", "us", "vs ARC before"),
+          [(name, f"{min(v):.2f}", f"{before / min(v):.2f}x faster") for name, v in us.items()])
+
+    with tempfile.TemporaryDirectory() as tmp:
+        logs = {}
+        for kind in ("arc_lugre", "pid"):
+            logs[kind] = Path(tmp) / f"{kind}.mcap"
+            cfg = load([], [f"controller.kind={kind}", f"loop.duration={args.seconds}",
+                            "loop.clock=lockstep", "hardware.kind=sim", "log.writer=thread"],
+                       args.scenario)
+            bringup.run(cfg, log_path=logs[kind])
+        real_make = bringup.make_controller
+        # (wall, CPU) real-time factors: the CPU time leaves out what the other jobs took
+        speeds: dict[str, list[tuple[float, float]]] = {"ARC before": [], "ARC after": [],
+                                                         "PID": []}
+        try:
+            for _ in range(args.repeat):
+                for name, log in (("ARC before", logs["arc_lugre"]),
+                                  ("ARC after", logs["arc_lugre"]), ("PID", logs["pid"])):
+                    bringup.make_controller = (  # type: ignore[assignment]
+                        (lambda c: reference_of(real_make(c))) if name == "ARC before" else real_make)
+                    c0 = time.process_time()
+                    r = replay_mod.replay([log])
+                    cpu = time.process_time() - c0
+                    if not r.comparison.bit_exact:
+                        raise SystemExit(f"{name}: the replay is not bit for bit")
+                    speeds[name].append((r.speed, r.log_duration_s / cpu))
+        finally:
+            bringup.make_controller = real_make  # type: ignore[assignment]
+    pid_wall, pid_cpu = (max(v[i] for v in speeds["PID"]) for i in (0, 1))
+    table(f"replay of a {args.seconds:g} s lockstep log of {args.scenario} (each bit for bit), best "
+          f"of {args.repeat}; CPU: log seconds per CPU second of the whole replay() call",
+          ("replay", "x real time (wall)", "vs PID", "x real time (CPU)", "vs PID"),
+          [(name, f"{max(w for w, _ in v):.1f}", f"{max(w for w, _ in v) / pid_wall:.2f}",
+            f"{max(c for _, c in v):.1f}", f"{max(c for _, c in v) / pid_cpu:.2f}")
+           for name, v in speeds.items()])
+
+
+def table(title: str, header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
+    print(f"\n{title}")
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
+    for row in rows:
+        print("| " + " | ".join(row) + " |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--arc", action="store_true", help="ARC update and replay, before vs after")
+    ap.add_argument("--bursts", type=int, default=300, help="with --arc: bursts per update form")
     ap.add_argument("--scenario", default="step-10um")
     ap.add_argument("--controller", default="pid")
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
+    if args.arc:
+        arc_before_after(args)
+        return
     cfg = load([], [f"controller.kind={args.controller}", f"loop.duration={args.seconds}",
                     "loop.clock=lockstep", "log.enabled=false", "hardware.kind=sim"], args.scenario)
 

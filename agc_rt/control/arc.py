@@ -23,26 +23,58 @@ compensation). Two controllers share the law (:class:`_ArcLaw`):
   hydraulic stiffness in the loop, a weak force loop, and (sec. 2.10) the measured motor speed
   as the velocity sensor above 10 rad/s, blended with the ESO. Each is a config switch.
 
-Per cycle everything is plain floats and ``math`` (budget ~30 us in CPython). The controllers
-never read ``Measurement.x_true``.
+Per cycle everything is plain floats and ``math``: the update is a closure over the
+controller's constants with the helpers inlined, 5.4-5.7 us in CPython 3.11 against 11-13 us for
+the readable form it replaced (``tools/bench_sim.py --arc``), to the last bit the same result
+(tests/unit/test_arc_fast.py holds it against that form, kept in tests/unit/arc_reference.py;
+read that one to follow the law step by step). The controllers never read ``Measurement.x_true``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Callable, Literal, NamedTuple
 
 from agc_rt.control import lugre
 from agc_rt.control.adaptation import clip, projected_step
-from agc_rt.control.filters import eso_gains, eso_step
+from agc_rt.control.filters import eso_gains
 from agc_rt.errors import ConfigError
 from agc_rt.interfaces import Step
 from agc_rt.model import CylinderParams
 from agc_rt.types import Command, Measurement, Reference
 
 _sqrt = math.sqrt
+_exp = math.exp
 _isfinite = math.isfinite
+_proj = projected_step
+_tuple_new = tuple.__new__  # a NamedTuple without its Python-level __new__: all fields given
+
+
+def _command_maker() -> Callable[[float], Command]:
+    """``omega -> Command(omega)`` without the frozen dataclass's Python-level ``__init__`` (half
+    the cost; the update builds one per cycle). Should Command change shape, the plain
+    constructor serves instead (slower, never wrong)."""
+    fields = dataclasses.fields(Command) if dataclasses.is_dataclass(Command) else ()
+    if tuple(f.name for f in fields) != ("omega", "enable") or fields[1].default is not True \
+            or not hasattr(Command, "__slots__"):
+        return Command
+    slots: Any = vars(Command)
+    new, set_omega, set_enable = object.__new__, slots["omega"].__set__, slots["enable"].__set__
+
+    def command(omega: float) -> Command:
+        cmd = new(Command)
+        set_omega(cmd, omega)
+        set_enable(cmd, True)
+        return cmd
+
+    return command
+
+
+_command = _command_maker()
+if Step._fields != ("state", "command", "diag"):
+    raise ImportError(f"agc_rt.interfaces.Step has the fields {Step._fields}; update arc.update")
 
 
 # ---- configuration ----------------------------------------------------------------------------
@@ -148,9 +180,8 @@ class ArcPlusConfig(ArcConfig):
 
 
 # ---- state -------------------------------------------------------------------------------------
-@dataclass(frozen=True, slots=True)
-class ArcState:
-    """All memory of the ARC between cycles."""
+class ArcState(NamedTuple):
+    """All memory of the ARC between cycles (a tuple: built every cycle, so it must be cheap)."""
 
     xh: float  #: [m] ESO position estimate
     vh: float  #: [m/s] ESO velocity estimate
@@ -209,6 +240,31 @@ class _ArcLaw:
         wb = plus.vel_blend_omega if plus else 0.0
         self._vb_a = 1.0 - math.exp(-wb * dt) if wb > 0.0 else 0.0
         self._vb_exp = plus.vel_blend_exp if plus else 1.0
+        # hoisted constants of update(), products formed exactly as the readable form forms them
+        # (left to right), so hoisting changes no bit of the result
+        e = self._eso
+        self._plant_k = (p.A1, p.A2, p.m, p.Ks, p.x_ref, p.V01, p.V02, p.L, p.beta_e * p.A1,
+                         p.beta_e * p.A1 * p.A1, p.beta_e * p.Dp * p.A1, p.A1 * p.A1,
+                         p.A2 * p.A2, p.beta_e, p.beta_e * p.Dp, p.C_t, p.C_ip, p.C_ic, p.p_acc,
+                         p.Dp * 0.5, self._preset_r)
+        lo, hi = self._lo, self._hi
+        G = c.Gamma
+        self._law_k = (e.l1, e.l2, e.l3, self._vb_a, self._vb_exp, c.dc_f3, c.dc_spring,
+                       self._dc_friction, ("model", "eso", "desired").index(self._accel), c.k1,
+                       self._kI, c.w3, c.gamma1, c.gamma2, self._z_max, -G[0], -G[1], -G[2],
+                       -G[3], *lo, *hi, -self._qa, self._kp_flow, self._ki_flow, -c.k3s1,
+                       c.u_max, c.robust == "smooth")
+        lg = self._lg
+        self._fric_k = (lg.exponent == 2.0, c.v_eps, c.v_eps * c.v_eps, lg.vs, lg.Fc,
+                        lg.Fs - lg.Fc, lg.sigma0, -((lg.Fs - lg.Fc) / lg.sigma0))
+        k1, kI, m = c.k1, self._kI, p.m
+        k2 = c.k2s1 + c.k2s2  # linear robust terms: every gain product is a constant
+        self._lin_k = (c.k2s2, k2, m * k1 + k2, k1 * k2 + m * kI, -k1 * k2 - m * kI,
+                       -m * k1 - k2, k2 * kI, -c.k3s2)
+        self._k2s1 = c.k2s1
+        self._nk2s1 = -c.k2s1
+        self._mk1 = m * k1
+        self.update = self._make_update()  # type: ignore[method-assign]
 
     @property
     def bounds(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -233,149 +289,250 @@ class _ArcLaw:
                         meas.omega if _isfinite(meas.omega) else 0.0, 0.0)
 
     # -- one cycle --------------------------------------------------------------------------------
-    def update(self, state: ArcState, meas: Measurement, ref: Reference,
-               dt: float) -> Step[ArcState]:
-        """One control step (docs/controllers.md 2.6). Pure; never raises for numeric reasons."""
-        c = self.config
-        p = self.model
-        if not 0.0 < dt < 1.0:
-            dt = self.dt
-        y = meas.x
-        if not _isfinite(y + meas.p_a + meas.p_b + ref.x + ref.v + ref.a + ref.j):
-            # keep the memory; a non-finite command makes the supervisor trip
-            return Step(state, Command(math.nan), dict.fromkeys(self.diag_fields, math.nan))
+    #: One control step (docs/controllers.md 2.6), ``(state, meas, ref, dt) -> Step``. Pure;
+    #: never raises for numeric reasons. An instance attribute made by :meth:`_make_update`.
+    update: Callable[[ArcState, Measurement, Reference, float], Step[ArcState]]
 
-        # 1. velocity (and acceleration) from the measured position (+ the pump speed)
-        xh, vh, ah = eso_step(state.xh, state.vh, state.ah, y, self._eso, dt)
-        x1 = y
-        x2 = vh
-        vbw = state.vbw
-        if self._vb_a and _isfinite(meas.omega):
-            # quasi-static share of the pump flow that moves the piston against the mill spring;
-            # chamber 1 only: chamber 2 sits at the accumulator (check valve) pressure
-            kh1 = p.beta_e * p.A1 * p.A1 / (p.V01 + p.A1 * x1)
-            share = kh1 / (kh1 + p.Ks)
-            if self._preset_r:
-                q_leak = p.C_ip * (meas.p_a - p.p_acc) + p.C_ic * (meas.p_a - meas.p_b)
+    def _make_update(self) -> Callable[[ArcState, Measurement, Reference, float], Step[ArcState]]:
+        """The update as a closure over this controller's constants (budget: a few us per cycle).
+
+        The arithmetic is that of the readable form (the helpers in ``filters``, ``lugre`` and
+        ``adaptation``), operation for operation and in the same order, so the result is the same
+        to the last bit; what changed is only where the numbers come from: constants (products
+        formed left to right exactly as the expressions form them) are closure cells instead of
+        attribute look-ups, and the helper calls are inlined. tests/unit/test_arc_fast.py holds
+        it against the frozen readable form on closed-loop and random inputs.
+        """
+        (A1, A2, m, Ks, x_ref, V01, V02, L, bA1, bA1A1, bDpA1, A1A1, A2A2, beta_e, bDp, C_t,
+         C_ip, C_ic, p_acc, Dp_half, preset_r) = self._plant_k
+        (l1, l2, l3, vb_a, vb_exp, dc_f3, dc_spring, dc_fr, accel, k1, kI, w3, gamma1, gamma2,
+         zm, ng0, ng1, ng2, ng3, lo0, lo1, lo2, lo3, hi0, hi1, hi2, hi3, nqa, kp_flow, ki_flow,
+         nk3s1, u_max, smooth) = self._law_k
+        lam2, v_eps, eps2, vs, Fc, dF, sigma0, na1 = self._fric_k
+        lin_k, k2s1, nk2s1, mk1 = self._lin_k, self._k2s1, self._nk2s1, self._mk1
+        nzm, nu_max = -zm, -u_max
+        diag_template = dict.fromkeys(self.diag_fields, math.nan)
+        dt_nominal, diag_fields, lg, smooth_gains = self.dt, self.diag_fields, self._lg, \
+            self._smooth_gains
+
+        def update(state: ArcState, meas: Measurement, ref: Reference,
+                   dt: float) -> Step[ArcState]:
+            if not 0.0 < dt < 1.0:
+                dt = dt_nominal
+            y = meas.x
+            pa = meas.p_a
+            pb = meas.p_b
+            rx, rv, ra, rj = ref.x, ref.v, ref.a, ref.j
+            if not _isfinite(y + pa + pb + rx + rv + ra + rj):
+                # keep the memory; a non-finite command makes the supervisor trip
+                return Step(state, Command(math.nan), dict.fromkeys(diag_fields, math.nan))
+            xh, vh, ah, th1, th2, th3, th4, z1, z2, ie1, _, n_prev, vbw = state
+
+            # 1. velocity (and acceleration) from the measured position (+ the pump speed):
+            #    filters.eso_step with a_in = 0
+            acc = ah + 0.0
+            xp = xh + dt * vh + 0.5 * dt * dt * acc
+            vp = vh + dt * acc
+            r = y - xp
+            xh, vh, ah = xp + l1 * r, vp + l2 * r, ah + l3 * r
+            x1 = y
+            x2 = vh
+            V1 = V01 + A1 * x1
+            omega = meas.omega
+            omega_ok = omega - omega == 0.0  # finite
+            if vb_a and omega_ok:
+                # quasi-static share of the pump flow that moves the piston against the mill spring;
+                # chamber 1 only: chamber 2 sits at the accumulator (check valve) pressure
+                kh1 = bA1A1 / V1
+                share = kh1 / (kh1 + Ks)
+                if preset_r:
+                    q_leak = C_ip * (pa - p_acc) + C_ic * (pa - pb)
+                else:
+                    q_leak = C_t * (pa - pb)
+                # trapezoid: the pump volume over the period (the end sample alone leads by T/2)
+                v_pump = share * (Dp_half * (omega + n_prev) - q_leak) / A1
+                vbw += vb_a * (vh - v_pump - vbw)
+                # the ESO's content above the blend frequency is replaced by the pump's in
+                # proportion to how well the pump speed predicts the piston (all of it, open gap)
+                x2 = vh + share ** vb_exp * (v_pump + vbw - vh)
+
+            # 2. force, volumes, g3 and f3 (desired compensation: K_h xd' + leakage)
+            x3 = A1 * pa - A2 * pb
+            if preset_r:
+                kh = bA1A1 / V1
+                g3 = bDpA1 / V1
+                leak = bA1 / V1 * (C_ip * (pa - p_acc) + C_ic * (pa - pb))
             else:
-                q_leak = p.C_t * (meas.p_a - meas.p_b)
-            # trapezoid: the pump volume over the period (the end sample alone leads by T/2)
-            v_pump = share * (p.Dp * 0.5 * (meas.omega + state.n_prev) - q_leak) / p.A1
-            vbw += self._vb_a * (vh - v_pump - vbw)
-            # the ESO's content above the blend frequency is replaced by the pump's in
-            # proportion to how well the pump speed predicts the piston (all of it, open gap)
-            x2 = vh + share ** self._vb_exp * (v_pump + vbw - vh)
+                V2 = V02 + A2 * (L - x1)
+                kh = beta_e * (A1A1 / V1 + A2A2 / V2)
+                a_v = A1 / V1 + A2 / V2
+                g3 = bDp * a_v
+                leak = beta_e * a_v * C_t * (pa - pb)
+            f3 = kh * (rv if dc_f3 else x2) + leak
 
-        # 2. force, volumes, g3 and f3 (desired compensation: K_h xd' + leakage)
-        A1, A2, m = p.A1, p.A2, p.m
-        x3 = A1 * meas.p_a - A2 * meas.p_b
-        V1 = p.V01 + A1 * x1
-        V2 = p.V02 + A2 * (p.L - x1)
-        if self._preset_r:
-            kh = p.beta_e * A1 * A1 / V1
-            g3 = p.beta_e * p.Dp * A1 / V1
-            leak = p.beta_e * A1 / V1 * (p.C_ip * (meas.p_a - p.p_acc) + p.C_ic * (meas.p_a - meas.p_b))
-        else:
-            kh = p.beta_e * (A1 * A1 / V1 + A2 * A2 / V2)
-            g3 = p.beta_e * p.Dp * (A1 / V1 + A2 / V2)
-            leak = p.beta_e * (A1 / V1 + A2 / V2) * p.C_t * (meas.p_a - meas.p_b)
-        f3 = kh * (ref.v if c.dc_f3 else x2) + leak
+            # 3. errors
+            e1 = x1 - rx
+            e2 = x2 - rv + k1 * e1 + kI * ie1
 
-        # 3. errors
-        k1 = c.k1
-        kI = self._kI
-        e1 = x1 - ref.x
-        ie1 = state.ie1
-        e2 = x2 - ref.v + k1 * e1 + kI * ie1
+            # 4. friction regressor, alpha2 and its partial derivatives (lugre.s_rate, s_rate_prime)
+            v_fr = rv if dc_fr else x2
+            if lam2:
+                sq = _sqrt(v_fr * v_fr + eps2)
+                av = sq - v_eps
+                rr = abs(v_fr / vs)
+                ex = _exp(-(rr * rr))
+                gv = (Fc + dF * ex) / sigma0
+                s = av / gv
+                gp = 0.0 if v_fr == 0.0 else na1 * (2.0 * rr / vs) * ex * (1.0 if v_fr > 0.0 else -1.0)
+                ds = (v_fr / sq) / gv - av * gp / (gv * gv)
+            else:  # a Stribeck exponent other than 2: the general helpers
+                s = lugre.s_rate(v_fr, lg, v_eps)
+                ds = lugre.s_rate_prime(v_fr, lg, v_eps)
+            phi2 = -s * z2
+            f_fric = th1 * z1 + th2 * phi2 + th3 * v_fr
+            spring = Ks * ((rx if dc_spring else x1) - x_ref)
+            alpha2a = spring + f_fric + th4 + m * (ra - k1 * (x2 - rv) - kI * e1)
+            if smooth:
+                k2s2, k3s2 = smooth_gains(s, x2)
+                nk3s2 = -k3s2
+                k2 = k2s1 + k2s2
+                c_da_a = m * k1 + k2
+                c_da_v = k1 * k2 + m * kI
+                da_dx1 = -k1 * k2 - m * kI
+                da_dx2_c = -m * k1 - k2
+                k2kI = k2 * kI
+            else:
+                k2s2, k2, c_da_a, c_da_v, da_dx1, da_dx2_c, k2kI, nk3s2 = lin_k
+            alpha2s1 = nk2s1 * e2
+            alpha2s2 = -k2s2 * e2
+            alpha2 = alpha2a + alpha2s1 + alpha2s2
+            e3 = x3 - alpha2
 
-        # 4. friction regressor, alpha2 and its partial derivatives
-        lg = self._lg
-        dc_fr = self._dc_friction
-        v_fr = ref.v if dc_fr else x2
-        s = lugre.s_rate(v_fr, lg, c.v_eps)
-        ds = lugre.s_rate_prime(v_fr, lg, c.v_eps)
-        z1, z2 = state.z1, state.z2
-        th1, th2, th3, th4 = state.th1, state.th2, state.th3, state.th4
-        phi2 = -s * z2
-        f_fric = th1 * z1 + th2 * phi2 + th3 * v_fr
-        spring = p.Ks * ((ref.x if c.dc_spring else x1) - p.x_ref)
-        alpha2a = spring + f_fric + th4 + m * (ref.a - k1 * (x2 - ref.v) - kI * e1)
-        if c.robust == "smooth":
-            k2s2, k3s2 = self._smooth_gains(s, x2)
-        else:
-            k2s2, k3s2 = c.k2s2, c.k3s2
-        k2 = c.k2s1 + k2s2
-        alpha2s1 = -c.k2s1 * e2
-        alpha2s2 = -k2s2 * e2
-        alpha2 = alpha2a + alpha2s1 + alpha2s2
-        e3 = x3 - alpha2
+            da_dt = m * rj + c_da_a * ra + c_da_v * rv
+            if dc_spring:
+                da_dt += Ks * rv
+            else:
+                da_dx1 += Ks
+            if dc_fr:
+                # the regressor moves with the reference: d/dt of th3 xd' and of -th2 s(xd') z2
+                da_dt += (th3 - th2 * ds * z2) * ra
+                da_dx2 = da_dx2_c
+            else:
+                da_dx2 = -th2 * ds * z2 + th3 - mk1 - k2
+            if accel == 0:  # model
+                x2dot_hat = (x3 - Ks * (x1 - x_ref) - f_fric - th4) / m
+            elif accel == 1:  # eso
+                x2dot_hat = ah
+            else:  # desired
+                x2dot_hat = ra
 
-        da_dt = m * ref.j + (m * k1 + k2) * ref.a + (k1 * k2 + m * kI) * ref.v
-        da_dx1 = -k1 * k2 - m * kI
-        if c.dc_spring:
-            da_dt += p.Ks * ref.v
-        else:
-            da_dx1 += p.Ks
-        if dc_fr:
-            # the regressor moves with the reference: d/dt of th3 xd' and of -th2 s(xd') z2
-            da_dt += (th3 - th2 * ds * z2) * ref.a
-            da_dx2 = -m * k1 - k2
-        else:
-            da_dx2 = -th2 * ds * z2 + th3 - m * k1 - k2
-        if self._accel == "model":
-            x2dot_hat = (x3 - p.Ks * (x1 - p.x_ref) - f_fric - th4) / m
-        elif self._accel == "eso":
-            x2dot_hat = ah
-        else:
-            x2dot_hat = ref.a
+            # 5. adaptation signal, observers (exact exponential step, lugre.relax_exact, both with
+            #    the same rate s), parameter rates (adaptation.projected_step). A step that ends
+            #    strictly inside the bounds is exactly what the projection gives: a rate it
+            #    would zero points outward from a bound and so cannot end inside; non-finite
+            #    rates and values fail the comparison. Only the rest takes the full function.
+            cc = e2 - w3 * da_dx2 * e3 / m
+            b1 = v_fr - gamma1 * cc
+            b2 = v_fr + gamma2 * s * cc
+            xr = s * dt
+            if xr < 1e-6:  # Taylor series, no 0/0
+                h = 1.0 - 0.5 * xr
+                z1n = z1 + (b1 - s * z1) * dt * h
+                z2n = z2 + (b2 - s * z2) * dt * h
+            else:
+                ex = _exp(-xr)
+                h = 1.0 - ex
+                z1n = z1 * ex + b1 * h / s
+                z2n = z2 * ex + b2 * h / s
+            if not nzm <= z1n <= zm:
+                z1n = clip(z1n, nzm, zm)
+            if not nzm <= z2n <= zm:
+                z2n = clip(z2n, nzm, zm)
+            z1dot = (z1n - z1) / dt
+            z2dot = (z2n - z2) / dt
+            rate = ng0 * z1 * cc
+            th1n = th1 + dt * rate
+            if lo0 < th1n < hi0:
+                r1 = (th1n - th1) / dt
+            else:
+                th1n, r1 = _proj(th1, rate, dt, lo0, hi0)
+            rate = ng1 * phi2 * cc
+            th2n = th2 + dt * rate
+            if lo1 < th2n < hi1:
+                r2 = (th2n - th2) / dt
+            else:
+                th2n, r2 = _proj(th2, rate, dt, lo1, hi1)
+            rate = ng2 * v_fr * cc
+            th3n = th3 + dt * rate
+            if lo2 < th3n < hi2:
+                r3 = (th3n - th3) / dt
+            else:
+                th3n, r3 = _proj(th3, rate, dt, lo2, hi2)
+            rate = ng3 * cc
+            th4n = th4 + dt * rate
+            if lo3 < th4n < hi3:
+                r4 = (th4n - th4) / dt
+            else:
+                th4n, r4 = _proj(th4, rate, dt, lo3, hi3)
 
-        # 5. adaptation signal, observers (exact exponential step), parameter rates
-        cc = e2 - c.w3 * da_dx2 * e3 / m
-        zm = self._z_max
-        z1n = clip(lugre.relax_exact(z1, v_fr - c.gamma1 * cc, s, dt), -zm, zm)
-        z2n = clip(lugre.relax_exact(z2, v_fr + c.gamma2 * s * cc, s, dt), -zm, zm)
-        z1dot = (z1n - z1) / dt
-        z2dot = (z2n - z2) / dt
-        G = c.Gamma
-        lo, hi = self._lo, self._hi
-        th1n, r1 = projected_step(th1, -G[0] * z1 * cc, dt, lo[0], hi[0])
-        th2n, r2 = projected_step(th2, -G[1] * phi2 * cc, dt, lo[1], hi[1])
-        th3n, r3 = projected_step(th3, -G[2] * v_fr * cc, dt, lo[2], hi[2])
-        th4n, r4 = projected_step(th4, -G[3] * cc, dt, lo[3], hi[3])
-
-        # 6. control: model compensation + linear + robust (+ flow-domain P+I on e1)
-        alpha2c_base = (da_dt + da_dx1 * x2 + da_dx2 * x2dot_hat + z1 * r1 + phi2 * r2
-                        + v_fr * r3 + th1 * z1dot - th2 * s * z2dot - k2 * kI * e1)
-        u_s1 = -c.k3s1 * e3 / g3
-        u_s2 = -k3s2 * e3 / g3
-        u_flow = -self._qa * (self._kp_flow * e1 + self._ki_flow * ie1)
-        alpha2c_dot = alpha2c_base + r4
-        u_a = (f3 + alpha2c_dot) / g3
-        u = u_a + u_s1 + u_s2 + u_flow
-        ie1n = ie1 + dt * e1
-        saturated = not -c.u_max <= u <= c.u_max
-        if saturated:
-            # anti-windup: freeze the integral-like states (dn, int e1) for this sample
-            th4n, ie1n = th4, ie1
-            alpha2c_dot = alpha2c_base
+            # 6. control: model compensation + linear + robust (+ flow-domain P+I on e1)
+            alpha2c_base = (da_dt + da_dx1 * x2 + da_dx2 * x2dot_hat + z1 * r1 + phi2 * r2
+                            + v_fr * r3 + th1 * z1dot - th2 * s * z2dot - k2kI * e1)
+            u_s1 = nk3s1 * e3 / g3
+            u_s2 = nk3s2 * e3 / g3
+            u_flow = nqa * (kp_flow * e1 + ki_flow * ie1)
+            alpha2c_dot = alpha2c_base + r4
             u_a = (f3 + alpha2c_dot) / g3
             u = u_a + u_s1 + u_s2 + u_flow
-            u = c.u_max if u > c.u_max else (-c.u_max if u < -c.u_max else u)
-            if u != u:
-                u = 0.0
+            ie1n = ie1 + dt * e1
+            saturated = not nu_max <= u <= u_max
+            if saturated:
+                # anti-windup: freeze the integral-like states (dn, int e1) for this sample
+                th4n, ie1n = th4, ie1
+                alpha2c_dot = alpha2c_base
+                u_a = (f3 + alpha2c_dot) / g3
+                u = u_a + u_s1 + u_s2 + u_flow
+                u = u_max if u > u_max else (-u_max if u < -u_max else u)
+                if u != u:
+                    u = 0.0
 
-        new = ArcState(xh, vh, ah, th1n, th2n, th3n, th4n, z1n, z2n, ie1n, saturated,
-                       meas.omega if _isfinite(meas.omega) else state.n_prev, vbw)
-        diag = {
-            "e1": e1, "e2": e2, "e3": e3, "c": cc, "alpha2": alpha2, "alpha2a": alpha2a,
-            "alpha2s1": alpha2s1, "alpha2s2": alpha2s2, "alpha2c_dot": alpha2c_dot,
-            "dalpha2_dx2": da_dx2, "x2_hat": x2, "a_hat": ah, "x3": x3, "f3": f3, "g3": g3,
-            "u_a": u_a, "u_s1": u_s1, "u_s2": u_s2, "u_flow": u_flow, "u": u,
-            "saturated": 1.0 if saturated else 0.0, "theta_hat1": th1n, "theta_hat2": th2n,
-            "theta_hat3": th3n, "theta_hat4": th4n, "z_hat1": z1n, "z_hat2": z2n,
-            "F_fric_hat": f_fric, "v_blend": vbw,
-        }
-        return Step(new, Command(u), diag)
+            new = _tuple_new(ArcState, (xh, vh, ah, th1n, th2n, th3n, th4n, z1n, z2n, ie1n, saturated,
+                                        omega if omega_ok else n_prev, vbw))
+            # a copy of the keyed template and one store per key: no rehashing (0.9 vs 1.4 us
+            # for a 29-key literal, which grows its table twice)
+            diag = diag_template.copy()
+            diag["e1"] = e1
+            diag["e2"] = e2
+            diag["e3"] = e3
+            diag["c"] = cc
+            diag["alpha2"] = alpha2
+            diag["alpha2a"] = alpha2a
+            diag["alpha2s1"] = alpha2s1
+            diag["alpha2s2"] = alpha2s2
+            diag["alpha2c_dot"] = alpha2c_dot
+            diag["dalpha2_dx2"] = da_dx2
+            diag["x2_hat"] = x2
+            diag["a_hat"] = ah
+            diag["x3"] = x3
+            diag["f3"] = f3
+            diag["g3"] = g3
+            diag["u_a"] = u_a
+            diag["u_s1"] = u_s1
+            diag["u_s2"] = u_s2
+            diag["u_flow"] = u_flow
+            diag["u"] = u
+            diag["saturated"] = 1.0 if saturated else 0.0
+            diag["theta_hat1"] = th1n
+            diag["theta_hat2"] = th2n
+            diag["theta_hat3"] = th3n
+            diag["theta_hat4"] = th4n
+            diag["z_hat1"] = z1n
+            diag["z_hat2"] = z2n
+            diag["F_fric_hat"] = f_fric
+            diag["v_blend"] = vbw
+            return _tuple_new(Step, (new, _command(u), diag))
+
+        return update
 
     def _smooth_gains(self, s: float, x2: float) -> tuple[float, float]:
         """h^2/(4 eps) robust gains (docs/controllers.md 2.5), using |z~| <= 2 z_max."""

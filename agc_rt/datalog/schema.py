@@ -204,6 +204,10 @@ class CycleCodec:
         #: record -> tuple in ``keys`` order (the writer thread's hand-off)
         self.flatten: Callable[[CycleRecord], tuple[Any, ...]] = self.make_flatten()
         self._unflatten: Callable[[dict[str, Any]], CycleRecord] = self._make_unflatten()
+        #: a :meth:`cycle` dict -> CycleRecord with an empty ``diag`` (what the metrics read;
+        #: a replay skips decoding the controller's internals twice)
+        self.unflatten_without_diag: Callable[[dict[str, Any]], CycleRecord] = (
+            self._make_unflatten(with_diag=False))
         self._float_keys = tuple(f.key for f in self.fields if f.kind is float)
         #: a :meth:`cycle` dict -> (Tick, Measurement, Reference): what a replay feeds the loop
         self.inputs_of: Callable[[dict[str, Any]], tuple[Tick, Measurement, Reference]] = (
@@ -246,7 +250,7 @@ class CycleCodec:
                 out[i] = bytes(out[i]).decode("utf-8", "ignore")  # a cut character goes
         return out
 
-    def _make_unflatten(self) -> Callable[[dict[str, Any]], CycleRecord]:
+    def _make_unflatten(self, with_diag: bool = True) -> Callable[[dict[str, Any]], CycleRecord]:
         def value(f: Field) -> str:
             v = f"d[{f.key!r}]"
             if f.kind is float:  # inline fast path: a float stays as it is
@@ -262,7 +266,8 @@ class CycleCodec:
         for top in (f.name for f in dataclasses.fields(CycleRecord)):
             group = by_top.get(top, [])
             if top == "diag":
-                args.append("{" + ", ".join(f"{f.path[1]!r}: {value(f)}" for f in group) + "}")
+                args.append("{" + ", ".join(f"{f.path[1]!r}: {value(f)}" for f in group
+                                            if with_diag) + "}")
             elif top in _SUB_TYPES:
                 args.append(f"{_SUB_TYPES[top].__name__}({', '.join(value(f) for f in group)})")
             else:

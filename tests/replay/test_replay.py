@@ -22,6 +22,8 @@ from agc_rt.replay import replay
 from tests.replay.logkit import rewrite
 
 GOLDEN = Path(__file__).resolve().parent / "golden" / "step-10um-pid.mcap"
+#: logged by the ARC update as it was before the fast rewrite (same law, readable form)
+GOLDEN_ARC = GOLDEN.with_name("step-10um-arc_lugre.mcap")
 REGENERATE = "the golden log no longer replays: if the commands changed on purpose, run " \
              "tools/make_golden.py and commit the new log with the change"
 
@@ -34,6 +36,16 @@ def test_the_golden_log_replays_bit_for_bit() -> None:
     r = replay([GOLDEN])
     c = r.comparison
     assert r.same_controller and c.cycles == r.logged_cycles == 1000
+    assert c.bit_exact, REGENERATE
+    assert c.diag_equal == c.verdict_equal == c.cycles
+    assert r.stopped_by == "end of log" and r.trip is None
+
+
+def test_the_golden_arc_log_replays_bit_for_bit() -> None:
+    """Commands and all 29 diagnostics of the old ARC update, reproduced by the fast one."""
+    r = replay([GOLDEN_ARC])
+    c = r.comparison
+    assert r.same_controller and r.controller == "arc_lugre" and c.cycles == r.logged_cycles == 600
     assert c.bit_exact, REGENERATE
     assert c.diag_equal == c.verdict_equal == c.cycles
     assert r.stopped_by == "end of log" and r.trip is None

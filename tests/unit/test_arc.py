@@ -150,7 +150,7 @@ def test_open_loop_observer_follows_the_lugre_ode_at_high_speed() -> None:
     ctrl = ArcLugreController(cfg, p, DT)
     lg = lugre.LugreParams.from_cylinder(p)
     state = ctrl.reset(rest_measurement(p), Reference(X0))
-    state = dataclasses.replace(state, z1=-1.0e-5, z2=-1.0e-5)
+    state = state._replace(z1=-1.0e-5, z2=-1.0e-5)
     meas = rest_measurement(p)
     n = 5
     for k in range(n):
