@@ -174,10 +174,11 @@ def test_random_inputs_match_the_frozen_form_bit_for_bit(
     for k in range(steps):  # a few steps: the bounds and the saturation get hit on the way
         try:
             s = slow.update(s_slow, meas, ref, dt)
-        except OverflowError:
-            # the frozen form's Stribeck power r**lambda overflows for lambda != 2 at absurd
-            # speeds (a known gap, inherited); the fast form must fail the same way
-            with pytest.raises(OverflowError):
+        except ArithmeticError as err:
+            # absurd finite inputs make the frozen form raise (a gap it had: r**lambda overflows
+            # for lambda != 2 at 1e300 m/s, a 1e300 m position makes g3 zero); the loop turns that
+            # into a trip. The fast form must fail the same way
+            with pytest.raises(type(err)):
                 fast.update(s_fast, meas, ref, dt)
             return
         f = fast.update(s_fast, meas, ref, dt)
