@@ -8,8 +8,8 @@ controller, limits, supervisor, metrics, in-memory log), and the cost in microse
 period, one sensor sample and one controller update measured alone. Ratios are within one run,
 since these machines are shared and noisy. Not part of the test suite.
 
-``--arc`` compares the ARC update as it was (the frozen readable form, tests/unit/arc_reference.py)
-with the current one, both on the inputs of one closed-loop ``arc_lugre`` run, interleaved, and
+``--arc`` compares the ARC update as it was (the frozen readable form,
+tests/unit/control/arc_reference.py) with the current one, both on the inputs of one closed-loop ``arc_lugre`` run, interleaved, and
 PID beside them: the update alone (the minimum over many 200-update bursts, which filters out the
 other jobs on a shared host), then the replay of one lockstep log with each (real time factor, best
 of the repetitions, every command checked bit for bit).
@@ -56,7 +56,7 @@ def burst_us(ctrl: Any, inputs: list[tuple[Any, Any, float]], bursts: int) -> fl
 
 def arc_before_after(args: argparse.Namespace) -> None:
     from agc_rt import replay as replay_mod
-    from tests.unit.arc_reference import reference_of
+    from tests.unit.control.arc_reference import reference_of
 
     def closed_loop(kind: str, extra: Sequence[str] = ()) -> tuple[Any, list[Any]]:
         cfg = load([], [f"controller.kind={kind}", f"loop.duration={args.seconds}",

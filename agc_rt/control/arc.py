@@ -26,8 +26,8 @@ compensation). Two controllers share the law (:class:`_ArcLaw`):
 Per cycle everything is plain floats and ``math``: the update is a closure over the
 controller's constants with the helpers inlined, 5.4-5.7 us in CPython 3.11 against 11-13 us for
 the readable form it replaced (``tools/bench_sim.py --arc``), to the last bit the same result
-(tests/unit/test_arc_fast.py holds it against that form, kept in tests/unit/arc_reference.py;
-read that one to follow the law step by step). The controllers never read ``Measurement.x_true``.
+(tests/unit/control/test_arc_fast.py holds it against that form, kept in
+tests/unit/control/arc_reference.py; read that one to follow the law step by step). The controllers never read ``Measurement.x_true``.
 """
 
 from __future__ import annotations
@@ -300,8 +300,8 @@ class _ArcLaw:
         ``adaptation``), operation for operation and in the same order, so the result is the same
         to the last bit; what changed is only where the numbers come from: constants (products
         formed left to right exactly as the expressions form them) are closure cells instead of
-        attribute look-ups, and the helper calls are inlined. tests/unit/test_arc_fast.py holds
-        it against the frozen readable form on closed-loop and random inputs.
+        attribute look-ups, and the helper calls are inlined. tests/unit/control/test_arc_fast.py
+        holds it against the frozen readable form on closed-loop and random inputs.
         """
         (A1, A2, m, Ks, x_ref, V01, V02, L, bA1, bA1A1, bDpA1, A1A1, A2A2, beta_e, bDp, C_t,
          C_ip, C_ic, p_acc, Dp_half, preset_r) = self._plant_k

@@ -1,5 +1,5 @@
-"""The fast ARC update against the frozen readable form (tests/unit/arc_reference.py), to the last
-bit: in the closed loop (both run on every cycle, each on its own state) and on random inputs that
+"""The fast ARC update against the frozen readable form (tests/unit/control/arc_reference.py), to
+the last bit: in the closed loop (both run on every cycle, each on its own state) and on random inputs that
 reach every branch (bounds, saturation, non-finite values, signed zeros, the smooth robust terms,
 preset R, other Stribeck exponents, every acceleration source)."""
 
@@ -21,7 +21,7 @@ from agc_rt.control.arc import (ArcConfig, ArcLugreController, ArcLugrePaperCont
 from agc_rt.interfaces import Step
 from agc_rt.model import CylinderParams
 from agc_rt.types import Measurement, Reference
-from tests.unit.arc_reference import reference_of
+from tests.unit.control.arc_reference import reference_of
 
 DT = 1e-3
 STATE_FIELDS = ArcState._fields[:13]  # the fields the frozen form knows

@@ -2,7 +2,7 @@
 
 ``agc_rt.control.arc`` computes the same law with the constants hoisted and the helper calls
 inlined. This is the readable form it replaced, kept verbatim so that the tests
-(tests/unit/test_arc_fast.py) and ``tools/bench_sim.py`` can run both on the same inputs and
+(tests/unit/control/test_arc_fast.py) and ``tools/bench_sim.py`` can run both on the same inputs and
 demand the same command, state and diagnostics to the last bit. Do not edit it to follow later
 changes of the law: with the features added since switched off, the fast form must still agree.
 """
