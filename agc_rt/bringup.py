@@ -22,6 +22,11 @@ def make_controller(cfg: AppConfig) -> Controller[Any]:
     return cls(config, cfg.nominal_model, cfg.loop.dt)  # type: ignore[no-any-return]
 
 
+def controller_config(kind: str, options: dict[str, Any]) -> Any:
+    """The Config record a ``kind`` controller is built from. :raises ConfigError:"""
+    return build(registry.load("controller", kind).Config, options, "controller")
+
+
 def controller_factory(cfg: AppConfig) -> Callable[[str], Controller[Any]]:
     """``kind -> Controller`` for choosing the controller at run time. The configured kind gets
     its configured options; another kind gets ``configs/controller/<kind>.yaml`` if it exists,
@@ -31,16 +36,31 @@ def controller_factory(cfg: AppConfig) -> Callable[[str], Controller[Any]]:
     def make(kind: str) -> Controller[Any]:
         if kind == cfg.kind("controller"):
             return make_controller(cfg)
-        preset = CONFIG_DIR / "controller" / f"{kind}.yaml"
-        options: dict[str, Any] = read_yaml(preset) if preset.exists() else {}
-        options = dict(options.get("controller", options))
-        options.pop("kind", None)
-        own = cfg.controller.get(kind)
-        if isinstance(own, dict):
-            options = deep_merge(options, own)
-        return make_controller(dataclasses.replace(cfg, controller={"kind": kind, kind: options}))
+        return build_controller(cfg, kind, controller_options(cfg, kind))
 
     return make
+
+
+def controller_options(cfg: AppConfig, kind: str) -> dict[str, Any]:
+    """The options :func:`controller_factory` builds ``kind`` with (see there)."""
+    if kind == cfg.kind("controller"):
+        return dict(cfg.options("controller"))
+    preset = CONFIG_DIR / "controller" / f"{kind}.yaml"
+    options: dict[str, Any] = read_yaml(preset) if preset.exists() else {}
+    options = dict(options.get("controller", options))
+    options.pop("kind", None)
+    own = cfg.controller.get(kind)
+    if isinstance(own, dict):
+        options = deep_merge(options, own)
+    return options
+
+
+def build_controller(cfg: AppConfig, kind: str, options: dict[str, Any]) -> Controller[Any]:
+    """A ``kind`` controller from ``options``, validated like the config file's section.
+
+    :raises ConfigError: unknown kind or a bad option (the message names the key).
+    """
+    return make_controller(dataclasses.replace(cfg, controller={"kind": kind, kind: options}))
 
 
 def make_reference(cfg: AppConfig) -> ReferenceSource:
@@ -50,6 +70,21 @@ def make_reference(cfg: AppConfig) -> ReferenceSource:
     if "x0" in names and "x0" not in options:
         options["x0"] = cfg.run.x0
     return build(cls, options, "reference")  # type: ignore[no-any-return]
+
+
+def check_reference(cfg: AppConfig, reference: ReferenceSource) -> None:
+    """Refuse a configured reference that leaves the stroke window or asks for more speed or
+    acceleration than the hydraulics deliver (agc_rt.cycle.reference_limits), over the run's
+    duration (or the first ``OPEN_HORIZON`` seconds of an open-ended run).
+
+    :raises ConfigError: naming ``reference`` and what is wrong.
+    """
+    from agc_rt.cycle.reference_limits import OPEN_HORIZON, ReferenceLimits
+
+    horizon = cfg.loop.duration or OPEN_HORIZON
+    why = ReferenceLimits.of(cfg).violation(reference, 0.0, horizon, cfg.loop.dt)
+    if why is not None:
+        raise ConfigError(f"reference: refused before the start: {why}")
 
 
 def make_hardware(cfg: AppConfig) -> Hardware:
@@ -83,7 +118,7 @@ def make_sink(cfg: AppConfig, log_path: Path | None) -> CycleSink | None:
 def validate(cfg: AppConfig) -> None:
     """Build every plugin's config (no bus opened, nothing run). :raises ConfigError:"""
     make_controller(cfg)
-    make_reference(cfg)
+    check_reference(cfg, make_reference(cfg))
     from agc_rt.datalog.options import LogConfig
 
     build(LogConfig, dict(cfg.log), "log")
@@ -140,6 +175,7 @@ class Assembly:
     metrics: MetricsAccumulator
     tee: TeeSink
     sinks: list[CycleSink]
+    log_path: Path | None = None  #: the first part of the run's MCAP log (None: no log)
 
     def summary(self, result: LoopResult) -> dict[str, Any]:
         cfg = self.cfg
@@ -152,6 +188,7 @@ class Assembly:
             "duration_s": result.cycles * cfg.loop.dt,
             "stopped_by": result.stopped_by,
             "trip_reason": result.trip,
+            "log": None if self.log_path is None else str(self.log_path),
             **self.metrics.summary(),
         }
 
@@ -167,6 +204,7 @@ def assemble(cfg: AppConfig, *, sinks: list[CycleSink] | None = None,
     """
     controller = make_controller(cfg)
     reference = make_reference(cfg)
+    check_reference(cfg, reference)
     all_sinks = list(sinks or [])
     log_sink = make_sink(cfg, log_path)
     if log_sink is not None:
@@ -193,7 +231,8 @@ def assemble(cfg: AppConfig, *, sinks: list[CycleSink] | None = None,
     loop_options.setdefault("controller_factory", controller_factory(cfg))
     loop = ControlLoop(hw, controller, reference, tee, pacer, cfg.limits, cfg.safety,
                        should_stop=should_stop, on_tick=on_tick, **loop_options)
-    return Assembly(cfg, loop, metrics, tee, all_sinks)
+    log_file = getattr(log_sink, "path", None) if log_sink is not None else None
+    return Assembly(cfg, loop, metrics, tee, all_sinks, log_file)
 
 
 def run(cfg: AppConfig, *, sinks: list[CycleSink] | None = None, log_path: Path | None = None,
