@@ -21,6 +21,7 @@ NOT_CAPABILITIES = {
     ("agc_rt/datalog/mcap_sink.py", "memfd_create"),  # a platform function (Linux >= 3.17)
     ("agc_rt/datalog/mcap_sink.py", "cycles"),  # the writer's own rings, when its start failed
     ("agc_rt/datalog/mcap_sink.py", "frames"),
+    ("agc_rt/control/arc.py", "__slots__"),  # the Command record's layout, for a fast constructor
 }
 
 
