@@ -36,7 +36,7 @@ REFERENCES: dict[str, str] = {
 #: each entry is a factory ``build(cfg: AppConfig, path: str | None) -> CycleSink``
 SINKS: dict[str, str] = {
     "memory": "agc_rt.datalog.memory_sink:build_sink",
-    "mcap": "agc_rt.datalog.mcap_sink:build_sink",
+    "mcap": "agc_rt.datalog.plugin:build_sink",
 }
 
 TABLES = {"controller": CONTROLLERS, "hardware": HARDWARE, "reference": REFERENCES, "sink": SINKS}

@@ -127,7 +127,7 @@ def test_log_files_are_never_overwritten(capsys: pytest.CaptureFixture[str],
 
 
 def test_default_names_never_collide_even_in_the_same_second(tmp_path: Path) -> None:
-    from agc_rt.datalog.mcap_sink import reserve_name
+    from agc_rt.datalog.plugin import reserve_name
 
     now = 1.8e9
     names = [reserve_name(tmp_path, now) for _ in range(3)]

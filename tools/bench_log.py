@@ -39,7 +39,8 @@ from agc_rt.config import load, yaml_dump
 from agc_rt.cycle.loop import ControlLoop
 from agc_rt.cycle.timing import PeriodicPacer
 from agc_rt.datalog import schema
-from agc_rt.datalog.mcap_sink import McapSink, run_metadata
+from agc_rt.datalog.mcap_sink import McapSink
+from agc_rt.datalog.metadata import run_metadata
 from agc_rt.datalog.options import LogConfig
 from agc_rt.replay import iter_records, replay
 from agc_rt.types import CycleRecord

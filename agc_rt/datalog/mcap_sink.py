@@ -21,14 +21,12 @@ from __future__ import annotations
 
 import atexit
 import dataclasses
-import datetime
 import logging
 import mmap
 import os
 import pickle
 import queue
 import select
-import socket
 import struct
 import subprocess
 import sys
@@ -38,12 +36,11 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-import agc_rt
 from agc_rt.datalog.logfile import EPOCH_KEY, LogFile, part_path
+from agc_rt.datalog.metadata import base_metadata
 from agc_rt.datalog.options import LogConfig
 from agc_rt.datalog.ring import Ring
 from agc_rt.datalog.schema import CycleCodec, json_safe
-from agc_rt.errors import ConfigError
 from agc_rt.types import CycleRecord
 
 log = logging.getLogger("agc_rt.datalog")
@@ -79,50 +76,16 @@ class SinkStats:
     paths: tuple[Path, ...]  #: the part files known to the control side
 
 
-def run_metadata(cfg: Any | None, writer: str) -> dict[str, str]:
-    """The ``run`` metadata: version, git describe, host, seed, clock, wall-clock start."""
-    now_ns = time.time_ns()
-    now = now_ns / 1e9
-    meta = {
-        "agc_rt_version": agc_rt.__version__,
-        "git_describe": git_describe(),
-        "host": socket.gethostname(),
-        "python": sys.version.split()[0],
-        "pid": str(os.getpid()),
-        "writer": writer,
-        "started_unix": repr(now),
-        EPOCH_KEY: str(now_ns),
-        "started_utc": datetime.datetime.fromtimestamp(now, datetime.timezone.utc)
-        .isoformat(timespec="milliseconds"),
-    }
-    if cfg is not None:
-        meta.update({
-            "seed": str(cfg.run.seed),
-            "clock": cfg.loop.clock,
-            "rate_hz": repr(cfg.loop.rate_hz),
-            "controller": str(cfg.controller.get("kind", "")),
-            "hardware": str(cfg.hardware.get("kind", "")),
-            "scenario": cfg.scenario.name,
-        })
-    return meta
-
-
-def git_describe() -> str:
-    """``git describe --always --dirty`` of the checkout agc_rt runs from, or ``unknown``."""
-    from agc_rt.console import source_describe
-
-    return source_describe() or "unknown"
-
-
 class McapSink:
     """The MCAP :class:`~agc_rt.interfaces.CycleSink`.
 
     :param path: the first part's file name.
     :param cfg: the ``log`` options.
-    :param meta: ``run`` metadata (see :func:`run_metadata`); strings.
+    :param meta: ``run`` metadata (see :mod:`agc_rt.datalog.metadata`); strings. Without
+        it the log gets :func:`~agc_rt.datalog.metadata.base_metadata` (no git describe).
     :param config_yaml: the resolved config to embed (metadata ``config``).
     :param diag_fields: the controller's diag keys (learnt from the first record if None).
-    :param reserved: ``path`` was already created empty by :func:`reserve_name` for this sink.
+    :param reserved: ``path`` was already created empty (``datalog.plugin.reserve_name``).
     :raises FileExistsError: ``path`` exists and ``cfg.overwrite`` is off (nothing is replaced).
     :raises OSError: the log file cannot be created (or the writer process did not start).
     """
@@ -134,8 +97,8 @@ class McapSink:
         self.path = Path(path)
         if not reserved:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            _create(self.path, exclusive=not cfg.overwrite)
-        meta = dict(meta if meta is not None else run_metadata(None, cfg.writer))
+            create_empty(self.path, exclusive=not cfg.overwrite)
+        meta = dict(meta if meta is not None else base_metadata(cfg.writer))
         meta.setdefault(EPOCH_KEY, str(time.time_ns()))
         meta["writer"] = cfg.writer
         #: wait for room instead of dropping (lockstep: virtual time has no deadline)
@@ -483,81 +446,8 @@ class _ProcessWriter:
         os.close(self.fd)
 
 
-# ---- registry factory ----------------------------------------------------------------------------
-def log_config(cfg: Any) -> LogConfig:
-    """The ``log`` section as a :class:`LogConfig`. :raises ConfigError:"""
-    from agc_rt.config import build
-
-    return build(LogConfig, dict(cfg.log), "log")  # type: ignore[no-any-return]
-
-
-def _create(path: Path, exclusive: bool) -> None:
+def create_empty(path: Path, exclusive: bool) -> None:
     """Create ``path`` empty; ``exclusive``: fail if it exists (O_EXCL: atomic, also between
     processes and, on NFS v3 and later, between hosts)."""
     flags = os.O_WRONLY | os.O_CREAT | (os.O_EXCL if exclusive else os.O_TRUNC)
     os.close(os.open(path, flags, 0o644))
-
-
-def start_time_name(folder: Path, now: float | None = None) -> Path:
-    """``folder/agc-YYYYmmdd-HHMMSS.mcap`` (local time), with -2, -3 ... if it exists."""
-    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(time.time() if now is None else now))
-    path = folder / f"agc-{stamp}.mcap"
-    n = 2
-    while path.exists():
-        path = folder / f"agc-{stamp}-{n}.mcap"
-        n += 1
-    return path
-
-
-def reserve_name(folder: Path, now: float | None = None) -> Path:
-    """A start-time name (:func:`start_time_name`) created empty and exclusively, so that two
-    runs started in the same second, in two processes or on two stands sharing ``folder``,
-    never get the same file: the loser of a race takes the next suffix."""
-    folder.mkdir(parents=True, exist_ok=True)
-    for _ in range(10000):
-        path = start_time_name(folder, now)
-        try:
-            _create(path, exclusive=True)
-            return path
-        except FileExistsError:
-            continue
-    raise OSError(f"{folder}: no free log name for this second")
-
-
-def diag_fields_of(cfg: Any) -> tuple[str, ...] | None:
-    """The configured controller's ``diag_fields``; None for an unknown kind."""
-    from agc_rt.config import controllers
-
-    try:
-        return controllers.diag_fields(cfg.kind("controller"))
-    except Exception:  # an unknown kind is reported by the controller's own build
-        return None
-
-
-def build_sink(cfg: Any, path: Path | str | None = None) -> McapSink:
-    """Registry factory (``sink: mcap``): the log of the run ``cfg`` describes.
-
-    ``path`` (agc-run ``--log``) wins over ``log.path``; without either the file is named after
-    the start time in ``log.dir``.
-
-    :raises ConfigError: a bad ``log`` section, or the file cannot be created.
-    """
-    from agc_rt.config import yaml_dump
-
-    opts = log_config(cfg)
-    if opts.when_full == "auto":
-        opts = dataclasses.replace(opts, when_full="wait" if cfg.loop.clock == "lockstep" else "drop")
-    reserved = path is None and not opts.path
-    try:
-        if path is None:
-            path = Path(opts.path) if opts.path else reserve_name(Path(opts.dir))
-        return McapSink(path, opts, meta=run_metadata(cfg, opts.writer),
-                        config_yaml=yaml_dump(cfg.tree), diag_fields=diag_fields_of(cfg),
-                        reserved=reserved)
-    except FileExistsError:
-        raise ConfigError(f"log.path: {path} exists; a log is never overwritten (another name, "
-                          f"or agc-run --overwrite)") from None
-    except OSError as err:
-        where = path if path is not None else opts.dir
-        raise ConfigError(f"log.path: cannot write the log {where}: "
-                          f"{err.strerror or err}") from err

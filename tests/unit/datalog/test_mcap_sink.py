@@ -22,7 +22,8 @@ from mcap.reader import make_reader
 
 from agc_rt.config import ConfigError, load, yaml_dump, yaml_load
 from agc_rt.datalog.logtools import doctor, recover
-from agc_rt.datalog.mcap_sink import McapSink, build_sink
+from agc_rt.datalog.mcap_sink import McapSink
+from agc_rt.datalog.plugin import build_sink
 from agc_rt.datalog.options import LogConfig
 from agc_rt.datalog.reader import LogScan
 from agc_rt.types import Tick

@@ -76,7 +76,7 @@ def test_a_lockstep_run_stays_within_keep_gb_through_many_rotations(
     from agc_rt import bringup
     from agc_rt.datalog import logtools
     from agc_rt.datalog.logfile import part_path
-    from agc_rt.datalog.mcap_sink import build_sink
+    from agc_rt.datalog.plugin import build_sink
 
     bound = 800_000  # 4 parts of 0.2 MB
     cfg = cfg_factory(None, "loop.duration=8.0", f"log.dir={tmp_path}", "log.writer=thread",
