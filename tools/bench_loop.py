@@ -12,7 +12,12 @@ For each rate, alternating blocks of ``--block`` seconds until each variant has 
   no CAN), the PID, the supervisor, the metrics, the MCAP log (``log.writer``), the control
   socket and the housekeeping, at real time.
 
-Both run after the same real-time setup (``loop.rt``: SCHED_FIFO, mlockall, gc freeze, timer
+With ``--opcua`` a third variant, ``+opcua``, is agc-run with its OPC UA server on (its own
+process) and ``tools/opcua_load.py`` in another process: a subscription to every status variable
+at 10 ms, a flood of (refused) method calls, a session that stops reading, and a connection that
+never speaks. The ratio ``+opcua / agc-run`` is the server's effect on the loop.
+
+All run after the same real-time setup (``loop.rt``: SCHED_FIFO, mlockall, gc freeze, timer
 slack, switch interval, cpu_dma_latency; whatever the OS refuses is printed). Printed per rate
 and variant: wake-up lateness p50 / p99 / p99.9 / max, missed periods, compute time p99 (read +
 update + write, what the cycle record logs) and busy p99 (the whole cycle from wake-up to the next
@@ -60,6 +65,7 @@ class Figures:
     cpu: float = 0.0
     trips: int = 0
     drops: int = 0
+    notes: list[str] = field(default_factory=list)
 
     def row(self, name: str) -> str:
         us = 1e6
@@ -118,19 +124,51 @@ def bare_block(rate: float, spin: float, seconds: float, fig: Figures) -> None:
     fig.cpu += cpu_seconds() - c0
 
 
+OPCUA_USER, OPCUA_PASSWORD = "bench", "bench-password"
+
+
+def opcua_sets(port: int) -> list[str]:
+    from agc_rt.daemon.opcua_link import hash_password
+
+    pw = hash_password(OPCUA_PASSWORD, iterations=1000)
+    return ["opcua.enabled=true", f"opcua.endpoint=opc.tcp://127.0.0.1:{port}/agc/",
+            f"opcua.users={{{OPCUA_USER}: {{role: operator, password: '{pw}'}}}}"]
+
+
+def start_load(port: int) -> Any:
+    import subprocess
+
+    return subprocess.Popen([sys.executable, str(Path(__file__).with_name("opcua_load.py")),
+                             f"opc.tcp://127.0.0.1:{port}/agc/", OPCUA_USER, OPCUA_PASSWORD],
+                            stdout=subprocess.PIPE, text=True)
+
+
 def loop_block(rate: float, seconds: float, fig: Figures, sets: list[str], sock: Path,
-               log_dir: Path) -> None:
+               log_dir: Path, opcua_port: int | None = None) -> None:
+    extra = opcua_sets(opcua_port) if opcua_port else []
     cfg = load([], [f"loop.rate_hz={rate}", f"loop.duration={seconds}", "loop.clock=realtime",
                     "loop.status_every=0", "control.enabled=true", f"control.socket={sock}",
-                    "log.enabled=true", f"log.dir={log_dir}", *sets])
+                    "log.enabled=true", f"log.dir={log_dir}", *sets, *extra])
+    load_proc = start_load(opcua_port) if opcua_port else None
     box: dict[str, Any] = {}
 
     def assembled(parts: Assembly, op: Operator) -> None:
         parts.loop.pacer = MeasuredPacer(cfg.loop.dt, cfg.loop.spin, fig)
         box["parts"] = parts
+        if load_proc is not None:  # the loop starts once the hostile clients are in place
+            line = load_proc.stdout.readline()
+            if "connected" not in line:
+                raise RuntimeError(f"opcua_load did not connect: {line!r}")
 
     c0, w0 = cpu_seconds(), time.monotonic()
-    outcome = service.serve(cfg, out=None, on_assembled=assembled)
+    try:
+        outcome = service.serve(cfg, out=None, on_assembled=assembled)
+    finally:
+        if load_proc is not None:
+            load_proc.kill()
+            out, _ = load_proc.communicate(timeout=10)
+            lines = out.strip().splitlines()
+            fig.notes.append(lines[-1] if lines else "opcua_load: no report (it never connected?)")
     fig.wall += time.monotonic() - w0
     fig.cpu += cpu_seconds() - c0
     metrics = box["parts"].metrics
@@ -148,6 +186,14 @@ def loop_block(rate: float, seconds: float, fig: Figures, sets: list[str], sock:
             fig.drops += int(getattr(stats(), "drops", 0))
 
 
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="per variant and rate")
@@ -157,6 +203,8 @@ def main() -> None:
                     help="hardware.kind (default: the config's, the CAN driver on a SimulatedMill)")
     ap.add_argument("--writer", choices=["process", "thread"], default=None,
                     help="log.writer (default: the config's)")
+    ap.add_argument("--opcua", action="store_true",
+                    help="add the variant with the OPC UA server and a hostile client")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                     help="extra config overrides for agc-run (e.g. loop.spin=2e-4)")
     args = ap.parse_args()
@@ -180,17 +228,21 @@ def main() -> None:
     results: dict[float, dict[str, Figures]] = {}
     for rate in args.rates:
         figs = {"bare": Figures(), "agc-run": Figures()}
+        if args.opcua:
+            figs["+opcua"] = Figures()
         results[rate] = figs
         done = 0.0
         k = 0
         while done < args.seconds - 1e-9:
             block = min(args.block, args.seconds - done)
-            order = ["bare", "agc-run"] if k % 2 == 0 else ["agc-run", "bare"]
+            names = list(figs)
+            order = names if k % 2 == 0 else names[::-1]
             for name in order:
                 if name == "bare":
                     bare_block(rate, base.loop.spin, block, figs[name])
                 else:
-                    loop_block(rate, block, figs[name], sets, tmp / "ctl.sock", tmp / "logs")
+                    loop_block(rate, block, figs[name], sets, tmp / "ctl.sock", tmp / "logs",
+                               free_port() if name == "+opcua" else None)
             done += block
             k += 1
         print(f"{rate:g} Hz"
@@ -205,6 +257,15 @@ def main() -> None:
         p99_ratio = lp / bp if bp else float("inf")
         print(f"  agc-run / bare: missed x{miss_ratio:.2f}, p99 lateness x{p99_ratio:.2f}; "
               f"trips {loop.trips}, log drops {loop.drops}")
+        if "+opcua" in figs:
+            op = figs["+opcua"]
+            o99 = op.late.percentile(99) or 0.0
+            o999, l999 = op.late.percentile(99.9) or 0.0, loop.late.percentile(99.9) or 0.0
+            print(f"  +opcua / agc-run: missed x{op.missed / max(loop.missed, 1):.2f}, p99 "
+                  f"lateness x{o99 / lp if lp else float('inf'):.2f}, p99.9 x"
+                  f"{o999 / l999 if l999 else float('inf'):.2f}, busy p99 x"
+                  f"{(op.busy.percentile(99) or 0) / (loop.busy.percentile(99) or 1):.2f}; "
+                  f"trips {op.trips}; load: {'; '.join(op.notes)}")
         if rate == 1000.0:
             verdict = [("p50 lateness < 5 us", l50 < 5e-6), ("missed <= 1.5 x bare", miss_ratio <= 1.5),
                        ("p99 lateness <= 1.5 x bare", p99_ratio <= 1.5)]

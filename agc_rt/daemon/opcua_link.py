@@ -33,7 +33,7 @@ from urllib.parse import urlsplit
 from agc_rt.config import ConfigError, build
 from agc_rt.errors import AgcError
 
-MAX_REQUESTS_PER_POLL = 16  #: bounds the work one poll can add to a cycle
+MAX_REQUESTS_PER_POLL = 4  #: bounds the work one poll can add to a cycle
 MAX_DATAGRAM = 1 << 16
 STARTUP_TIMEOUT = 60.0  #: [s] asyncua builds its address space in about a second
 PBKDF2_ITERATIONS = 200_000  #: ~0.1 s per login on this host: slows guessing, not operators
@@ -65,8 +65,15 @@ class OpcUaConfig:
     #: are configured or the endpoint is not loopback.
     anonymous: Literal["read", "none"] = "read"
     application_uri: str = "urn:agc-rt:server"
+    #: method calls and writes passed to the loop per second (all clients); more are refused
+    #: at once with "busy" and counted in one log event a second, so a flood costs the loop
+    #: and the log a bounded amount
+    max_requests_per_s: float = 20.0
 
     def __post_init__(self) -> None:
+        if not 0.1 <= self.max_requests_per_s <= 1000.0:
+            raise ConfigError(f"opcua.max_requests_per_s: must be in [0.1, 1000], "
+                              f"got {self.max_requests_per_s}")
         if not 0.1 <= self.rate_hz <= 1000.0:
             raise ConfigError(f"opcua.rate_hz: must be in [0.1, 1000] Hz, got {self.rate_hz}")
         host, port = endpoint_host(self.endpoint)
@@ -174,6 +181,7 @@ class OpcUaLink:
         self.requests = 0
         self.ended = ""  #: why the child is gone ("" while it runs)
         self.endpoint = cfg.endpoint  #: as the child reports it
+        self.notes: list[Any] = []  #: the child's reports (throttled floods), for the log
 
     def open(self) -> None:
         check_security(self.cfg)
@@ -234,6 +242,9 @@ class OpcUaLink:
                 break
             try:
                 msg = json.loads(data)
+                if "note" in msg:
+                    self.notes.append(msg["note"])
+                    continue
                 rid, request, by = msg["id"], msg["request"], str(msg["by"])
             except (ValueError, KeyError, TypeError):
                 continue  # not from our child: ignore

@@ -25,7 +25,9 @@ import itertools
 import json
 import logging
 import math
+import os
 import signal
+import time
 import socket
 import sys
 from pathlib import Path
@@ -132,6 +134,9 @@ class PlantServer:
         self.stopped = asyncio.Event()
         self.idx = 0
         self._internal = False  #: publishing a parameter's value (not a client's write)
+        self.tokens, self.t_tokens = cfg.max_requests_per_s, time.monotonic()
+        self.throttled: dict[str, int] = {}
+        self.t_note = 0.0
         self._shown: dict[str, Any] = {}
 
     # ---- set-up ---------------------------------------------------------------------------------
@@ -235,8 +240,28 @@ class PlantServer:
         user = _CALLER.get()
         return f"opcua:{(user.name if user is not None else None) or 'anonymous'}"
 
+    def _admit(self) -> bool:
+        """Token bucket: at most ``max_requests_per_s`` reach the daemon (bursts of as many)."""
+        now = time.monotonic()
+        rate = self.cfg.max_requests_per_s
+        self.tokens = min(rate, self.tokens + (now - self.t_tokens) * rate)
+        self.t_tokens = now
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            return True
+        self.throttled[self.who()] = self.throttled.get(self.who(), 0) + 1
+        if now >= self.t_note:  # the log gets one line a second about the refused flood
+            self.t_note = now + 1.0
+            self.sock.send(encode({"note": {"throttled": dict(self.throttled),
+                                            "limit": rate}}))
+            self.throttled.clear()
+        return False
+
     async def request(self, request: dict[str, Any]) -> dict[str, Any] | None:
         """Send one request to the daemon and wait for its answer (None: no answer in time)."""
+        if not self._admit():
+            return {"ok": False, "error": f"busy: more than {self.cfg.max_requests_per_s:g} "
+                                          f"requests a second (opcua.max_requests_per_s)"}
         if len(self.pending) >= MAX_PENDING:
             return {"ok": False, "error": f"busy: {MAX_PENDING} requests are waiting"}
         rid = next(self.ids)
@@ -258,6 +283,8 @@ class PlantServer:
             if self._internal:  # the daemon's value, published
                 node.attributes[attr].value = value
                 return
+            if not self._admit():
+                raise ua.uaerrors.BadTooManyOperations()
             v = value.Value.Value if value.Value is not None else None
             rid = next(self.ids)
             self.sock.send(encode({"id": rid, "request": {"cmd": "set", "name": name, "value": v},
@@ -393,8 +420,18 @@ async def serve(sock: socket.socket) -> int:
     return 0
 
 
+def _low_priority() -> None:
+    """Below the loop: SCHED_OTHER (a SCHED_FIFO parent hands its policy down) and nice 10."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        os.nice(10)
+    except (OSError, AttributeError):
+        pass
+
+
 def main(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _low_priority()
     logging.basicConfig(level=logging.WARNING, format="agc-opcua: %(levelname)s %(message)s")
     logging.getLogger("asyncua").setLevel(logging.CRITICAL)  # refusals are the daemon's to log
     sock = socket.socket(fileno=int(argv[1]))

@@ -132,6 +132,12 @@ class Housekeeping:
         if self.handle is not None and t >= self.t_poll_opcua:
             self.t_poll_opcua = now + self.poll_every
             link.poll(self.handle)
+        while link.notes:
+            note = link.notes.pop(0)
+            flood = note.get("throttled", {}) if isinstance(note, dict) else {}
+            self.loop.event("request", f"opcua: refused as busy (over {note.get('limit')} "
+                            f"requests/s): " + ", ".join(f"{n} from {who}" for who, n in flood.items()),
+                            by=",".join(flood), throttled=flood, ok=False)
         if link.ended and not self._opcua_said:
             self._opcua_said = True
             self.loop.event("error", f"opcua: {link.ended}; the loop goes on without it")

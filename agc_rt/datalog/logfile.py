@@ -19,6 +19,7 @@ from typing import IO, Any, Callable, Mapping, Sequence
 from mcap.writer import CompressionType, Writer
 
 from agc_rt.datalog import schema
+from agc_rt.datalog.live import LiveView
 from agc_rt.datalog.options import LogConfig
 from agc_rt.types import CycleRecord
 
@@ -84,7 +85,16 @@ class LogFile:
         self._stream: IO[bytes] | None = None
         self._writer: Writer | None = None
         self.first.parent.mkdir(parents=True, exist_ok=True)
-        self._open_part()
+        self.live: LiveView | None = None
+        if cfg.live:
+            self.live = LiveView(cfg.live_host, cfg.live_port, cfg.live_decimate, CYCLE_TOPIC)
+        try:
+            self._open_part()
+        except BaseException:
+            self._close_live()
+            raise
+        if self.live is not None:
+            self.event(0.0, "log", f"live view at {self.live.url}", {"live_url": self.live.url})
 
     # ---- parts
     def _open_part(self) -> None:
@@ -118,8 +128,10 @@ class LogFile:
 
     def _register(self, topic: str, name: str, json_schema: dict[str, Any]) -> int:
         assert self._writer is not None
-        sid = self._writer.register_schema(name=name, encoding=SCHEMA_ENCODING,
-                                           data=schema.STDLIB.dumps(json_schema))
+        data = schema.STDLIB.dumps(json_schema)
+        sid = self._writer.register_schema(name=name, encoding=SCHEMA_ENCODING, data=data)
+        if self.live is not None:
+            self.live.channel(topic, name, data)
         return int(self._writer.register_channel(topic=topic, message_encoding=ENCODING,
                                                  schema_id=sid))
 
@@ -169,8 +181,10 @@ class LogFile:
         if self._part_t0 is None:
             self._part_t0 = t
         ns = self.epoch_ns + _ns(t)
-        self._writer.add_message(self._cycle_ch, ns, self.codec.encode_values(values), ns,
-                                 seq & 0xFFFFFFFF)
+        data = self.codec.encode_values(values)
+        self._writer.add_message(self._cycle_ch, ns, data, ns, seq & 0xFFFFFFFF)
+        if self.live is not None:
+            self.live.message(CYCLE_TOPIC, ns, data)
         self.stats.cycles += 1
         if self._last_flush_t is None:
             self._last_flush_t = t
@@ -185,9 +199,12 @@ class LogFile:
         data = dumps(schema.event_dict(t, kind, message, fields))
         ns = self.epoch_ns + _ns(t)
         seq = self.stats.events & 0xFFFFFFFF
+        fox = dumps(schema.foxglove_log_dict(ns, kind, message))
         self._writer.add_message(self._events_ch, ns, data, ns, seq)
-        self._writer.add_message(self._log_ch, ns, dumps(schema.foxglove_log_dict(ns, kind, message)),
-                                 ns, seq)
+        self._writer.add_message(self._log_ch, ns, fox, ns, seq)
+        if self.live is not None:
+            self.live.message(EVENT_TOPIC, ns, data)
+            self.live.message(LOG_TOPIC, ns, fox)
         self.stats.events += 1
 
     def frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:
@@ -198,6 +215,8 @@ class LogFile:
         payload = schema.DEFAULT_BACKEND.dumps(schema.frame_dict(t, can_id, data, is_tx))
         ns = self.epoch_ns + _ns(t)
         self._writer.add_message(self._frames_ch, ns, payload, ns, self.stats.frames & 0xFFFFFFFF)
+        if self.live is not None:
+            self.live.message(FRAME_TOPIC, ns, payload)
         self.stats.frames += 1
 
     # ---- durability
@@ -229,3 +248,9 @@ class LogFile:
     def close(self) -> None:
         """Finish the current part (summary, index, footer). Idempotent."""
         self._finish_part()
+        self._close_live()
+
+    def _close_live(self) -> None:
+        if self.live is not None:
+            self.live.close()
+            self.live = None

@@ -33,6 +33,11 @@ class LogConfig:
     #: (virtual time has no deadline to miss) and drops in real time
     when_full: Literal["auto", "drop", "wait"] = "auto"
     frames: bool = True  #: log every CAN frame on /can/frames when the hardware has a bus
+    #: the live view: a Foxglove WebSocket server fed by the writer with the log's messages
+    live: bool = False
+    live_host: str = "127.0.0.1"  #: no authentication in the protocol: keep it on loopback
+    live_port: int = 8765  #: 0 picks a free port (the log's first event says which)
+    live_decimate: int = 1  #: send every N-th cycle (events and frames all)
 
     def __post_init__(self) -> None:
         if not 1024 <= self.chunk_size <= 64 * 2**20:
@@ -47,5 +52,10 @@ class LogConfig:
                 raise ConfigError(f"log.{name}: must be > 0 or null, got {value}")
         if not 16 <= self.queue_size <= 2**22:
             raise ConfigError(f"log.queue_size: must be within [16, 4194304], got {self.queue_size}")
+        if not 0 <= self.live_port < 65536:
+            raise ConfigError(f"log.live_port: must be within [0, 65535], got {self.live_port}")
+        if not 1 <= self.live_decimate <= 100_000:
+            raise ConfigError(f"log.live_decimate: must be within [1, 100000], "
+                              f"got {self.live_decimate}")
         if self.path is not None and not self.path.strip():
             raise ConfigError("log.path: must not be empty (use null for a start-time name)")
