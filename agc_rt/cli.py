@@ -89,6 +89,7 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
         cfg = resolve(tree)
         if check:
             bringup.validate(cfg)
+            _check_opcua(cfg)
             click.echo(yaml_dump(cfg.tree))
             return
     except (ConfigError, NotBuilt) as err:
@@ -107,6 +108,18 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
     if not quiet:
         click.echo(format_summary(summary))
     sys.exit(EXIT_TRIP if outcome.result.trip else EXIT_OK)
+
+
+def _check_opcua(cfg: Any) -> None:
+    """``--check`` of the ``opcua`` section: its values and, when enabled, the security rules."""
+    from agc_rt.daemon.opcua_link import OpcUaError, check_security, parse_config
+
+    opcua = parse_config(cfg.opcua)
+    if opcua.enabled:
+        try:
+            check_security(opcua)
+        except OpcUaError as err:
+            raise ConfigError(str(err)) from None
 
 
 def _not_built(name: str, issue: str) -> None:

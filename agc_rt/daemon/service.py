@@ -84,6 +84,7 @@ class Housekeeping:
         self.handle: Callable[[Any, str], Any] | None = None
         self.snapshot: Callable[[], dict[str, Any]] | None = None
         self._opcua_said = False
+        self.t_poll_opcua = 0.0
         self.slack = 0.5 * cfg.loop.dt  #: [s] so that rounding of k * dt never skips a cycle
         # the window since the last status line
         self.win_late_max = 0.0
@@ -141,8 +142,6 @@ class Housekeeping:
         if link.ended and not self._opcua_said:
             self._opcua_said = True
             self.loop.event("error", f"opcua: {link.ended}; the loop goes on without it")
-
-    t_poll_opcua = 0.0
 
     def timing(self) -> dict[str, Any]:
         """The current window's timing, for ``agc-ctl status``."""

@@ -281,6 +281,36 @@ def test_a_parameter_write_is_applied_and_logged_a_bad_one_refused(daemon: Daemo
     assert any("safety.x_max" in f["error"] for f in refused)
 
 
+def test_a_flood_of_calls_is_throttled_in_the_server_and_summarised_in_the_log(
+        daemon: Daemon) -> None:
+    elapsed = [0.0]
+
+    async def go() -> list[tuple[bool, str]]:
+        client = await connect(daemon.url, "op")
+        try:
+            t0 = time.monotonic()
+            out = list(await asyncio.gather(*[call(client, "Reset") for _ in range(80)]))
+            elapsed[0] = time.monotonic() - t0
+            return out
+        finally:
+            await client.disconnect()
+
+    before = len(daemon.sink.events)
+    answers = run(go())
+    busy = [m for ok, m in answers if m.startswith("busy: more than 20 requests a second")]
+    refused = [m for ok, m in answers if m.startswith("cannot reset while active")]
+    assert busy and refused and len(busy) + len(refused) == 80
+    # what reached the loop: the bucket's burst of 20 plus its refill at 20/s meanwhile
+    assert len(refused) <= 20 + 20 * elapsed[0] + 1
+    new = [f for _, k, _, f in daemon.sink.events[before:] if k == "request"]
+    assert sum(1 for f in new if f.get("cmd") == "reset") == len(refused)
+    time.sleep(1.5)  # the next summary goes out with the next refused call; give it a second
+    run(go())
+    summaries = [f for _, k, _, f in daemon.sink.events[before:] if k == "request" and "throttled" in f]
+    assert summaries and all(set(f["throttled"]) == {"opcua:op"} for f in summaries)
+    time.sleep(1.5)  # let the bucket refill for the other tests
+
+
 def test_anonymous_and_wrong_passwords_are_refused_when_users_are_configured(
         daemon: Daemon) -> None:
     async def go() -> None:
