@@ -2,7 +2,7 @@
 
 Positions take a unit suffix (``82.1mm``, ``82100um``, ``0.0821m``; a bare number is metres);
 everything on the wire is SI. Exit codes: 0 done, 1 refused by the daemon, 2 usage,
-3 no daemon or no answer.
+3 no daemon or no answer, 4 internal error (:mod:`agc_rt.console`).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from typing import Any
 
 import click
 
+from agc_rt import console
 from agc_rt.daemon.control_socket import ControlClientError, client_socket_paths, request
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_DAEMON = 0, 1, 2, 3
@@ -109,8 +110,9 @@ def _finish(ctx: click.Context, reply: dict[str, Any]) -> None:
         sys.exit(EXIT_REFUSED)
 
 
-@click.group(context_settings={"auto_envvar_prefix": "AGC_CTL",
-                               "help_option_names": ["-h", "--help"]})
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@console.version_option("agc-ctl")
+@console.log_level_option("agc-ctl")
 @click.option("--socket", "socket_path", default=None, type=click.Path(dir_okay=False),
               help="The daemon's control socket (default: $AGC_CONTROL_SOCKET, "
                    "/run/agc/control.sock, $XDG_RUNTIME_DIR/agc-run/control.sock, "
@@ -146,8 +148,8 @@ def status(ctx: click.Context, watch: float | None) -> None:
 
 @main.command()
 @click.argument("position", type=_Position())
-@click.option("-d", "--duration", type=float, default=1.0, show_default=True,
-              help="Length of the S-curve [s].")
+@click.option("-d", "--duration", type=console.seconds(),
+              default=1.0, show_default=True, help="Length of the S-curve [s].")
 @click.option("--wait", is_flag=True, help="Wait until the move is done and print the status.")
 @click.pass_context
 def move(ctx: click.Context, position: float, duration: float, wait: bool) -> None:
@@ -211,8 +213,13 @@ def get(ctx: click.Context, name: str | None) -> None:
 
 @main.command(name="set")
 @click.argument("name")
-@click.argument("value", type=float)
+@click.argument("value", type=console.FiniteFloat())
 @click.pass_context
 def set_param(ctx: click.Context, name: str, value: float) -> None:
     """Set a run-time parameter from the next cycle (e.g. agc-ctl set controller.kp_flow 250)."""
     _finish(ctx, _send(ctx, {"cmd": "set", "name": name, "value": value}))
+
+
+def console_main() -> None:
+    """The ``agc-ctl`` console script."""
+    console.main(main, "agc-ctl")
