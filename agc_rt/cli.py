@@ -181,11 +181,6 @@ def _check_opcua(cfg: Any) -> None:
             raise ConfigError(str(err)) from None
 
 
-def _not_built(name: str, issue: str) -> None:
-    click.echo(f"{name}: not built yet ({issue})", err=True)
-    sys.exit(EXIT_USAGE)
-
-
 EXIT_MISMATCH = 1  #: agc-replay: the logged controller did not reproduce the log; doctor: problems
 EXIT_UNREADABLE = 3  #: agc-replay / agc-log: the file cannot be read as an agc_rt log
 
