@@ -137,6 +137,7 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
                                   f"--overwrite to replace it)")
         if check:
             bringup.validate(cfg)
+            _check_opcua(cfg)
             console.echo(yaml_dump(cfg.tree))
             return
     except (ConfigError, NotBuilt) as err:
@@ -166,6 +167,18 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
 def agc_run_main() -> None:
     """The ``agc-run`` console script."""
     console.main(agc_run, "agc-run")
+
+
+def _check_opcua(cfg: Any) -> None:
+    """``--check`` of the ``opcua`` section: its values and, when enabled, the security rules."""
+    from agc_rt.daemon.opcua_link import OpcUaError, check_security, parse_config
+
+    opcua = parse_config(cfg.opcua)
+    if opcua.enabled:
+        try:
+            check_security(opcua)
+        except OpcUaError as err:
+            raise ConfigError(str(err)) from None
 
 
 EXIT_MISMATCH = 1  #: agc-replay: the logged controller did not reproduce the log; doctor: problems

@@ -39,6 +39,11 @@ class LogConfig:
     keep_gb: float | None = None
     keep_days: float | None = None
     min_free_gb: float | None = 1.0
+    #: the live view: a Foxglove WebSocket server fed by the writer with the log's messages
+    live: bool = False
+    live_host: str = "127.0.0.1"  #: no authentication in the protocol: keep it on loopback
+    live_port: int = 8765  #: 0 picks a free port (the log's first event says which)
+    live_decimate: int = 1  #: send every N-th cycle (events and frames all)
 
     def __post_init__(self) -> None:
         if not 1024 <= self.chunk_size <= 64 * 2**20:
@@ -61,5 +66,10 @@ class LogConfig:
                 self.rotate_mb is None or self.rotate_mb * 1e6 * 3 > self.keep_gb * 1e9):
             raise ConfigError(f"log.keep_gb: must hold at least 3 parts of log.rotate_mb "
                               f"({self.rotate_mb} MB), got {self.keep_gb} GB")
+        if not 0 <= self.live_port < 65536:
+            raise ConfigError(f"log.live_port: must be within [0, 65535], got {self.live_port}")
+        if not 1 <= self.live_decimate <= 100_000:
+            raise ConfigError(f"log.live_decimate: must be within [1, 100000], "
+                              f"got {self.live_decimate}")
         if self.path is not None and not self.path.strip():
             raise ConfigError("log.path: must not be empty (use null for a start-time name)")
