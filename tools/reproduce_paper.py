@@ -4,7 +4,7 @@
     python tools/reproduce_paper.py --quick         # sine + 100 um step only
     python tools/reproduce_paper.py --jobs 1 --out out/paper-serial --markdown table.md
 
-Conditions (configs/conditions/, docs/controls.md 5.4): ideal (exact model, no noise), nominal
+Conditions (configs/conditions/, docs/controllers.md sec. 5): ideal (exact model, no noise), nominal
 (friction model off by 0.7/0.5/0.6, 0.1 um + 10 kPa sensors), experiment (nominal + leakage +30 %,
 bulk modulus -20 %, 1 um quantisation, 1.5 % pump ripple, rolling-force disturbance). Each
 controller runs with its tuned overlay configs/controller/<kind>.yaml. The table puts the paper's
