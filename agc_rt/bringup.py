@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from agc_rt import registry
-from agc_rt.config import CONFIG_DIR, AppConfig, ConfigError, build, deep_merge, read_yaml
+from agc_rt.config import AppConfig, ConfigError, build, deep_merge, tuned_overlay
 from agc_rt.cycle.loop import ControlLoop, LoopResult
 from agc_rt.cycle.metrics import MetricsAccumulator
 from agc_rt.cycle.timing import HardwarePacedPacer, PeriodicPacer, SteppedPacer
@@ -45,10 +45,7 @@ def controller_options(cfg: AppConfig, kind: str) -> dict[str, Any]:
     """The options :func:`controller_factory` builds ``kind`` with (see there)."""
     if kind == cfg.kind("controller"):
         return dict(cfg.options("controller"))
-    preset = CONFIG_DIR / "controller" / f"{kind}.yaml"
-    options: dict[str, Any] = read_yaml(preset) if preset.exists() else {}
-    options = dict(options.get("controller", options))
-    options.pop("kind", None)
+    options: dict[str, Any] = tuned_overlay(kind)[0]  # the site's or the shipped tuned gains
     own = cfg.controller.get(kind)
     if isinstance(own, dict):
         options = deep_merge(options, own)

@@ -83,7 +83,15 @@ def _writable_file(path: str, what: str) -> None:
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
               help="Override one value, e.g. --set controller.wc=30 (value parsed as YAML).")
 @click.option("--scenario", default=None, help="Scenario name from configs/scenarios/ or a YAML file.")
-@click.option("--controller", default=None, help="Controller kind (pid, arc_lugre, arc_lugre_paper, fuzzy_imc).")
+@click.option("--controller", default=None,
+              help="Controller kind (pid, arc_lugre, arc_lugre_paper, fuzzy_imc) with its tuned "
+                   "overlay controller/KIND.yaml.")
+@click.option("--untuned", is_flag=True,
+              help="With --controller: the kind's own defaults, without the tuned overlay.")
+@click.option("--config-dir", default=None, type=click.Path(file_okay=False),
+              envvar="AGC_CONFIG_DIR", show_envvar=True,
+              help="The site directory searched for -c files, scenarios, overlays and bus "
+                   "layouts before the shipped ones (default: $CONFIGURATION_DIRECTORY, /etc/agc).")
 @click.option("--clock", type=click.Choice(["realtime", "lockstep"]), default=None,
               help="realtime: fixed-rate wall clock; lockstep: virtual time as fast as possible.")
 @click.option("--duration", type=console.seconds(), default=None,
@@ -99,10 +107,14 @@ def _writable_file(path: str, what: str) -> None:
               help="The operator socket (control.socket; agc-ctl reads the same variable).")
 @click.option("--summary", "summary_path", type=click.Path(dir_okay=False), default=None,
               help="Write the run's metrics as JSON to this file.")
-@click.option("--check", is_flag=True, help="Validate the config, print it resolved, and exit (0 or 3).")
+@click.option("--check", is_flag=True,
+              help="Validate everything a run would (config, reference, bus, control socket, log "
+                   "folder, summary path) without driving; print the resolved config with where "
+                   "each file came from; exit 0 or 3.")
 @click.option("-q", "--quiet", is_flag=True, help="No summary on stdout.")
 def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None,
-            controller: str | None, clock: str | None, duration: float | None,
+            controller: str | None, untuned: bool, config_dir: str | None,
+            clock: str | None, duration: float | None,
             log_path: str | None, overwrite: bool, log_dir: str | None, no_log: bool,
             control_socket: str | None, summary_path: str | None, check: bool,
             quiet: bool) -> None:
@@ -110,9 +122,11 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
     from agc_rt import bringup
     from agc_rt.config import load_tree, resolve, yaml_dump
 
+    import os
+
+    if config_dir:
+        os.environ["AGC_CONFIG_DIR"] = config_dir  # agc_rt.config.locations reads it
     overrides = list(sets)
-    if controller:
-        overrides.append(f"controller.kind={controller}")
     if clock:
         overrides.append(f"loop.clock={clock}")
     if duration is not None:
@@ -125,8 +139,10 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
         overrides.append("log.overwrite=true")
     if control_socket:
         overrides.append(f"control.socket={json.dumps(control_socket)}")
+    sources: list[tuple[str, Path, str]] = []
     try:
-        tree = load_tree(configs, overrides, scenario)
+        tree = load_tree(configs, overrides, scenario, controller=controller, tuned=not untuned,
+                         sources=sources)
         cfg = resolve(tree)
         if summary_path:
             _writable_file(summary_path, "--summary")
@@ -136,10 +152,14 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
                 raise ConfigError(f"--log {log_path}: the file exists (give another name, or "
                                   f"--overwrite to replace it)")
         if check:
-            bringup.validate(cfg)
-            console.echo(yaml_dump(cfg.tree))
+            from agc_rt.daemon import service
+
+            checked = service.preflight(cfg, Path(log_path) if log_path and not no_log else None)
+            head = [f"# {role}: {path} ({origin})" for role, path, origin in sources]
+            console.echo("\n".join([*head, *(f"# checked: {c}" for c in checked),
+                                    yaml_dump(cfg.tree)]))
             return
-    except (ConfigError, NotBuilt) as err:
+    except (ConfigError, HardwareError, NotBuilt) as err:
         _fail(str(err), EXIT_STARTUP)
     from agc_rt.daemon import service
 
@@ -191,7 +211,8 @@ def _warn(tool: str) -> Any:
 @console.log_level_option("agc-replay")
 @click.argument("logs", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--controller", default=None,
-              help="Replay another controller kind (its default config) instead of the logged one.")
+              help="Replay another controller kind (with its tuned overlay, as agc-run "
+                   "--controller) instead of the logged one.")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
               help="Override one value of the logged config, e.g. --set controller.wc=30.")
 @click.option("--summary", "summary_path", type=click.Path(dir_okay=False), default=None,
@@ -209,6 +230,12 @@ def agc_replay(logs: tuple[str, ...], controller: str | None, sets: tuple[str, .
     from agc_rt import replay as replay_mod
     from agc_rt.datalog.schema import LogFormatError
 
+    if plot_path:  # before the replay, not after it
+        import importlib.util
+
+        if importlib.util.find_spec("matplotlib") is None:
+            _tool_fail("agc-replay", "--plot needs matplotlib (pip install 'agc_rt[plot]')",
+                       EXIT_USAGE)
     try:
         result = replay_mod.replay(list(logs), controller=controller, sets=sets,
                                    keep_series=plot_path is not None,

@@ -27,6 +27,12 @@ HARDWARE: dict[str, str] = {
     "cia402": "drivers.cia402.plugin:build_hardware",
 }
 
+#: each entry is ``check(cfg: AppConfig) -> None`` for ``agc-run --check``: what the hardware
+#: would open (a bus), opened and closed, nothing sent; raises HardwareError or ConfigError
+HARDWARE_CHECKS: dict[str, str] = {
+    "cia402": "drivers.cia402.plugin:check_hardware",
+}
+
 REFERENCES: dict[str, str] = {
     "hold": "agc_rt.cycle.reference:Hold",
     "scurve": "agc_rt.cycle.reference:SCurve",
@@ -39,7 +45,8 @@ SINKS: dict[str, str] = {
     "mcap": "agc_rt.datalog.mcap_sink:build_sink",
 }
 
-TABLES = {"controller": CONTROLLERS, "hardware": HARDWARE, "reference": REFERENCES, "sink": SINKS}
+TABLES = {"controller": CONTROLLERS, "hardware": HARDWARE, "reference": REFERENCES, "sink": SINKS,
+          "hardware_check": HARDWARE_CHECKS}
 
 
 def load(table: str, kind: str) -> Any:

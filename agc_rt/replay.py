@@ -32,7 +32,7 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 
 from agc_rt import bringup
-from agc_rt.config import AppConfig, apply_set, resolve, yaml_load
+from agc_rt.config import AppConfig, apply_set, resolve, with_controller, yaml_load
 from agc_rt.cycle.loop import ControlLoop
 from agc_rt.cycle.metrics import MetricsAccumulator
 from agc_rt.datalog.logfile import CYCLE_TOPIC
@@ -44,7 +44,6 @@ from agc_rt.datalog.memory_sink import Event
 from agc_rt.datalog.reader import LogScan, codec_for, decode_event
 from agc_rt.datalog.schema import CycleCodec, LogFormatError
 from agc_rt.errors import ConfigError
-from agc_rt.registry import CONTROLLERS
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick
 
 _D = struct.Struct("<d")
@@ -155,11 +154,9 @@ def replay_config(tree: dict[str, Any], controller: str | None = None,
     """
     tree = copy.deepcopy(tree)
     if controller is not None:
-        # keep each kind's own defaults (the side-by-side sub-mappings), not the flat keys that
-        # tuned the logged kind
-        logged = tree.get("controller") or {}
-        tree["controller"] = {"kind": controller, **{k: v for k, v in logged.items()
-                                                     if k in CONTROLLERS and isinstance(v, dict)}}
+        # the kind with its tuned overlay, as agc-run --controller; each kind's own sub-mapping
+        # stays, the flat keys that tuned the logged kind do not
+        tree = with_controller(tree, controller)
     for s in sets:
         tree = apply_set(tree, s)
     tree.setdefault("loop", {})

@@ -193,3 +193,124 @@ def test_agc_sim_on_an_unknown_interface_is_exit_3(capsys: pytest.CaptureFixture
     code, _, err = call(agc_sim, "agc-sim", "--interface", "bogus", "--duration", "0.1",
                         capsys=capsys)
     assert code == 3 and "cannot open bogus" in one_line(err, "agc-sim")
+
+
+# ---- config files: where they come from, what --check says, what they may not contain --------
+def test_a_duplicate_key_names_file_line_and_key(capsys: pytest.CaptureFixture[str],
+                                                 tmp_path: Path) -> None:
+    site = tmp_path / "site.yaml"
+    site.write_text("run:\n  seed: 1\n  x0: 0.08\n  seed: 2\n")
+    code, _, err = call(agc_run, "agc-run", "--check", "-c", str(site), capsys=capsys)
+    assert code == 3
+    assert one_line(err, "agc-run") == \
+        f"agc-run: error: {site}: line 4: duplicate key 'seed' (first at line 2)"
+
+
+def test_a_binary_config_file_is_exit_3(capsys: pytest.CaptureFixture[str],
+                                        tmp_path: Path) -> None:
+    binary = tmp_path / "x.yaml"
+    binary.write_bytes(bytes(range(256)))
+    code, _, err = call(agc_run, "agc-run", "--check", "-c", str(binary), capsys=capsys)
+    assert code == 3 and "not a YAML text file" in one_line(err, "agc-run")
+
+
+def test_check_opens_the_bus_it_would_run_on(capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = call(agc_run, "agc-run", "--check", "--set", "hardware.cia402.simulate=false",
+                        "--set", "hardware.cia402.bus.interface=bogus", capsys=capsys)
+    assert code == 3 and "cannot open bogus channel 'agc0'" in one_line(err, "agc-run")
+
+
+def test_check_says_where_each_file_came_from_and_what_it_checked(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from agc_rt.config import CONFIG_DIR
+
+    site = tmp_path / "etc"
+    (site / "scenarios").mkdir(parents=True)
+    (site / "agc.yaml").write_text("run: {seed: 5}\n")
+    (site / "scenarios" / "my-step.yaml").write_text(
+        "scenario: {name: my-step}\nreference: {kind: scurve, x0: 0.08206, dx: 2.0e-5}\n")
+    monkeypatch.setenv("AGC_CONFIG_DIR", str(site))
+    monkeypatch.chdir(tmp_path)
+    code, out, err = call(agc_run, "agc-run", "--check", "-c", "agc.yaml", "--scenario",
+                          "my-step", "--controller", "fuzzy_imc", "--log-dir", "out/logs",
+                          capsys=capsys)
+    assert code == 0, err
+    head = [line for line in out.splitlines() if line.startswith("# ")]
+    assert head[:4] == [f"# base: {CONFIG_DIR / 'base.yaml'} (shipped)",
+                        f"# scenario: {site / 'scenarios' / 'my-step.yaml'} (site)",
+                        f"# -c: {site / 'agc.yaml'} (site)",
+                        f"# controller: {CONFIG_DIR / 'controller' / 'fuzzy_imc.yaml'} (shipped)"]
+    assert "# checked: log folder out/logs" in head and "seed: 5" in out
+
+
+def test_controller_kind_means_its_tuned_overlay(capsys: pytest.CaptureFixture[str]) -> None:
+    from agc_rt.config import load_tree, read_yaml, resolve, tuned_overlay
+
+    tuned = resolve(load_tree(controller="pid"))
+    options, path = tuned_overlay("pid")
+    assert path is not None and options == {k: v for k, v in
+                                            read_yaml(path)["controller"].items() if k != "kind"}
+    assert tuned.options("controller")["wc"] == options["wc"] == 200.0
+    untuned = resolve(load_tree(controller="pid", tuned=False))
+    assert "wc" not in untuned.options("controller")
+    # --set still wins over the overlay
+    assert resolve(load_tree(controller="pid", sets=["controller.wc=150"])) \
+        .options("controller")["wc"] == 150.0
+    # agc-replay --controller builds the same options
+    from agc_rt.replay import replay_config
+
+    assert replay_config(dict(resolve(load_tree()).tree), "pid").options("controller") \
+        == tuned.options("controller")
+
+
+# ---- the journal ----------------------------------------------------------------------------
+def test_under_journald_each_line_carries_its_syslog_priority(tmp_path: Path) -> None:
+    # stderr is the journal's stream when JOURNAL_STREAM names its device and inode (systemd)
+    err_file = tmp_path / "stderr"
+    err_file.touch()
+    st = err_file.stat()
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "JOURNAL_STREAM": f"{st.st_dev}:{st.st_ino}"}
+    with open(err_file, "w") as err:
+        r = subprocess.run([sys.executable, "-c",
+                            "from agc_rt.cli import agc_run_main; agc_run_main()", *SIM,
+                            "--no-log", "--duration", "1.5", "--set", "loop.status_every=0.5",
+                            "--set", "controller.kp_flow=1e30", "-q"],
+                           env=env, stderr=err, cwd=tmp_path, timeout=120)
+    assert r.returncode == 1
+    lines = err_file.read_text().splitlines()
+    assert lines[0].startswith("<6>agc-run: active: sim at 1000 Hz (lockstep)")
+    assert any(line.startswith("<6>agc-run: t=0.0s ACTIVE") for line in lines)
+    trips = [line for line in lines if "TRIP at" in line]
+    assert len(trips) == 1 and trips[0].startswith("<3>agc-run: error: TRIP at t=0.1")
+    assert all(line[:3] in ("<6>", "<3>", "<4>") for line in lines), lines
+
+
+def test_on_a_terminal_the_lines_are_plain_and_log_level_filters(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k != "JOURNAL_STREAM"}
+    env["PYTHONPATH"] = str(ROOT)
+    r = subprocess.run([sys.executable, "-c", "from agc_rt.cli import agc_run_main; agc_run_main()",
+                        *SIM, "--no-log", "--duration", "1.0", "--set", "controller.kp_flow=1e30",
+                        "-q", "--log-level", "warning"],
+                       env=env, capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert r.returncode == 1
+    # no start or status line at warning; the trip (error) stays
+    assert r.stderr.splitlines() == [line for line in r.stderr.splitlines()
+                                     if line.startswith("agc-run: error: TRIP at t=0.1")]
+    assert len(r.stderr.splitlines()) == 1
+
+
+@pytest.mark.parametrize(("sets", "needle"), [
+    (("loop.duration=1e308",), "loop.duration: must be within (0, 1e9] s"),
+    (("hardware.cia402.simulate=false", "hardware.cia402.bus.interface=bogus"),
+     "cannot open bogus channel"),
+])
+def test_bad_values_in_a_real_run_are_exit_3(sets: tuple[str, ...], needle: str,
+                                            capsys: pytest.CaptureFixture[str],
+                                            tmp_path: Path) -> None:
+    args = [a for s in sets for a in ("--set", s)]
+    code, out, err = call(agc_run, "agc-run", "--clock", "lockstep", "--log",
+                          str(tmp_path / "r.mcap"), *args, capsys=capsys)
+    assert code == 3 and needle in one_line(err, "agc-run")
+    code, _, err = call(agc_run, "agc-run", "--check", *args, capsys=capsys)
+    assert code == 3 and needle in one_line(err, "agc-run")  # --check refuses it too

@@ -19,7 +19,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agc_rt import bringup  # noqa: E402
-from agc_rt.config import build, load  # noqa: E402
+from agc_rt.config import build, load_tree, resolve  # noqa: E402
 from sim_backend.plant import PumpCylinderPlant  # noqa: E402
 from sim_backend.sensors import SensorParams, Sensors  # noqa: E402
 
@@ -34,12 +34,13 @@ def per_call_us(fn, n: int) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="step-10um")
-    ap.add_argument("--controller", default="pid")
+    ap.add_argument("--controller", default="pid", help="kind, with its tuned overlay")
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    cfg = load([], [f"controller.kind={args.controller}", f"loop.duration={args.seconds}",
-                    "loop.clock=lockstep", "log.enabled=false", "hardware.kind=sim"], args.scenario)
+    cfg = resolve(load_tree([], [f"loop.duration={args.seconds}", "loop.clock=lockstep",
+                                 "log.enabled=false", "hardware.kind=sim"], args.scenario,
+                            controller=args.controller))
 
     rtf = []
     for _ in range(args.repeat):

@@ -16,6 +16,7 @@ layout of the paper's Figs. 6, 7, 9 and 10, one set per condition.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -319,6 +320,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=1,
                     help="repeat each run with run.seed = 1..N; cells show the mean and (min-max)")
     args = ap.parse_args(argv)
+    if not args.no_plots and importlib.util.find_spec("matplotlib") is None:
+        # said before the work, not after it: the table does not need matplotlib
+        print("reproduce_paper: matplotlib is not installed (pip install 'agc_rt[plot]'); "
+              "running without the figures", file=sys.stderr, flush=True)
+        args.no_plots = True
     scenarios = QUICK_SCENARIOS if args.quick else SCENARIOS
     conditions = tuple(args.condition or CONDITIONS)
     every = 0 if args.no_plots else 5

@@ -15,6 +15,8 @@ from agc_rt.config.files import (
                                  named_file,
                                  read_yaml,
                                  scenario_path,
+                                 tuned_overlay,
+                                 with_controller,
                                  yaml_dump,
                                  yaml_load,
 )
@@ -34,6 +36,7 @@ from agc_rt.model import Disturbance
 
 __all__ = ["AppConfig", "ConfigError", "build", "load", "load_tree", "resolve", "deep_merge",
            "apply_set", "read_yaml", "yaml_load", "yaml_dump", "named_file", "scenario_path",
+           "tuned_overlay", "with_controller",
            "CONFIG_DIR", "Disturbance", "ControlConfig", "LimitsConfig", "LoopConfig",
            "MetricsConfig", "ModelConfig", "RtConfig", "RunConfig", "SafetyConfig",
            "ScenarioConfig"]

@@ -54,8 +54,8 @@ class LoopConfig:
     def __post_init__(self) -> None:
         if not 1.0 <= self.rate_hz <= 20000.0:
             raise ConfigError(f"loop.rate_hz: must be within [1, 20000] Hz, got {self.rate_hz}")
-        if self.duration is not None and self.duration <= 0:
-            raise ConfigError(f"loop.duration: must be > 0 s, got {self.duration}")
+        if self.duration is not None and not 0 < self.duration <= 1.0e9:  # 1e9 s: 31 years
+            raise ConfigError(f"loop.duration: must be within (0, 1e9] s, got {self.duration}")
         if self.status_every < 0:
             raise ConfigError(f"loop.status_every: must be >= 0 s, got {self.status_every}")
         if not 0.0 <= self.spin < 1.0 / self.rate_hz:

@@ -23,9 +23,9 @@ import threading
 from pathlib import Path
 from typing import IO, Any, Callable, Mapping
 
-from agc_rt import bringup, journal
+from agc_rt import bringup, journal, registry
 from agc_rt.bringup import Assembly, RunOutcome
-from agc_rt.config import AppConfig
+from agc_rt.config import AppConfig, ConfigError
 from agc_rt.cycle.lifecycle import StopLatch
 from agc_rt.cycle.loop import ControlLoop
 from agc_rt.daemon import rt
@@ -189,6 +189,49 @@ class Housekeeping:
                              longest_gap=self.win_stall_max)
         self.win_late_max = self.win_stall_max = self.win_compute_max = 0.0
         self.win_missed = self.win_overruns = 0
+
+
+def _writable_folder(folder: Path, key: str) -> None:
+    """``folder`` exists and is writable, or can be created (its nearest existing parent is a
+    writable folder). :raises ConfigError: naming ``key``."""
+    probe = folder
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ConfigError(f"{key}: {folder}: {probe} is not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(f"{key}: {folder}: {probe} is not writable")
+
+
+def preflight(cfg: AppConfig, log_path: Path | None = None) -> list[str]:
+    """``agc-run --check``: everything a run validates, without driving. On top of
+    :func:`agc_rt.bringup.validate` (plugins, reference limits) the bus opens, the control
+    socket is created and removed again and the log folder must be writable.
+
+    :returns: what was checked, one line each. :raises ConfigError: :raises HardwareError:
+    """
+    bringup.validate(cfg)
+    done = [f"config, controller {cfg.kind('controller')}, reference within the stroke and "
+            f"the hydraulics' speed"]
+    kind = cfg.kind("hardware")
+    if kind in registry.HARDWARE_CHECKS:  # e.g. the CAN interface and channel open
+        registry.load("hardware_check", kind)(cfg)
+    done.append(f"hardware {kind}")
+    if control_enabled(cfg):
+        path = Path(cfg.control.socket) if cfg.control.socket else default_socket_path()
+        server = ControlServer(path, lambda request: {"ok": False, "error": "checking"})
+        server.open()
+        server.close()
+        done.append(f"control socket {path}")
+    if log_path is not None or cfg.log.get("enabled", False):
+        from agc_rt.datalog.mcap_sink import log_config
+
+        opts = log_config(cfg)
+        target = log_path or (Path(opts.path) if opts.path else None)
+        folder = target.parent if target is not None else Path(opts.dir)
+        _writable_folder(folder if str(folder) else Path("."), "log.dir")
+        done.append(f"log folder {folder}")
+    return done
 
 
 def _logging_refusals(handle: Callable[[Any], dict[str, Any]],

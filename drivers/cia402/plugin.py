@@ -16,7 +16,7 @@ from typing import Any, Callable, Final, Mapping
 
 from agc_rt.config import build
 from agc_rt.errors import ConfigError
-from drivers.canbus import BusConfig
+from drivers.canbus import BusConfig, open_bus
 from drivers.cia402.hardware import Cia402Hardware
 from drivers.cia402.link import FrameTap
 from drivers.layout import Layout, load_layout
@@ -107,3 +107,14 @@ def _load_simulator() -> Callable[..., Any]:
     except (ImportError, AttributeError) as err:
         raise ConfigError(f"hardware.simulate: the simulated mill ({SIMULATOR}) is not available: "
                           f"{err}") from err
+
+
+def check_hardware(cfg: Any) -> None:
+    """``agc-run --check`` (registry ``hardware_check``): the section parses and, on a real bus,
+    the interface and channel open; nothing is sent, the simulated mill is not started.
+
+    :raises ConfigError: a bad section. :raises HardwareError: the bus does not open.
+    """
+    config, _ = parse(cfg.options("hardware"))
+    if not config.simulate:
+        open_bus(config.bus).shutdown()
