@@ -26,13 +26,15 @@ import math
 import struct
 import time
 from array import array
+from operator import itemgetter
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
 import numpy as np
 
 from agc_rt import bringup
-from agc_rt.config import AppConfig, apply_set, resolve, with_controller, yaml_load
+from agc_rt.config import AppConfig, apply_set, resolve, yaml_load
+from agc_rt.config.files import with_controller
 from agc_rt.cycle.loop import ControlLoop
 from agc_rt.cycle.metrics import MetricsAccumulator
 from agc_rt.datalog.logfile import CYCLE_TOPIC
@@ -148,7 +150,8 @@ def _cycle_values(first: LogScan, rest: Sequence[Path], notes: list[str],
 
 def replay_config(tree: dict[str, Any], controller: str | None = None,
                   sets: Sequence[str] = ()) -> AppConfig:
-    """The logged config, with another controller kind (its defaults) and ``--set`` overrides.
+    """The logged config, with another controller kind (with its tuned overlay) and ``--set``
+    overrides.
 
     :raises ConfigError: a bad override.
     """
@@ -199,7 +202,7 @@ def bad_cycle(codec: CycleCodec, d: Cycle | None, err: Exception) -> LogFormatEr
 class ReplayPacer:
     """The logged ticks, one per ``next``."""
 
-    virtual = True
+    overruns = missed = 0  #: the logged ticks carry their own ``missed``; none happen here
 
     def __init__(self, feed: _Feed, dt: float) -> None:
         self.feed, self.dt = feed, dt
@@ -301,6 +304,8 @@ class ReplayComparison:
         self.events: list[tuple[float, str, str]] = []
         self.keep = keep_series
         self._diag_keys = [f"diag_{k}" for k in codec.diag_fields]
+        self._diag_of = itemgetter(*self._diag_keys) if len(self._diag_keys) > 1 else (
+            lambda v: [v[k] for k in self._diag_keys])
         self._diag_same_keys: bool | None = None
         self._diag_keyset = set(codec.diag_fields)
         self.cols: dict[str, array] = {k: array("d") for k in  # type: ignore[type-arg]
@@ -339,9 +344,9 @@ class ReplayComparison:
                 else:  # after a controller switch: the log's layout, NaN where a key is missing
                     self.diag_new.extend([rec.diag.get(k, math.nan)  # type: ignore[misc]
                                           for k in self.codec.diag_fields])
-                self.diag_old.extend([v[k] for k in self._diag_keys])
+                self.diag_old.extend(self._diag_of(v))
         if self.metrics is not None:
-            self.metrics.add(self.codec.unflatten(v))
+            self.metrics.add(self.codec.unflatten_without_diag(v))
         if self.keep:
             s = self.series
             s["t"].append(rec.tick.t)
