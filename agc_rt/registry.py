@@ -31,6 +31,7 @@ REFERENCES: dict[str, str] = {
     "hold": "agc_rt.reference:Hold",
     "scurve": "agc_rt.reference:SCurve",
     "sine": "agc_rt.reference:PaperSine",
+    "identify": "agc_rt.identify.program:IdentifyProgram",  # commissioning excitation
 }
 
 #: each entry is a factory ``build(cfg: AppConfig, path: str | None) -> CycleSink``

@@ -1,0 +1,123 @@
+"""The site overlay: the identified ``plant:`` numbers as a YAML file ``agc-run -c`` takes.
+
+Trusted estimates are written with their 95 % interval and the configured value as comments;
+the logs they came from are in the header. A parameter whose interval is too wide (see
+:data:`agc_rt.identify.solve.TRUST`) is listed in the header as not trusted and left out of
+``plant:``, so the configured value stays in force. The total leakage C_t is written as C_ip and
+C_ic in the configured ratio (only their sum is identifiable without a valve that isolates the
+pump). The file is checked by resolving it over the runs' configuration before it is written.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from agc_rt import __version__
+from agc_rt.config import deep_merge, resolve, yaml_load
+from agc_rt.identify.fit import Estimate
+from agc_rt.identify.solve import TRUST, Identification
+
+#: the order of the plant keys in the overlay
+ORDER = ("tau_m", "beta_e", "C_t", "m", "Fc", "Fs", "vs", "sigma2", "sigma0", "sigma1")
+
+
+def _num(v: float) -> str:
+    return f"{v:.6g}"
+
+
+def _sha(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()[:16]
+
+
+def plant_values(ident: Identification, trust: dict[str, float] | None = None
+                 ) -> tuple[dict[str, float], list[str]]:
+    """The ``plant:`` mapping to write and the lines about what was left out."""
+    conf = ident.logs[0].configured
+    out: dict[str, float] = {}
+    left: list[str] = []
+    limits = trust or TRUST
+    for name in ORDER:
+        e = ident.estimates.get(name)
+        if e is None:
+            continue
+        if not ident.trusted(name, limits):
+            width = "unbounded" if not math.isfinite(e.rel_ci) else f"+-{100 * e.rel_ci:.0f} %"
+            left.append(f"{name}: identified {_num(e.value)} {e.unit}, 95 % interval {width} "
+                        f"(limit +-{100 * limits.get(name, 0.2):.0f} %): NOT TRUSTED, the "
+                        f"configured value stays")
+            continue
+        if name == "C_t":
+            share = conf.C_ip / conf.C_t if conf.C_t > 0 else 1.0
+            out["C_ip"] = e.value * share
+            out["C_ic"] = e.value * (1.0 - share)
+        else:
+            out[name] = e.value
+    fc = out.get("Fc", conf.Fc)
+    if "Fs" in out and out["Fs"] < fc:
+        left.append(f"Fs: identified {_num(out.pop('Fs'))} N is below the kept Fc {_num(fc)} N: "
+                    f"left out, the configured value stays")
+    if "Fc" in out and out["Fc"] > out.get("Fs", conf.Fs):
+        left.append(f"Fc: identified {_num(out.pop('Fc'))} N is above the kept Fs: left out")
+    return out, left
+
+
+def render(ident: Identification, trust: dict[str, float] | None = None,
+           now: _dt.datetime | None = None) -> tuple[str, dict[str, float]]:
+    """The overlay's text and its ``plant:`` values. :raises ConfigError: it would not resolve."""
+    values, left = plant_values(ident, trust)
+    conf = ident.logs[0].configured
+    now = now or _dt.datetime.now(_dt.timezone.utc)
+    lines = [
+        f"# agc_rt site overlay: the cylinder's model identified by agc-identify "
+        f"(agc_rt {__version__}), {now.strftime('%Y-%m-%dT%H:%M:%SZ')}",
+        "# Use it as it is, after the site's other files: agc-run -c SITE.yaml -c THIS.yaml",
+        "# From the logs (experiment, file, bytes, sha256/16):",
+    ]
+    for log in ident.logs:
+        lines.append(f"#   {log.experiment:<11} {log.path}  {os.path.getsize(log.path)}  "
+                     f"{_sha(log.path)}")
+    lines.append("# Each value: the 95 % interval from the fit's residuals; the value configured "
+                 "when identified.")
+    if left:
+        lines.append("# Left out (the configured values stay in force):")
+        lines += [f"#   {line}" for line in left]
+    for note in ident.notes:
+        lines.append(f"#   not identified: {note}")
+    lines.append("plant:")
+    for name in ORDER:
+        keys = ("C_ip", "C_ic") if name == "C_t" else (name,)
+        e = ident.estimates.get(name)
+        for key in keys:
+            if key not in values or e is None:
+                continue
+            lo, hi = e.interval
+            scale = values[key] / e.value if e.value else 1.0
+            lines.append(f"  {key}: {_num(values[key])}  # [{e.unit}] 95 %: {_num(lo * scale)} .. "
+                         f"{_num(hi * scale)} (+-{100 * e.rel_ci:.1f} %); configured "
+                         f"{_num(getattr(conf, key))}; {e.source}")
+    text = "\n".join(lines) + "\n"
+    check(ident, text)
+    return text, values
+
+
+def check(ident: Identification, text: str) -> None:
+    """The overlay over the first run's configuration must resolve. :raises ConfigError:"""
+    over: Any = yaml_load(text)
+    resolve(deep_merge(ident.logs[0].tree, over))
+
+
+def write(path: Path, text: str) -> None:
+    """Write atomically (a partial overlay never exists under the final name)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)

@@ -1,0 +1,38 @@
+"""Randomized true plants for identification studies: seeded draws around the defaults.
+
+Every identified number is drawn log-uniformly between 0.5x and 2x its default (both leakage
+coefficients separately; the Stribeck excess Fs - Fc rather than Fs, so that Fs >= Fc holds).
+The geometry, the pump, the circuit settings and the Stribeck exponent stay as configured:
+commissioning takes them from data sheets.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import replace
+
+from agc_rt.model import CylinderParams, preset
+
+#: the drawn numbers (Fs through the excess Fs - Fc)
+DRAWN = ("tau_m", "C_ip", "C_ic", "beta_e", "m", "Fc", "Fs", "vs", "sigma2", "sigma0", "sigma1")
+
+
+def random_plant(seed: int, preset_name: str = "S", base: CylinderParams | None = None,
+                 low: float = 0.5, high: float = 2.0) -> CylinderParams:
+    """The plant of draw ``seed`` (same seed, same plant)."""
+    if base is None:
+        base = CylinderParams(**preset(preset_name))  # type: ignore[arg-type]
+    rng = random.Random(f"agc-plant-{seed}-{preset_name}")
+
+    def f() -> float:
+        return math.exp(rng.uniform(math.log(low), math.log(high)))
+
+    changes = {name: getattr(base, name) * f() for name in DRAWN if name not in ("Fs",)}
+    changes["Fs"] = changes["Fc"] + (base.Fs - base.Fc) * f()
+    return replace(base, **changes)
+
+
+def plant_overrides(p: CylinderParams) -> dict[str, float]:
+    """The drawn numbers as a ``plant:`` config mapping."""
+    return {name: float(getattr(p, name)) for name in DRAWN}

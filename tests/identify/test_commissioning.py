@@ -1,0 +1,124 @@
+"""agc-identify end to end on randomized true plants: the sequence through the daemon on the
+simulated mill (in-process and over CAN), the fit, the overlay that agc-run takes unchanged.
+
+Bounds are those of tools/identify_study.py (20 draws per preset, docs/commissioning.md): each
+about twice the worst relative error measured among the draws where the parameter was trusted.
+A parameter the fit does not trust must be flagged and left out of the overlay: never silently
+used. Plants: every identified number drawn 0.5x-2x its default (sim_backend.randomize).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from agc_rt import bringup
+from agc_rt.cli import agc_run
+from agc_rt.config import load, load_tree
+from agc_rt.identify import overlay, solve
+from agc_rt.identify.sequence import Window, run_sequence
+from sim_backend.randomize import plant_overrides, random_plant
+from tests.identify.conftest import NOMINAL_SENSORS, SIM, WINDOW
+
+#: relative error bounds on trusted estimates (measured worst x ~2: docs/commissioning.md)
+BOUNDS = {"tau_m": 0.01, "Fs": 0.02, "Fc": 0.10, "vs": 0.40, "sigma2": 1.0, "beta_e": 0.15,
+          "C_t": 0.15, "m": 0.12, "sigma0": 0.12}
+
+
+def plant_sets(seed: int, preset: str) -> list[str]:
+    p = random_plant(seed, preset)
+    sets = [f"plant.preset={preset}", f"run.seed={seed}"]
+    if preset == "R":
+        sets.append("plant.A2=0.0424")
+    return sets + [f"plant.{k}={v!r}" for k, v in plant_overrides(p).items()]
+
+
+def check_draw(seed: int, preset: str, logs: list[Path]) -> solve.Identification:
+    truth = random_plant(seed, preset)
+    ident = solve.identify(solve.load_logs(logs))
+    text, values = overlay.render(ident)
+    for name, bound in BOUNDS.items():
+        e = ident.estimates.get(name)
+        if e is None and name == "m" and not any(p.name == "mass.mcap" for p in logs):
+            assert any(n.startswith("m: no mass") for n in ident.notes)
+            continue
+        assert e is not None, (name, ident.notes)
+        true = truth.C_t if name == "C_t" else getattr(truth, name)
+        err = e.value / true - 1.0
+        if ident.trusted(name):
+            assert abs(err) < bound, f"{preset}{seed} {name}: {100 * err:+.1f} % (trusted)"
+            key = "C_ip" if name == "C_t" else name
+            assert key in values or name in ("Fs", "Fc")  # (an Fs/Fc pair may be inconsistent)
+        else:
+            assert name not in values and f"{name}: identified" in text
+    # sigma1 is reported with its interval, never trusted from these experiments
+    s1 = ident.estimates["sigma1"]
+    assert not ident.trusted("sigma1") and "sigma1" not in values and math.isfinite(s1.se)
+    return ident
+
+
+@pytest.mark.parametrize("seed,preset,v_max", [(11, "S", 0.012), (12, "R", 0.006)])
+def test_randomized_plant_in_process(seed: int, preset: str, v_max: float,
+                                     tmp_path: Path) -> None:
+    tree = load_tree([], [*SIM, *plant_sets(seed, preset)])
+    results = run_sequence(tree, Window(0.065, 0.098, v_max), tmp_path)
+    assert [r.name for r in results] == ["motor", "sweep", "presliding", "mass"]
+    assert all(r.ok for r in results)
+    ident = check_draw(seed, preset, [r.log for r in results])
+    # the parameters with the tightest bounds are identified on these draws
+    for name in ("tau_m", "Fs", "beta_e", "sigma0", "m"):
+        assert ident.trusted(name), (name, ident.estimates[name])
+
+
+#: a shorter sequence for the CAN run (about 15 s of mill time instead of 30)
+QUICK = {"motor": {"repeats": 1}, "sweep": {"levels": 6, "t_level": 0.15},
+         "presliding": {"cycles_pre": 1}, "mass": {"cycles_mass": 20}}
+
+
+@pytest.mark.slow
+def test_randomized_plant_over_can_through_simulated_mill(tmp_path: Path) -> None:
+    seed, preset = 13, "S"
+    sets = ["loop.clock=lockstep", "run.x0=0.08", "hardware.kind=cia402",
+            f"hardware.bus.channel=identify-can-{seed}", *NOMINAL_SENSORS,
+            *plant_sets(seed, preset)]
+    tree = load_tree(["configs/site/simulated-can.yaml"], sets)
+    # the mass swing is left to the in-process draws: CAN lockstep costs ~2 s wall per mill s
+    results = run_sequence(tree, WINDOW, tmp_path, programs=QUICK,
+                           experiments=("motor", "sweep", "presliding"))
+    assert all(r.ok for r in results)
+    assert sum(r.mill_s for r in results) < 14.0
+    ident = check_draw(seed, preset, [r.log for r in results])
+    assert ident.motor_delay is not None
+    for name in ("tau_m", "Fs", "beta_e", "sigma0"):
+        assert ident.trusted(name), (name, ident.estimates[name])
+
+
+def test_overlay_is_taken_by_agc_run_unchanged(default_logs: list[Path], tmp_path: Path) -> None:
+    out = tmp_path / "site.yaml"
+    report = tmp_path / "report.md"
+    from agc_rt.identify.cli import main
+
+    res = CliRunner().invoke(main, ["fit", *map(str, default_logs), "-o", str(out),
+                                    "--report", str(report)])
+    assert res.exit_code == 0, res.output
+    text = out.read_text()
+    head = [line for line in text.splitlines() if line.startswith("#")]
+    assert all(any(str(p) in line for line in head) for p in default_logs)  # sources in header
+    plant = yaml.safe_load(text)["plant"]
+    assert {"tau_m", "beta_e", "C_ip", "C_ic", "Fs", "sigma0"} <= set(plant)
+    assert "sigma1" not in plant and "sigma1: identified" in text  # flagged, default kept
+    # every written value carries its interval as a comment
+    assert all("95 %" in line for line in text.splitlines() if line.startswith("  "))
+    # agc-run takes it as it is: --check, then a short run with it
+    res = CliRunner().invoke(agc_run, ["--check", "-c", str(out), "--set", "hardware.kind=sim"])
+    assert res.exit_code == 0, res.output
+    cfg = load([out], ["hardware.kind=sim", "loop.clock=lockstep", "log.enabled=false",
+                       "loop.duration=0.5"])
+    assert cfg.plant.beta_e == pytest.approx(plant["beta_e"])
+    outcome = bringup.run(cfg)
+    assert outcome.result.trips == [] and outcome.result.cycles == 500
+    assert "| beta_e |" in report.read_text()

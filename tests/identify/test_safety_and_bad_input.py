@@ -1,0 +1,151 @@
+"""agc-identify when the plant misbehaves (a drive fault, a sensor fault, an end stop nearer than
+the window) and when `fit` gets logs it cannot use: one line, a defined exit code, no overlay."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+from click.testing import CliRunner
+
+from agc_rt.cli import agc_run
+from agc_rt.config import load_tree
+from agc_rt.identify.cli import EXIT_ABORTED, EXIT_FIT, main
+from agc_rt.identify.sequence import IdentifyAborted, Window, run_sequence
+from tests.identify.conftest import NOMINAL_SENSORS, SIM
+
+
+def identify(*args: str) -> tuple[int, str, str]:
+    res = CliRunner().invoke(main, list(args))
+    return res.exit_code, res.stdout, res.stderr
+
+
+def one_error_line(stderr: str) -> str:
+    errors = [line for line in stderr.splitlines() if "error" in line]
+    assert len(errors) == 1, stderr
+    assert "Traceback" not in stderr
+    return errors[0]
+
+
+RUN = ["run", "--clock", "lockstep", "--window", "70mm", "95mm"]
+
+
+def sim_sets(*more: str) -> list[str]:
+    out = []
+    for s in [*SIM, *more]:
+        out += ["--set", s]
+    return out
+
+
+def test_sensor_fault_during_a_sweep_ends_safe_with_no_overlay(tmp_path: Path) -> None:
+    code, _, stderr = identify(*RUN, "--experiments", "motor,sweep", "--out", str(tmp_path),
+                               *sim_sets("hardware.sensor_faults=[{signal: p_a, value: nan, "
+                                         "start: 1.0}]"))
+    assert code == EXIT_ABORTED
+    line = one_error_line(stderr)
+    assert "motor trip [non_finite_measurement]" in line and "no overlay written" in line
+    assert not (tmp_path / "overlay.yaml").exists()
+    assert not (tmp_path / "sweep.mcap").exists()  # the sequence stopped at the trip
+    # the log of the tripped experiment is whole and ends in the safe state
+    code, out, _ = identify("fit", str(tmp_path / "motor.mcap"), "-o", str(tmp_path / "o.yaml"))
+    assert code == EXIT_FIT and not (tmp_path / "o.yaml").exists()
+
+
+def test_end_stop_nearer_than_the_window_aborts_on_following_error(tmp_path: Path) -> None:
+    # the real stroke ends at 84 mm, the user's window says 95 mm
+    code, _, stderr = identify(*RUN, "--experiments", "sweep", "--out", str(tmp_path),
+                               *sim_sets("plant.L=0.084"))
+    assert code == EXIT_ABORTED
+    line = one_error_line(stderr)
+    assert "sweep aborted: following error" in line and "end stop" in line
+    assert "the drive is disabled" in line and not (tmp_path / "overlay.yaml").exists()
+
+
+def test_drive_fault_over_can_ends_with_the_drive_disabled(tmp_path: Path) -> None:
+    tree = load_tree(["configs/site/simulated-can.yaml"], [
+        "loop.clock=lockstep", "run.x0=0.08", "hardware.bus.channel=identify-fault",
+        *NOMINAL_SENSORS])
+    mills: list[Any] = []
+
+    def inject(name: str, parts: Any, operator: Any) -> None:
+        loop = parts.loop
+        house = loop.on_tick
+
+        def tick(rec: Any) -> None:
+            if rec.tick.seq == 1500:
+                mill = loop.hw.simulator
+                mill.drive_fault(0x2310)
+                mills.append(mill)
+            house(rec)
+
+        loop.on_tick = tick
+
+    with pytest.raises(IdentifyAborted) as err:
+        run_sequence(tree, Window(0.07, 0.095, 0.01), tmp_path, experiments=("sweep",),
+                     on_assembled=inject)
+    r = err.value.result
+    # the drive's EMCY arrives with its FAULT state: either rule trips it
+    assert r.name == "sweep" and ("trip [emcy]" in r.reason or "trip [drive_fault]" in r.reason)
+    assert "0x2310" in r.reason
+    assert mills and mills[0].drive.state.name in ("FAULT", "SWITCH_ON_DISABLED")
+    assert abs(mills[0].plant.state.n) < 1.0  # the motor has stopped
+
+
+def test_fit_rejects_logs_that_are_not_identification_runs(tmp_path: Path) -> None:
+    log = tmp_path / "normal.mcap"
+    res = CliRunner().invoke(agc_run, ["--set", "hardware.kind=sim", "--clock", "lockstep",
+                                       "--duration", "0.2", "--log", str(log), "-q"])
+    assert res.exit_code == 0
+    code, _, stderr = identify("fit", str(log), "-o", str(tmp_path / "o.yaml"))
+    assert code == EXIT_FIT
+    assert "not an identification experiment (reference kind 'hold'" in one_error_line(stderr)
+    assert not (tmp_path / "o.yaml").exists()
+
+
+def test_fit_rejects_damaged_short_missing_and_foreign_files(default_logs: list[Path],
+                                                            tmp_path: Path) -> None:
+    sweep = next(p for p in default_logs if p.name == "sweep.mcap")
+    damaged = tmp_path / "sweep.mcap"
+    shutil.copy(sweep, damaged)
+    data = bytearray(damaged.read_bytes())
+    mid = len(data) // 2
+    data[mid:mid + 64] = b"\xff" * 64
+    damaged.write_bytes(bytes(data))
+    truncated = tmp_path / "cut.mcap"
+    truncated.write_bytes(sweep.read_bytes()[: len(data) // 3])
+    foreign = tmp_path / "notes.mcap"
+    foreign.write_text("not a log\n")
+    short = tmp_path / "short.mcap"
+    res = CliRunner().invoke(agc_run, [
+        "--set", "hardware.kind=sim", "--clock", "lockstep", "--duration", "1.0", "--log",
+        str(short), "-q", "--set", "reference.kind=identify", "--set",
+        "reference.experiment=sweep", "--set", "controller.kind=pid"])
+    assert res.exit_code == 0, res.output
+    for path, what in ((damaged, "damaged"), (truncated, "damaged"), (foreign, "not a readable"),
+                       (short, "holds 0.999 s of the"), (tmp_path / "none.mcap", "no such file")):
+        out = tmp_path / "o.yaml"
+        code, _, stderr = identify("fit", *map(str, default_logs[:1]), str(path), "-o", str(out))
+        assert code == EXIT_FIT, (path, stderr)
+        line = one_error_line(stderr)
+        assert what in line and str(path) in line and "no overlay written" in line
+        assert not out.exists()
+
+
+def test_fit_needs_the_logs_of_one_cylinder(default_logs: list[Path], tmp_path: Path) -> None:
+    other = tmp_path / "other"
+    run_sequence(load_tree([], [*SIM, "plant.Dp=3.0e-6"]), Window(0.07, 0.095, 0.01), other,
+                 experiments=("hold",), programs={"hold": {"duration_hold": 0.3}})
+    code, _, stderr = identify("fit", *map(str, default_logs), str(other / "hold.mcap"),
+                               "-o", str(tmp_path / "o.yaml"))
+    assert code == EXIT_FIT and "a different cylinder" in one_error_line(stderr)
+
+
+def test_bad_window_and_values_are_usage_or_startup_errors(tmp_path: Path) -> None:
+    code, _, stderr = identify("run", "--window", "95mm", "70mm", *sim_sets())
+    assert code == 3 and "x_lo" in one_error_line(stderr)
+    code, _, stderr = identify("run", "--window", "nan", "70mm", *sim_sets())
+    assert code == 2
+    code, _, stderr = identify("run", "--window", "78mm", "82mm", *sim_sets())
+    assert code == 3 and "needs" in one_error_line(stderr)
