@@ -24,13 +24,13 @@ CONTROLLERS: dict[str, str] = {
 #: each entry is a factory ``build(cfg: AppConfig) -> Hardware``
 HARDWARE: dict[str, str] = {
     "sim": "sim_backend.inprocess:build_hardware",
-    "cia402": "drivers.cia402_hardware:build_hardware",
+    "cia402": "drivers.cia402.plugin:build_hardware",
 }
 
 REFERENCES: dict[str, str] = {
-    "hold": "agc_rt.reference:Hold",
-    "scurve": "agc_rt.reference:SCurve",
-    "sine": "agc_rt.reference:PaperSine",
+    "hold": "agc_rt.cycle.reference:Hold",
+    "scurve": "agc_rt.cycle.reference:SCurve",
+    "sine": "agc_rt.cycle.reference:PaperSine",
     "identify": "agc_rt.identify.program:IdentifyProgram",  # commissioning excitation
 }
 

@@ -20,7 +20,7 @@ from agc_rt.config import resolve, yaml_load
 from agc_rt.datalog.reader import LogScan
 from agc_rt.datalog.schema import LogFormatError
 from agc_rt.identify.program import IdentifyProgram
-from agc_rt.logtools import cycle_dicts, damage_note
+from agc_rt.datalog.logtools import cycle_dicts, damage_note
 from agc_rt.model import CylinderParams
 
 #: plant numbers the fit takes as known (data sheets, drawings, settings)

@@ -8,7 +8,7 @@ Each experiment is the user's configuration (``-c``/``--set``, as for ``agc-run`
   trips on any excursion; ``limits.omega_max`` no higher than the user's,
 * ``loop.duration`` = the program's length, ``loop.on_trip: exit``, no control socket,
 
-run through :func:`agc_rt.daemon.serve` (signals, supervisor, driver, MCAP log: the daemon's
+run through :func:`agc_rt.daemon.service.serve` (signals, supervisor, driver, MCAP log: the daemon's
 path). A following-error watch on the loop's ticks stops the run the way an operator does (ramp
 to zero speed, disable) when the piston does not follow: an end stop or a jam inside the window.
 The sequence ends at the first trip, abort or startup failure; no overlay is written then.
@@ -157,7 +157,7 @@ def run_experiment(tree: Mapping[str, Any], name: str, window: Window, log: Path
                    out: IO[str] | None = None) -> ExperimentResult:
     """One experiment through the daemon. :raises ConfigError: bad config (nothing started).
     :raises HardwareError: bring-up failed."""
-    from agc_rt import daemon
+    from agc_rt.daemon import service
 
     cfg: AppConfig = resolve(experiment_tree(tree, name, window, program))
     watch = FollowingWatch(window.e_max)
@@ -169,7 +169,7 @@ def run_experiment(tree: Mapping[str, Any], name: str, window: Window, log: Path
 
     log.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    outcome = daemon.serve(cfg, log_path=log, out=out, on_tick=watch.on_tick,
+    outcome = service.serve(cfg, log_path=log, out=out, on_tick=watch.on_tick,
                            on_assembled=assembled)
     wall = time.perf_counter() - t0
     res = outcome.result
