@@ -32,6 +32,7 @@ REFERENCES: dict[str, str] = {
     "scurve": "agc_rt.cycle.reference:SCurve",
     "sine": "agc_rt.cycle.reference:PaperSine",
     "identify": "agc_rt.identify.program:IdentifyProgram",  # commissioning excitation
+    "multisine": "agc_rt.identify.program:Multisine",  # persistent excitation (on-line study)
 }
 
 #: each entry is a factory ``build(cfg: AppConfig, path: str | None) -> CycleSink``

@@ -209,3 +209,33 @@ def _build(p: IdentifyProgram) -> list[Segment]:
         return segs
     add(p.t_hold, 0.0, tag="rest")
     return segs
+
+
+@dataclass(frozen=True, slots=True)
+class Multisine:
+    """``reference.kind: multisine``: a persistently exciting reference in C^3 for the on-line
+    estimation study, x = x0 + sum_i a_i (1 - cos(w_i t)) (x, v = 0 at t = 0; the acceleration
+    starts at sum a_i w_i^2, a few N of force)."""
+
+    x0: float  #: [m]
+    amplitudes: tuple[float, ...] = (1.0e-3, 0.3e-3, 0.05e-3)  #: [m]
+    omegas: tuple[float, ...] = (2.0, 7.3, 31.0)  #: [rad/s]
+
+    def __post_init__(self) -> None:
+        if len(self.amplitudes) != len(self.omegas) or not self.amplitudes:
+            raise ConfigError("reference.amplitudes: as many as omegas, at least one")
+        for name in ("amplitudes", "omegas"):
+            for value in getattr(self, name):
+                if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                        or not math.isfinite(value) or value <= 0:
+                    raise ConfigError(f"reference.{name}: finite numbers > 0, got {value!r}")
+
+    def __call__(self, t: float) -> Reference:
+        x = v = a = j = 0.0
+        for ai, wi in zip(self.amplitudes, self.omegas):
+            s, c = math.sin(wi * t), math.cos(wi * t)
+            x += ai * (1.0 - c)
+            v += ai * wi * s
+            a += ai * wi * wi * c
+            j -= ai * wi * wi * wi * s
+        return Reference(self.x0 + x, v, a, j)

@@ -1,0 +1,93 @@
+"""The acid test: arc_lugre with the identified model against the true and the default model.
+
+    python tools/identify_acid.py --plants 5 --markdown out/identify/acid.md
+
+For each randomized plant (seeds 1..N, preset S; sim_backend.randomize): identify it with the
+default agc-identify sequence (in-process mill, lockstep, nominal sensors), then run the four
+scenarios (paper-sine, step-100um, step-50um, step-10um) with arc_lugre and its tuned overlay
+(configs/controller/arc_lugre.yaml), nominal sensors, the plant = the truth, and the
+controller's nominal model in turn
+
+* ``true``: the truth (model.mismatch = {}),
+* ``identified``: the overlay over the defaults (untrusted numbers stay at their defaults),
+* ``default``: the defaults (CylinderParams()),
+
+expressed as model.mismatch factors against the truth. Prints max / rms steady-state error [um]
+per plant, scenario and model, and the ratio identified/true. Not part of the tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from agc_rt import bringup  # noqa: E402
+from agc_rt.config import load  # noqa: E402
+from agc_rt.model import CylinderParams  # noqa: E402
+from sim_backend.randomize import DRAWN, plant_overrides, random_plant  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from identify_study import SENSORS, one  # noqa: E402
+
+SCENARIOS = ("paper-sine", "step-100um", "step-50um", "step-10um")
+MODEL_KEYS = DRAWN  # the numbers the controller's model can differ in
+
+
+def mismatch(model: dict[str, float], truth: CylinderParams) -> dict[str, float]:
+    return {k: model[k] / getattr(truth, k) for k in MODEL_KEYS if k in model}
+
+
+def run(scenario: str, truth: CylinderParams, factors: dict[str, float], seed: int) -> dict:
+    sets = ["loop.clock=lockstep", "log.enabled=false", "hardware.kind=sim", *SENSORS,
+            f"run.seed={seed}", "model.mismatch=" + yaml.safe_dump(factors,
+                                                                   default_flow_style=True).strip()]
+    sets += [f"plant.{k}={v!r}" for k, v in plant_overrides(truth).items()]
+    cfg = load(["configs/controller/arc_lugre.yaml"], sets, scenario)
+    return bringup.run_lockstep(cfg).summary
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--plants", type=int, default=5)
+    ap.add_argument("--first", type=int, default=1)
+    ap.add_argument("--markdown", type=Path, default=None)
+    ap.add_argument("--from", dest="source", type=Path, default=None,
+                    help="take the overlays from a study's --keep folder (S<seed>/overlay.yaml)")
+    args = ap.parse_args()
+    default = CylinderParams()
+    lines = ["| plant | scenario | true model max / rms | identified max / rms | "
+             "default max / rms | identified/true (max, rms) |", "|---|---|---|---|---|---|"]
+    print(lines[0])
+    print(lines[1])
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in range(args.first, args.first + args.plants):
+            truth = random_plant(seed, "S")
+            where = (args.source or Path(tmp)) / f"S{seed}"
+            if args.source is None:
+                one(seed, "S", False, where)
+            ident = yaml.safe_load((where / "overlay.yaml").read_text())["plant"]
+            identified = {k: float(ident.get(k, getattr(default, k))) for k in MODEL_KEYS}
+            models = {"true": {}, "identified": mismatch(identified, truth),
+                      "default": mismatch({k: getattr(default, k) for k in MODEL_KEYS}, truth)}
+            for scenario in SCENARIOS:
+                s = {name: run(scenario, truth, f, seed) for name, f in models.items()}
+                cells = [f"{s[n]['max_abs_error_um']:.3g} / {s[n]['rms_error_um']:.3g}"
+                         for n in ("true", "identified", "default")]
+                ratio = (f"{s['identified']['max_abs_error_um'] / s['true']['max_abs_error_um']:.2f}"
+                         f", {s['identified']['rms_error_um'] / s['true']['rms_error_um']:.2f}")
+                line = f"| S{seed} | {scenario} | " + " | ".join(cells) + f" | {ratio} |"
+                lines.append(line)
+                print(line, flush=True)
+    if args.markdown:
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        args.markdown.write_text("\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
