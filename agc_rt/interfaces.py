@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Generic, Mapping, NamedTuple, Protocol, TypeVar
+from typing import Any, Generic, Mapping, NamedTuple, Protocol, TypeVar, runtime_checkable
 
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick
 
@@ -54,6 +54,15 @@ class Controller(Protocol[S]):
 
     def update(self, state: S, meas: Measurement, ref: Reference, dt: float) -> Step[S]:
         """One control step. Pure: no clock, no I/O. Never raises for numeric reasons."""
+
+
+@runtime_checkable
+class Retunable(Protocol[S]):
+    """A controller that can take over the state of the same law with other parameters."""
+
+    def retuned(self, old: Any, state: S) -> S:
+        """``old``'s ``state`` made consistent with this controller's parameters, so that its
+        first command continues ``old``'s (e.g. an integral rescaled to a new integral gain)."""
 
 
 class ReferenceSource(Protocol):

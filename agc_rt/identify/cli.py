@@ -1,8 +1,9 @@
 """``agc-identify``: commission a cylinder (``run``) or fit logs again offline (``fit``).
 
-Exit codes: 0 done (overlay written), 1 an experiment tripped or was aborted (drive in its safe
-state, no overlay), 2 usage, 3 startup failure (bad config, bring-up), 4 the logs do not support
-a fit (not identification runs, damaged, too short; no overlay).
+Exit codes (agc_rt.console): 0 done (overlay written), 1 an experiment tripped or was aborted
+(drive in its safe state, no overlay), 2 usage, 3 start-up failure or unusable input (bad
+config, bring-up, logs that are not identification runs, damaged, too short, or that support no
+fit; no overlay), 4 internal error.
 """
 
 from __future__ import annotations
@@ -15,9 +16,11 @@ from typing import Any, Sequence
 
 import click
 
+from agc_rt import console
 from agc_rt.errors import AgcError, ConfigError, HardwareError
 
-EXIT_OK, EXIT_ABORTED, EXIT_USAGE, EXIT_STARTUP, EXIT_FIT = 0, 1, 2, 3, 4
+EXIT_OK, EXIT_ABORTED, EXIT_USAGE, EXIT_STARTUP = 0, 1, 2, 3
+EXIT_FIT = EXIT_STARTUP  #: unusable input: the project's code for unreadable input
 
 
 def _fail(message: str, code: int) -> None:
@@ -44,8 +47,14 @@ def _length(text: str, what: str) -> float:
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@console.version_option("agc-identify")
 def main() -> None:
     """Identify the cylinder's model on the mill (docs/commissioning.md)."""
+
+
+def console_main() -> None:
+    """The ``agc-identify`` console script."""
+    console.main(main, "agc-identify")
 
 
 def fit_and_write(paths: Sequence[Path], overlay: Path, report: Path | None,

@@ -12,7 +12,7 @@ from click.testing import CliRunner
 
 from agc_rt.cli import agc_run
 from agc_rt.config import load_tree
-from agc_rt.identify.cli import EXIT_ABORTED, EXIT_FIT, main
+from agc_rt.identify.cli import main
 from agc_rt.identify.sequence import IdentifyAborted, Window, run_sequence
 from tests.identify.conftest import NOMINAL_SENSORS, SIM
 
@@ -43,21 +43,21 @@ def test_sensor_fault_during_a_sweep_ends_safe_with_no_overlay(tmp_path: Path) -
     code, _, stderr = identify(*RUN, "--experiments", "motor,sweep", "--out", str(tmp_path),
                                *sim_sets("hardware.sensor_faults=[{signal: p_a, value: nan, "
                                          "start: 1.0}]"))
-    assert code == EXIT_ABORTED
+    assert code == 1
     line = one_error_line(stderr)
     assert "motor trip [non_finite_measurement]" in line and "no overlay written" in line
     assert not (tmp_path / "overlay.yaml").exists()
     assert not (tmp_path / "sweep.mcap").exists()  # the sequence stopped at the trip
     # the log of the tripped experiment is whole and ends in the safe state
     code, out, _ = identify("fit", str(tmp_path / "motor.mcap"), "-o", str(tmp_path / "o.yaml"))
-    assert code == EXIT_FIT and not (tmp_path / "o.yaml").exists()
+    assert code == 3 and not (tmp_path / "o.yaml").exists()
 
 
 def test_end_stop_nearer_than_the_window_aborts_on_following_error(tmp_path: Path) -> None:
     # the real stroke ends at 84 mm, the user's window says 95 mm
     code, _, stderr = identify(*RUN, "--experiments", "sweep", "--out", str(tmp_path),
                                *sim_sets("plant.L=0.084"))
-    assert code == EXIT_ABORTED
+    assert code == 1
     line = one_error_line(stderr)
     assert "sweep aborted: following error" in line and "end stop" in line
     assert "the drive is disabled" in line and not (tmp_path / "overlay.yaml").exists()
@@ -99,7 +99,7 @@ def test_fit_rejects_logs_that_are_not_identification_runs(tmp_path: Path) -> No
                                        "--duration", "0.2", "--log", str(log), "-q"])
     assert res.exit_code == 0
     code, _, stderr = identify("fit", str(log), "-o", str(tmp_path / "o.yaml"))
-    assert code == EXIT_FIT
+    assert code == 3
     assert "not an identification experiment (reference kind 'hold'" in one_error_line(stderr)
     assert not (tmp_path / "o.yaml").exists()
 
@@ -127,7 +127,7 @@ def test_fit_rejects_damaged_short_missing_and_foreign_files(default_logs: list[
                        (short, "holds 0.999 s of the"), (tmp_path / "none.mcap", "no such file")):
         out = tmp_path / "o.yaml"
         code, _, stderr = identify("fit", *map(str, default_logs[:1]), str(path), "-o", str(out))
-        assert code == EXIT_FIT, (path, stderr)
+        assert code == 3, (path, stderr)
         line = one_error_line(stderr)
         assert what in line and str(path) in line and "no overlay written" in line
         assert not out.exists()
@@ -139,7 +139,7 @@ def test_fit_needs_the_logs_of_one_cylinder(default_logs: list[Path], tmp_path: 
                  experiments=("hold",), programs={"hold": {"duration_hold": 0.3}})
     code, _, stderr = identify("fit", *map(str, default_logs), str(other / "hold.mcap"),
                                "-o", str(tmp_path / "o.yaml"))
-    assert code == EXIT_FIT and "a different cylinder" in one_error_line(stderr)
+    assert code == 3 and "a different cylinder" in one_error_line(stderr)
 
 
 def test_bad_window_and_values_are_usage_or_startup_errors(tmp_path: Path) -> None:
@@ -149,3 +149,12 @@ def test_bad_window_and_values_are_usage_or_startup_errors(tmp_path: Path) -> No
     assert code == 2
     code, _, stderr = identify("run", "--window", "78mm", "82mm", *sim_sets())
     assert code == 3 and "needs" in one_error_line(stderr)
+
+
+def test_version_and_the_console_wrapper(capsys: pytest.CaptureFixture[str]) -> None:
+    from agc_rt import console
+
+    with pytest.raises(SystemExit) as ex:
+        console.main(main, "agc-identify", ["--version"])
+    assert ex.value.code in (0, None)
+    assert capsys.readouterr().out.startswith("agc-identify 0.1.0 (")

@@ -19,8 +19,9 @@ PACKAGES = ("agc_rt", "drivers", "sim_backend")
 LAYERS: dict[str, tuple[str, ...]] = {
     # the words every part shares: records, errors, the Protocols, the cylinder's parameters and
     # the plugin tables (strings only, so nothing here imports a device stack)
+    # and what every console script and writer shares: exit codes, --version, the journal format
     "vocabulary": ("agc_rt", "agc_rt.types", "agc_rt.errors", "agc_rt.interfaces", "agc_rt.model",
-                   "agc_rt.registry"),
+                   "agc_rt.registry", "agc_rt.console", "agc_rt.journal"),
     "config": ("agc_rt.config",),  # strict builder, YAML files, section records, AppConfig
     "control": ("agc_rt.control",),  # the control laws
     "cycle": ("agc_rt.cycle",),  # one cycle: loop, supervisor, limits, pacers, references, metrics
@@ -52,7 +53,8 @@ ALLOWED: dict[str, set[str]] = {
 #: single modules allowed one more import than their layer, each with its reason
 EXCEPTIONS: dict[str, set[str]] = {
     "sim_backend.plant": {"agc_rt.control.lugre"},  # the plant's friction is the same LuGre model
-    "sim_backend.cli": {"drivers.cia402.plugin"},  # agc-sim shares the driver's node-role map
+    # agc-sim shares the driver's node-role map and its bus opening (udp_multicast: NoEcho)
+    "sim_backend.cli": {"drivers.cia402.plugin", "drivers.canbus"},
 }
 
 #: the control laws are pure: no clock, no I/O, no randomness (bit-exact replay depends on it)
