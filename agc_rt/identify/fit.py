@@ -223,36 +223,29 @@ def fit_stribeck(logs: Sequence[ExperimentLog]) -> StribeckFit:
     wts = 1.0 / np.maximum(se, 1e-9)
     av = np.abs(v)
 
-    def design(vs: float) -> np.ndarray:
+    def design(vs: float) -> np.ndarray:  # columns for [F0, Fc, Fs - Fc, sigma2]
         e = np.exp(-(av / vs) ** delta)
-        return np.column_stack([np.ones_like(v), np.sign(v) * (1 - e), np.sign(v) * e, v])
+        return np.column_stack([np.ones_like(v), np.sign(v), np.sign(v) * e, v])
 
+    lo_lin = np.array([-np.inf, 0.0, 0.0, 0.0])
     best = None
     for vs in np.geomspace(av.min() * 0.3, av.max() * 10.0, 80):
         A = design(vs) * wts[:, None]
-        th, *_ = np.linalg.lstsq(A, F * wts, rcond=None)
-        r = F * wts - A @ th
-        cost = float(r @ r)
-        if best is None or cost < best[0]:
-            best = (cost, vs, th)
+        r = optimize.lsq_linear(A, F * wts, bounds=(lo_lin, np.full(4, np.inf)))
+        if best is None or r.cost < best[0]:
+            best = (r.cost, vs, r.x)
     _, vs0, th0 = best
-    F00, Fc0, Fs0, s20 = th0
+    F00, Fc0, dF0, s20 = th0
 
     def resid(p: np.ndarray) -> np.ndarray:
         F0, Fc, dF, lvs, s2 = p
         return (F - F0 - stribeck(v, Fc, Fc + dF, math.exp(lvs), s2, delta)) * wts
 
-    x0 = np.array([F00, max(Fc0, 1.0), max(Fs0 - Fc0, 0.0), math.log(vs0), max(s20, 0.0)])
+    x0 = np.array([F00, max(Fc0, 1.0), dF0, math.log(vs0), s20])
     lo = np.array([-np.inf, 0.0, 0.0, math.log(av.min() * 0.1), 0.0])
     hi = np.array([np.inf, np.inf, np.inf, math.log(av.max() * 100.0), np.inf])
     x0 = np.clip(x0, lo + 1e-12, hi - 1e-12)
     sol = optimize.least_squares(resid, x0, bounds=(lo, hi), x_scale="jac")
-    # outlier rule: a level more than 4 standard errors off the first fit is dropped, once
-    out = np.abs(sol.fun) > 4.0
-    if out.any() and (~out).sum() >= 8:
-        dropped += int(out.sum())
-        P, v, F, wts, av = P[~out], v[~out], F[~out], wts[~out], av[~out]
-        sol = optimize.least_squares(resid, sol.x, bounds=(lo, hi), x_scale="jac")
     F0, Fc, dF, lvs, s2 = sol.x
     cov = _jac_cov(sol.jac, sol.fun)
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0))

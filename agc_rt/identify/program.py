@@ -7,8 +7,11 @@ sinusoidal velocity swing::
 
     v(tau) = v0 + dv sin(w tau),  x(tau) = x_start + v0 tau + (dv/w)(1 - cos(w tau))
 
-The velocity jumps between segments on purpose: the flow feed-forward turns them into motor
-speed steps (the drive-lag experiment) and the friction into force steps (the bulk modulus).
+Between two velocities the programs ramp at ``a_ramp`` (the runner sets half the acceleration
+the pump gives at the slew limit), so the reference stays one the cylinder can follow; only the
+``motor`` program steps its velocity, on purpose: the flow feed-forward turns the steps into
+motor speed steps (the drive lag) and the friction into sharp force steps (the bulk modulus:
+with ramps instead, measured, its windows gave beta 35 % high on one plant, not understood).
 
 Programs (docs/commissioning.md):
 
@@ -39,15 +42,17 @@ class Segment(NamedTuple):
     t0: float  #: [s] start time
     T: float  #: [s] duration
     x0: float  #: [m] position at t0
-    v0: float  #: [m/s] constant velocity
+    v0: float  #: [m/s] velocity at t0 (constant unless ``a0`` or ``dv``)
     dv: float = 0.0  #: [m/s] sinusoidal velocity swing
     w: float = 0.0  #: [rad/s] its frequency
     tag: str = ""  #: what the segment is for (the fit reads the program back from the config)
     skip: float = 0.0  #: [s] settling time at the start that the fit does not use
+    a0: float = 0.0  #: [m/s^2] constant acceleration (the ramps between velocities)
 
     def at(self, tau: float) -> Reference:
         if self.dv == 0.0:
-            return Reference(self.x0 + self.v0 * tau, self.v0, 0.0, 0.0)
+            return Reference(self.x0 + (self.v0 + 0.5 * self.a0 * tau) * tau,
+                             self.v0 + self.a0 * tau, self.a0, 0.0)
         s, c = math.sin(self.w * tau), math.cos(self.w * tau)
         return Reference(self.x0 + self.v0 * tau + self.dv / self.w * (1.0 - c),
                          self.v0 + self.dv * s, self.dv * self.w * c,
@@ -55,9 +60,11 @@ class Segment(NamedTuple):
 
     @property
     def x_end(self) -> float:
-        if self.dv == 0.0:
-            return self.x0 + self.v0 * self.T
         return self.at(self.T).x
+
+    @property
+    def v_end(self) -> float:
+        return self.at(self.T).v
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,6 +90,7 @@ class IdentifyProgram:
     v_pre: float = 60e-6  #: [m/s] presliding triangle speed
     cycles_pre: int = 2  #: presliding triangle periods
     duration_hold: float = 3.0  #: [s] the hold program's length
+    a_ramp: float = 0.4  #: [m/s^2] acceleration of the ramps between velocities
     direction: int = 1
     segments: tuple[Segment, ...] = field(init=False, repr=False, compare=False)
 
@@ -91,7 +99,7 @@ class IdentifyProgram:
             raise ConfigError(f"reference.experiment: must be one of {list(EXPERIMENTS)}, "
                               f"got {self.experiment!r}")
         for name in ("x0", "v_max", "v_min", "t_level", "t_hold", "t_step", "w_mass", "a_pre",
-                     "v_pre", "duration_hold"):
+                     "v_pre", "duration_hold", "a_ramp"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value):
@@ -167,6 +175,12 @@ def _build(p: IdentifyProgram) -> list[Segment]:
     def add(T: float, v: float, dv: float = 0.0, w: float = 0.0, tag: str = "",
             skip: float = 0.0) -> None:
         nonlocal t, x
+        v_now = segs[-1].v_end if segs else 0.0
+        if v != v_now and p.experiment != "motor":  # ramp there first (travel in the extent)
+            a = math.copysign(p.a_ramp, v - v_now)
+            ramp = Segment(t, (v - v_now) / a, x, v_now, tag="ramp", a0=a)
+            segs.append(ramp)
+            t, x = t + ramp.T, ramp.x_end
         seg = Segment(t, T, x, v, dv, w, tag, skip)
         segs.append(seg)
         t, x = t + T, seg.x_end

@@ -90,15 +90,22 @@ def experiment_tree(tree: Mapping[str, Any], name: str, window: Window,
     omega_max = base.limits.omega_max
     v_pump = 0.93 * m.Dp * omega_max / m.A1  # leave the loop room to correct
     v_max = min(window.v_max, v_pump)
-    options = {"x0": x0, "experiment": name, "v_max": v_max, **dict(program or {})}
+    a_pump = m.Dp * base.limits.slew_max / m.A1
+    options = {"x0": x0, "experiment": name, "v_max": v_max, "a_ramp": 0.5 * a_pump,
+               **dict(program or {})}
     prog = _fit_in_window(options, window)
     ref = {"kind": "identify", **options, "direction": prog.direction}
     over: dict[str, Any] = {
         "reference": ref,
         "loop": {"duration": round(prog.duration + 0.05, 3), "on_trip": "exit"},
         "safety": {"x_min": max(base.safety.x_min, window.x_lo - window.margin),
-                   "x_max": min(base.safety.x_max, window.x_hi + window.margin)},
-        "control": {"enabled": False},
+                   "x_max": min(base.safety.x_max, window.x_hi + window.margin),
+                   "max_following_error": max(base.safety.max_following_error, window.e_max)},
+        # the reference limits (agc_rt.cycle.reference_limits) are the user's: the window, the
+        # speed they set, the acceleration the pump gives at the slew limit (the default half
+        # of each is for disturbances in production; an experiment goes to the edge on purpose)
+        "control": {"enabled": False, "move_margin": window.margin, "v_max": v_max * 1.0001,
+                    "a_max": a_pump},
         "scenario": {"name": f"identify-{name}",
                      "description": f"agc-identify experiment {name!r}"},
         "metrics": {"window": [0.0, None], "step": None, "motion": None},
