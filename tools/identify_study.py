@@ -68,8 +68,9 @@ def one(seed: int, preset: str, can: bool, out: Path) -> dict:
         if e is None:
             row["params"][name] = None
             continue
-        row["params"][name] = {"err": e.value / true - 1.0, "ci": e.rel_ci,
-                               "trusted": ident.trusted(name), "true": true, "value": e.value}
+        row["params"][name] = {"err": float(e.value / true - 1.0), "ci": float(e.rel_ci),
+                               "trusted": bool(ident.trusted(name)), "true": float(true),
+                               "value": float(e.value)}
     return row
 
 
@@ -115,7 +116,7 @@ def main() -> int:
           f"{min(r['run_wall_s'] for r in rows):.1f}-{max(r['run_wall_s'] for r in rows):.1f} s")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(rows, indent=1))
+        args.json.write_text(json.dumps(rows, indent=1, default=float))
     return 0
 
 

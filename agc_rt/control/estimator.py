@@ -27,7 +27,7 @@ its own when ``estimator: rls`` (default ``none`` keeps today's output bit for b
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from agc_rt.control.adaptation import clip
 
@@ -83,3 +83,67 @@ def rls_step(st: RlsState, theta: tuple[float, float, float, float],
         g = p_max / tr
         Pn = [x * g for x in Pn]
     return RlsState(yf, vf, *f, tuple(Pn), eps), new  # type: ignore[return-value]
+
+
+# ---- the ARC hook ------------------------------------------------------------------------------
+class EstimatedState(NamedTuple):
+    """The ARC's state and the estimator's, side by side."""
+
+    arc: Any  #: the ARC's own state (agc_rt.control.arc.ArcState)
+    rls: RlsState
+    k: int  #: cycles since the start (the filters' warm-up)
+
+
+ESTIMATORS = ("none", "rls", "composite")
+
+
+def attach(law: Any) -> None:
+    """Wrap ``law.reset`` and ``law.update`` (an ARC law, :mod:`agc_rt.control.arc`) with the
+    force-balance RLS when its config asks for it (``estimator: rls`` or ``composite``).
+
+    ``rls``: the RLS alone moves sigma0, sigma1 and sigma1 + sigma2 (indirect adaptation; the
+    gradient still moves dn, which is also the law's integral action); ``composite``: the RLS
+    correction is added to the gradient's step. The command of a cycle is the ARC's, computed
+    with the estimates of the cycle before (as the gradient law's own are); the robust part is
+    untouched. ``none`` leaves the law as it is (bit for bit).
+    """
+    c = law.config
+    mode = c.estimator
+    if mode == "none":
+        return
+    from agc_rt.control import lugre
+
+    p = law.model
+    base_reset, base_update = law.reset, law.update
+    lo, hi = law.bounds
+    nom = (p.sigma0, p.sigma1, p.sigma1 + p.sigma2, max(abs(p.F_L0), 1.0e3))
+    a_f = math.exp(-law.dt / c.rls_tau)
+    warm_up = int(5.0 * c.rls_tau / law.dt)
+    lg = lugre.LugreParams.from_cylinder(p)
+    dc_friction = bool(getattr(c, "dc_friction", False))
+    v_eps = c.v_eps
+    Ks, x_ref, m = p.Ks, p.x_ref, p.m
+    lam, p_max, tau = c.rls_lambda, c.rls_pmax, c.rls_tau
+
+    def reset(meas: Any, ref: Any) -> EstimatedState:
+        return EstimatedState(base_reset(meas, ref), rls_reset(c.rls_p0), 0)
+
+    def update(state: EstimatedState, meas: Any, ref: Any, dt: float) -> Any:
+        old = state.arc
+        step = base_update(old, meas, ref, dt)
+        new, diag = step.state, step.diag
+        x3, x2 = diag["x3"], diag["x2_hat"]
+        if not (math.isfinite(x3) and math.isfinite(x2)):
+            return step._replace(state=EstimatedState(new, state.rls, state.k + 1))
+        v_fr = ref.v if dc_friction else x2
+        s = lugre.s_rate(v_fr, lg, v_eps)
+        phi = (old.z1, -s * old.z2, v_fr, 1.0)
+        start = (new.th1, new.th2, new.th3, new.th4) if mode == "composite" else \
+            (old.th1, old.th2, old.th3, new.th4)
+        force = x3 - Ks * (meas.x - x_ref)
+        rls, th = rls_step(state.rls, start, phi, force, x2, m, a_f, tau, lam, p_max, nom, lo,
+                           hi, state.k >= warm_up)
+        new = new._replace(th1=th[0], th2=th[1], th3=th[2])
+        return step._replace(state=EstimatedState(new, rls, state.k + 1))
+
+    law.reset, law.update = reset, update

@@ -254,12 +254,21 @@ def fit_stribeck(logs: Sequence[ExperimentLog]) -> StribeckFit:
     vs = math.exp(lvs)
     # a Stribeck velocity outside the measured speeds is not seen (the curve's drop happens
     # outside the data), nor is anything at a bound of the fit: their intervals are unbounded
-    if not 0.5 * av.min() <= vs <= 2.0 * av.max() or sol.active_mask[3] != 0 \
+    if not 2.0 * av.min() <= vs <= 2.0 * av.max() or sol.active_mask[3] != 0 \
             or sol.active_mask[2] != 0:
         sd[1] = sd[3] = math.inf
         se_fs = se_fs if dF > 0.0 else math.inf
     if sol.active_mask[4] != 0:
         sd[4] = math.inf
+    # is the Stribeck drop seen at all? Against the curve without it (F0 + sgn v Fs + sigma2 v,
+    # bounded LS), the drop must lower the weighted squared residuals by more than 3 sigma
+    # (chi^2 with the fit's own residual variance); if not, the data are flat within the noise
+    # at these speeds: Fc, vs and sigma2 are not identifiable, only the plateau Fs is
+    flat = optimize.lsq_linear(np.column_stack([np.ones_like(v), np.sign(v), v]) * wts[:, None],
+                               F * wts, bounds=([-np.inf, 0.0, 0.0], np.full(3, np.inf)))
+    s2_fit = float(sol.fun @ sol.fun) / max(len(F) - 5, 1)
+    if 2.0 * flat.cost - float(sol.fun @ sol.fun) < 9.0 * s2_fit:
+        sd[1] = sd[3] = sd[4] = math.inf
     n = len(P)
     src = "sweep: steady Stribeck curve (bounded NLS)"
     return StribeckFit(Estimate("F0", F0, sd[0], "N", src, n), Estimate("Fc", Fc, sd[1], "N", src, n),

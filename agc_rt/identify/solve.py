@@ -17,8 +17,10 @@ from agc_rt.identify import data, fit
 from agc_rt.identify.fit import Estimate, FitError, StribeckFit
 
 #: a parameter whose 95 % interval is wider than this (relative half-width) is not trusted
-TRUST = {"tau_m": 0.15, "C_t": 0.25, "beta_e": 0.15, "m": 0.2, "Fc": 0.15, "Fs": 0.1,
-         "vs": 0.3, "sigma2": 0.5, "sigma0": 0.3, "sigma1": 0.5}
+#: (the friction curve's limits are tight: its intervals come from a linearization and were
+#: measured to undercover, tools/identify_study.py, docs/commissioning.md)
+TRUST = {"tau_m": 0.15, "C_t": 0.25, "beta_e": 0.15, "m": 0.2, "Fc": 0.10, "Fs": 0.1,
+         "vs": 0.15, "sigma2": 0.25, "sigma0": 0.3, "sigma1": 0.5}
 
 
 @dataclasses.dataclass

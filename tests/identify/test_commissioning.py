@@ -24,9 +24,12 @@ from agc_rt.identify.sequence import Window, run_sequence
 from sim_backend.randomize import plant_overrides, random_plant
 from tests.identify.conftest import NOMINAL_SENSORS, SIM, WINDOW
 
-#: relative error bounds on trusted estimates (measured worst x ~2: docs/commissioning.md)
-BOUNDS = {"tau_m": 0.01, "Fs": 0.02, "Fc": 0.10, "vs": 0.40, "sigma2": 1.0, "beta_e": 0.15,
-          "C_t": 0.15, "m": 0.12, "sigma0": 0.12}
+#: relative error bounds on trusted estimates: about twice the worst of 20 draws (10 per preset,
+#: tools/identify_study.py, docs/commissioning.md sec. 5): tau_m 0.0 %, Fs 0.7 %, beta_e 8.6 %,
+#: C_t 3.0 %, m 7.5 %, sigma0 6.3 %. Fc, vs and sigma2 were trusted in none of the draws (the
+#: pump's top speed is about vs): their bounds are the trust limits, never reached.
+BOUNDS = {"tau_m": 0.01, "Fs": 0.015, "Fc": 0.10, "vs": 0.15, "sigma2": 0.25, "beta_e": 0.17,
+          "C_t": 0.06, "m": 0.15, "sigma0": 0.13}
 
 
 def plant_sets(seed: int, preset: str) -> list[str]:
