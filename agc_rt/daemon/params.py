@@ -9,7 +9,7 @@ them with their rules.
 do), so a change takes effect at the next cycle boundary. It
 
 1. checks the name against the whitelist and the value (a finite number);
-2. builds the new controller (``bringup.build_controller``) or the new ``limits`` / ``safety``
+2. builds the new controller (``config.controllers.build_controller``) or the new ``limits`` / ``safety``
    section (``dataclasses.replace``, which runs the section's own checks), so a value is
    accepted or refused by exactly the rules a config file meets;
 3. refuses what is unsafe now, with the reason: any change while the set-point is moving (the
@@ -33,8 +33,7 @@ import dataclasses
 import math
 from typing import Any
 
-from agc_rt import bringup
-from agc_rt.config import AppConfig, ConfigError
+from agc_rt.config import AppConfig, ConfigError, controllers
 from agc_rt.cycle.lifecycle import Refused, State
 from agc_rt.cycle.loop import ControlLoop
 from agc_rt.cycle.safety import Supervisor
@@ -98,14 +97,14 @@ class RuntimeParams:
         """The running controller's options (config, then the changes made at run time)."""
         kind = self.loop.controller_kind
         if kind not in self._options:
-            self._options[kind] = bringup.controller_options(self.cfg, kind)
+            self._options[kind] = controllers.options_for(self.cfg, kind)
         return self._options[kind]
 
     def _config(self) -> Any:
         """The running controller's Config record (options and the class defaults), cached."""
         kind = self.loop.controller_kind
         if self._built.get(kind) is None:
-            self._built[kind] = bringup.controller_config(kind, self.options())
+            self._built[kind] = controllers.config_for(kind, self.options())
         return self._built[kind]
 
     def _split(self, name: str) -> tuple[str, str]:
@@ -140,7 +139,7 @@ class RuntimeParams:
         loop, kind = self.loop, self.loop.controller_kind
         options = {**self.options(), field: value}
         try:
-            new = bringup.build_controller(self.cfg, kind, options)
+            new = controllers.build_controller(self.cfg, kind, options)
         except ConfigError as err:
             raise Refused(str(err)) from None
         state = loop.ctrl_state
