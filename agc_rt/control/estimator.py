@@ -120,7 +120,7 @@ def attach(law: Any) -> None:
     a_f = math.exp(-law.dt / c.rls_tau)
     warm_up = int(5.0 * c.rls_tau / law.dt)
     lg = lugre.LugreParams.from_cylinder(p)
-    dc_friction = bool(getattr(c, "dc_friction", False))
+    dc_friction = bool(law._dc_friction)  # the law resolved it from its config kind
     v_eps = c.v_eps
     Ks, x_ref, m = p.Ks, p.x_ref, p.m
     lam, p_max, tau = c.rls_lambda, c.rls_pmax, c.rls_tau
