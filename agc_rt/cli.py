@@ -155,6 +155,7 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
             from agc_rt.daemon import service
 
             checked = service.preflight(cfg, Path(log_path) if log_path and not no_log else None)
+            _check_opcua(cfg)
             head = [f"# {role}: {path} ({origin})" for role, path, origin in sources]
             console.echo("\n".join([*head, *(f"# checked: {c}" for c in checked),
                                     yaml_dump(cfg.tree)]))
@@ -186,6 +187,18 @@ def agc_run(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | Non
 def agc_run_main() -> None:
     """The ``agc-run`` console script."""
     console.main(agc_run, "agc-run")
+
+
+def _check_opcua(cfg: Any) -> None:
+    """``--check`` of the ``opcua`` section: its values and, when enabled, the security rules."""
+    from agc_rt.daemon.opcua_link import OpcUaError, check_security, parse_config
+
+    opcua = parse_config(cfg.opcua)
+    if opcua.enabled:
+        try:
+            check_security(opcua)
+        except OpcUaError as err:
+            raise ConfigError(str(err)) from None
 
 
 EXIT_MISMATCH = 1  #: agc-replay: the logged controller did not reproduce the log; doctor: problems

@@ -37,12 +37,14 @@ REFERENCES: dict[str, str] = {
     "hold": "agc_rt.cycle.reference:Hold",
     "scurve": "agc_rt.cycle.reference:SCurve",
     "sine": "agc_rt.cycle.reference:PaperSine",
+    "identify": "agc_rt.identify.program:IdentifyProgram",  # commissioning excitation
+    "multisine": "agc_rt.identify.program:Multisine",  # persistent excitation (on-line study)
 }
 
 #: each entry is a factory ``build(cfg: AppConfig, path: str | None) -> CycleSink``
 SINKS: dict[str, str] = {
     "memory": "agc_rt.datalog.memory_sink:build_sink",
-    "mcap": "agc_rt.datalog.mcap_sink:build_sink",
+    "mcap": "agc_rt.datalog.plugin:build_sink",
 }
 
 TABLES = {"controller": CONTROLLERS, "hardware": HARDWARE, "reference": REFERENCES, "sink": SINKS,
