@@ -11,7 +11,8 @@ its clock on the SYNC, so an ``agc-run --clock lockstep`` against it is determin
 The bus is the one the options name, else the config's ``hardware.bus``, so one site file serves
 both sides (``--bus-option key=value`` adds interface arguments). On ``udp_multicast`` the mill
 never hears its own frames back (:class:`drivers.canbus.NoEcho`). ``--record FILE`` writes what
-the mill did at every SYNC (drive state, output, speed, position) when it stops.
+the mill did at every SYNC (drive state, output, speed, position) when it stops. SIGUSR1 makes
+the drive fault (EMCY 0x2310, FAULT) at once, for fault and reset drills.
 Exit codes: 0 stopped, 2 usage, 3 the bus, config or record file could not be opened.
 """
 
@@ -125,6 +126,8 @@ def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None,
         bus.shutdown()
         click.echo(f"agc-sim: error: {err}", err=True)
         sys.exit(3)
+    # SIGUSR1: the drive faults now (EMCY 0x2310, then FAULT), for fault/reset drills
+    signal.signal(signal.SIGUSR1, lambda *_: mill.drive_fault(0x2310))
     with mill:
         mill.start()
         ids = ", ".join(f"{n} {i}" for n, i in nodes.items())

@@ -591,10 +591,11 @@ class DriveNode(SimNode):
         self.n = n
         if self.nmt is not Nmt.INITIALISING:
             self._check_master_heartbeat(t)
-        f = self.mill.faults.first("drive_fault", self.name, t)
-        if f is not None and id(f) not in self._fired:
-            self._fired.add(id(f))  # a fault fires once, at its start
-            self.fault(int(f.get("code", 0x2310)))
+        for f in self.mill.faults.active("drive_fault", self.name, t):
+            if id(f) not in self._fired:  # a fault fires once, at its start; a later one too
+                self._fired.add(id(f))
+                self.fault(int(f.get("code", 0x2310)))
+                break
         s = self.state
         factor = self.velocity_factor
         vmax = self.speed_limit()

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Callable
 import can
 import canopen
 
-from agc_rt.errors import ConfigError, HardwareError
+from agc_rt.errors import CommTimeout, ConfigError, DriveFault, HardwareError
 from agc_rt.types import Command, DriveState, Health, Measurement, Tick
 from drivers.canbus import open_bus
 from drivers.canopen import od
@@ -160,6 +160,7 @@ class Cia402Hardware:
         self._close_session()
         link = self.link
         if link.bus is not None:  # configured before: start over on fresh handles
+            link.stop_heartbeat()
             link.bus.shutdown()
             link.bus = None
         self.configured = False
@@ -179,6 +180,8 @@ class Cia402Hardware:
                 if mode is not None:
                     self.mode = mode
             bringup.start_nodes(link, self.layout)
+            if self.paced and self.simulator is None:
+                link.start_heartbeat()  # a real bus in real time: independent of the cycle
             link.flush()
         except BaseException:
             self.close()
@@ -210,6 +213,9 @@ class Cia402Hardware:
         """
         if not self.configured:
             raise HardwareError("cia402: activate() before configure()")
+        if self._seq >= 0:  # the cycle has run: enable through it, never by SDO
+            self._enable_cyclic()
+            return
         if self._session is None:
             self._session = self._open_session()
         try:
@@ -225,6 +231,48 @@ class Cia402Hardware:
             # an RPDO written before this (re)activation (a disabled loop's "stay off") would be
             # applied at the next SYNC and switch the drive off again: replace it
             self._send_rpdo(CW_ENABLE_OPERATION, self._target_raw, self._t)
+
+    def _enable_cyclic(self) -> None:
+        """Enable again after a stop or reset: SYNC cycles (paced by ``dt`` in real time) whose
+        RPDO carries the controlword one transition further each, until the drive reports
+        OPERATION ENABLED. The drive's watchdogs see the cycle and the master heartbeat all
+        along; the target velocity stays 0 until the loop's first write.
+
+        :raises DriveFault: in FAULT without a reset requested (and ``fault_reset_on_start``
+            off), or in FAULT again after the reset. :raises CommTimeout: not enabled within
+            ``enable_timeout_ms``.
+        """
+        name, nid, dt = self._drive_name, self._drive_id, self.dt
+        if self._drive_state is DriveState.FAULT and not self._reset_request:
+            if not self.config.fault_reset_on_start:
+                raise DriveFault(f"node {nid} ({name}): in FAULT (error code 0x{self.link.emcy_code:04X}); "
+                                 "reset it, or set hardware.fault_reset_on_start")
+            self._reset_request = True
+        self._want_enabled = True
+        resetting = self._reset_request  # then FAULT may persist a cycle or two: time out
+        t_next = time.monotonic() + dt
+        cycles = max(1, math.ceil(self.layout.master.enable_timeout_ms * 1e-3 / dt))
+        state = self._drive_state
+        for _ in range(cycles):
+            tick = Tick(self._seq + 1, self._t + dt, dt)
+            if self.paced:
+                self.link.wait_until(t_next, self._t)
+                t_next += dt
+            self._send_rpdo(self._controlword(Goal.ENABLED), 0, tick.t)
+            meas = self.read(tick)
+            state = meas.drive
+            if state is DriveState.OPERATION_ENABLED and not meas.health & Health.STALE_DRIVE:
+                self._reset_request = False
+                return
+            if state is DriveState.FAULT and not resetting:
+                self._want_enabled = False
+                raise DriveFault(f"node {nid} ({name}): went to FAULT while enabling "
+                                 f"(statusword 0x{self._statusword:04X}, error code "
+                                 f"0x{self.link.emcy_code:04X})")
+        self._want_enabled = False
+        raise CommTimeout(f"node {nid} ({name}): not OPERATION ENABLED within "
+                          f"{self.layout.master.enable_timeout_ms} ms: {state.name} "
+                          f"(statusword 0x{self._statusword:04X})")
 
     def deactivate(self) -> None:
         """Quick stop, then voltage off, over SYNC cycles until the drive reports it has stopped.
@@ -262,6 +310,7 @@ class Cia402Hardware:
         self._close_session()
         link = self.link
         if link.bus is not None:
+            link.stop_heartbeat()
             link.bus.shutdown()
             link.bus = None
         if self.simulator is not None:
@@ -288,13 +337,7 @@ class Cia402Hardware:
         if not cmd.enable:
             self._want_enabled = False
         state = self._drive_state
-        goal = Goal.ENABLED if self._want_enabled else Goal.STOPPED
-        cw = next_controlword(state, goal, self._reset_request)
-        if cw & 0x80:
-            if self._cw & 0x80:
-                cw = CW_DISABLE_VOLTAGE  # re-arm the edge
-            else:
-                self._reset_request = False
+        cw = self._controlword(Goal.ENABLED if self._want_enabled else Goal.STOPPED)
         target = 0
         if (self._want_enabled and state is DriveState.OPERATION_ENABLED
                 and (self.mode is not OpMode.CYCLIC_SYNC_VELOCITY or self._statusword & SW_CSV_FOLLOWS)):
@@ -302,6 +345,17 @@ class Cia402Hardware:
             if saturated:
                 self.link.stats.saturated += 1
         self._send_rpdo(cw, target, tick.t)
+
+    def _controlword(self, goal: Goal) -> int:
+        """The controlword one transition towards ``goal`` (with a requested fault reset as
+        the 0 -> 1 edge of bit 7: one cycle without the bit first if the last one had it)."""
+        cw = next_controlword(self._drive_state, goal, self._reset_request)
+        if cw & 0x80:
+            if self._cw & 0x80:
+                cw = CW_DISABLE_VOLTAGE  # re-arm the edge
+            else:
+                self._reset_request = False
+        return cw
 
     def _send_rpdo(self, cw: int, target: int, t: float) -> None:
         codec = self._rpdo

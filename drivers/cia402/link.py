@@ -123,6 +123,7 @@ class CyclicLink:
         self.monitor = HeartbeatMonitor({spec.node_id: spec.heartbeat_timeout_ms * 1e-3
                                          for spec in layout.nodes.values()})
         self._producer = HeartbeatProducer(m.heartbeat_ms * 1e-3)
+        self._hb_task: can.broadcastmanager.CyclicSendTaskABC | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -145,9 +146,24 @@ class CyclicLink:
 
     # ---- one cycle ----------------------------------------------------------------------------------
     def heartbeat_if_due(self, t: float) -> None:
-        """The master's own heartbeat, when due at ``t``."""
-        if self._producer.due(t):
+        """The master's own heartbeat, when due at ``t`` (unless :meth:`start_heartbeat` runs it)."""
+        if self._hb_task is None and self._producer.due(t):
             self.send(self._hb_cob, self._hb_data, t)
+
+    def start_heartbeat(self) -> None:
+        """Produce the master heartbeat with ``send_periodic`` from now on, whatever the cycle
+        does (kernel-timed by the broadcast manager on socketcan, a python-can thread
+        elsewhere). In lockstep the cycle produces it on virtual time instead."""
+        bus = self.bus
+        assert bus is not None
+        if self._hb_task is None and self._producer.period > 0.0:
+            msg = can.Message(arbitration_id=self._hb_cob, data=self._hb_data, is_extended_id=False)
+            self._hb_task = bus.send_periodic(msg, self._producer.period)
+
+    def stop_heartbeat(self) -> None:
+        if self._hb_task is not None:
+            self._hb_task.stop()
+            self._hb_task = None
 
     def open_window(self) -> None:
         """Every expected TPDO is outstanding again (just before SYNC goes out)."""

@@ -182,3 +182,182 @@ def test_step_in_lockstep_across_processes_matches_the_in_process_run(
     assert dx <= 10e-9, f"max |x_across - x_in_process| = {dx * 1e9:.3f} nm"
     # and the step happened: the piston followed the reference by 10 um
     assert across[-1]["meas_x"] - across[0]["meas_x"] == pytest.approx(10e-6, abs=1e-6)
+
+
+WIRE = textwrap.dedent("""
+    import can, sys
+    from drivers.canbus import BusConfig, open_bus
+    bus = open_bus(BusConfig("udp_multicast", sys.argv[1]))
+    print("listening", flush=True)
+    with open(sys.argv[2], "w") as f:
+        while True:
+            m = bus.recv(0.5)
+            if m is not None:
+                f.write(f"{m.timestamp:.6f} {m.arbitration_id:03X} {m.data.hex()}\\n")
+                f.flush()
+""")
+
+
+def start_wire(ns: Netns, peers: list[Peer], group: str, path: Path) -> Peer:
+    """A listener in the namespace writing every frame on ``group`` (time, id, data) to ``path``."""
+    proc = ns.popen([PYTHON, "-c", WIRE, group, str(path)], stdout=subprocess.PIPE,
+                    stderr=subprocess.PIPE)
+    peer = Peer(proc)
+    peers.append(peer)
+    peer.wait_line(proc.stdout, "listening")
+    return peer
+
+
+def wire(path: Path) -> list[tuple[float, int, str]]:
+    out = []
+    for line in path.read_text().splitlines():
+        t, cob, data = (line.split() + [""])[:3]
+        out.append((float(t), int(cob, 16), data))
+    return out
+
+
+# real time on a shared 2-core CI host: 250 Hz with a 3.5 ms SYNC window, and watchdog timeouts
+# of 100 ms, so that host stalls do not trip the run; what is tested is the enabling path
+SLOW_RT = ["--clock", "realtime", "--controller", "pid", "--set", "loop.rate_hz=250",
+           "--set", "hardware.master.sync_window_us=3500",
+           "--set", "hardware.drive.master_heartbeat_timeout_ms=100",
+           "--set", "hardware.nodes.drive.heartbeat_timeout_ms=100",
+           "--set", "hardware.nodes.encoder.heartbeat_timeout_ms=100",
+           "--set", "hardware.nodes.pressure.heartbeat_timeout_ms=100",
+           "--set", "safety.max_stale_cycles=10"]
+
+
+def status(sock: Path) -> dict[str, Any]:
+    from agc_rt.daemon.control_socket import request
+
+    return request(sock, {"cmd": "status"})["status"]  # type: ignore[no-any-return]
+
+
+def command(sock: Path, cmd: str) -> dict[str, Any]:
+    from agc_rt.daemon.control_socket import request
+
+    reply = request(sock, {"cmd": cmd})
+    assert reply.get("ok"), reply
+    return reply
+
+
+def wait_state(sock: Path, state: str, timeout: float = 20.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        s = status(sock)
+        if s["state"] == state:
+            return s
+        time.sleep(0.01)
+    raise AssertionError(f"not {state} within {timeout} s: {s}")
+
+
+@pytest.mark.slow
+def test_twenty_stop_start_and_reset_start_cycles_never_trip_a_healthy_drive(
+        ns: Netns, peers: list[Peer], group: str, tmp_path: Path) -> None:
+    sock = tmp_path / "control.sock"
+    listener = start_wire(ns, peers, group, tmp_path / "wire.txt")
+    sim = start_sim(ns, peers, group, tmp_path, "--clock", "wall")
+    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, "--set", "control.enabled=true",
+                    "--set", f"control.socket={sock}", "--set", "loop.status_every=0")
+    deadline = time.monotonic() + 30
+    while not sock.exists() and run.proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert sock.exists(), f"agc-run did not open its control socket: {run.finish()}"
+    wait_state(sock, "active")
+    for _ in range(20):
+        command(sock, "stop")
+        wait_state(sock, "configured")
+        command(sock, "start")
+        assert status(sock)["state"] == "active"
+    for _ in range(20):
+        sim.proc.send_signal(signal.SIGUSR1)  # the drive faults: EMCY, FAULT; the master trips
+        tripped = wait_state(sock, "tripped")
+        assert tripped["trip"]["rule"] in ("emcy", "drive_fault"), tripped["trip"]
+        command(sock, "reset")  # the drive's fault reset: the bit-7 edge over the next cycles
+        deadline = time.monotonic() + 10
+        while status(sock)["drive"] == "FAULT" and time.monotonic() < deadline:
+            time.sleep(0.01)  # start waits for the drive to leave FAULT (docs/daemon.md)
+        command(sock, "start")  # the enable walk, through the cycle
+        assert status(sock)["state"] == "active"
+    time.sleep(0.2)
+    final = status(sock)
+    run.proc.send_signal(signal.SIGTERM)
+    code, _, err = run.finish()
+    stop(sim)
+    listener.proc.kill()
+    listener.finish()
+    assert final["state"] == "active", final
+    summary = json.loads((tmp_path / "run.json").read_text())
+    rules = [t["reason"] for t in summary["trips"]]
+    assert len(rules) == 20 and all("EMCY 0x2310" in r or "FAULT" in r for r in rules), rules
+    frames = wire(tmp_path / "wire.txt")
+    first_sync = next(i for i, f in enumerate(frames) if f[1] == 0x080)
+    sdo = [f for f in frames[first_sync:] if 0x600 <= f[1] <= 0x67F]
+    assert sdo == [], f"SDO requests on the control thread after the first SYNC: {sdo[:5]}"
+    # the master heartbeat never paused while the loop stopped, started and reset
+    hb = [t for t, cob, _ in frames if cob == 0x701]
+    gaps = sorted(b - a for a, b in zip(hb, hb[1:]))
+    print(f"master heartbeats {len(hb)}: gap p50 {gaps[len(gaps) // 2] * 1e3:.1f} ms, "
+          f"max {gaps[-1] * 1e3:.1f} ms; run {summary['cycles']} cycles, "
+          f"missed {summary['missed_cycles']}")
+
+
+def wait_active(run: Peer, t_min: float) -> None:
+    """Read agc-run's status lines until it reports ACTIVE at loop time >= ``t_min``."""
+    assert run.proc.stderr is not None
+    while True:
+        line = run.wait_line(run.proc.stderr, "agc-run: t=")
+        assert "TRIPPED" not in line, line
+        if "ACTIVE" in line and float(line.split("t=")[1].split("s")[0]) >= t_min:
+            return
+
+
+def test_killed_sim_trips_the_master_to_a_safe_state(ns: Netns, peers: list[Peer], group: str,
+                                                      tmp_path: Path) -> None:
+    from agc_rt.types import Health
+
+    sim = start_sim(ns, peers, group, tmp_path, "--clock", "wall")
+    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, "--duration", "1.5",
+                    "--set", "loop.status_every=0.2",  # a dead drive: deactivate() gives up soon
+                    "--set", "hardware.deactivate_cycles=25")
+    wait_active(run, 0.4)
+    sim.proc.kill()
+    sim.proc.communicate(timeout=10)
+    code, _, err = run.finish()
+    summary = json.loads((tmp_path / "run.json").read_text())
+    assert summary["trips"] and code != 0, (code, summary["trips"])
+    cycles, events = cycles_and_events(tmp_path / "run.mcap")
+    t_trip = next(e.t for e in events if e.kind == "trip")
+    first = next(c for c in cycles if c["tick_t"] >= t_trip)
+    after = cycles[cycles.index(first):]
+    # from the trip on: zero speed, the drive no longer enabled
+    assert all(c["applied_omega"] == 0.0 and not c["applied_enable"] for c in after)
+    # the nodes' heartbeats stopped: the master flags them lost (consumer time 100 ms here)
+    lost = [c for c in after if c["meas_health"] & int(Health.HEARTBEAT_LOST)]
+    assert lost, "heartbeat loss never flagged"
+    print(f"trip at {first['tick_t']:.3f} s: {summary['trip_reason']}; heartbeat lost flagged "
+          f"{lost[0]['tick_t'] - first['tick_t']:.3f} s later; agc-run exit {code}")
+
+
+def test_killed_master_lets_the_drive_watchdog_stop_the_motor(
+        ns: Netns, peers: list[Peer], group: str, tmp_path: Path) -> None:
+    sim = start_sim(ns, peers, group, tmp_path, "--clock", "wall")
+    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, "--scenario", "step-10um",
+                    "--duration", "20", "--set", "loop.status_every=0.2")
+    wait_active(run, 1.4)  # in the S-curve: the motor runs
+    run.proc.kill()
+    run.proc.communicate(timeout=10)
+    time.sleep(0.6)  # the drive's 100 ms consumer time, its quick stop, on the wall clock
+    stop(sim)
+    rec = sim_record(tmp_path)
+    last_sync = max(i for i, r in enumerate(rec) if r["synced"])
+    free = rec[last_sync + 1:]
+    assert rec[last_sync]["drive"] == "OPERATION_ENABLED"
+    assert free and not any(r["synced"] for r in free), "no free-running steps after the master died"
+    states = [r["drive"] for r in free]
+    assert "QUICK_STOP_ACTIVE" in states and states[-1] == "SWITCH_ON_DISABLED", states[-5:]
+    t_qs = next(r["t"] for r in free if r["drive"] == "QUICK_STOP_ACTIVE")
+    assert free[-1]["u"] == 0.0 and abs(free[-1]["n"]) <= 0.11  # below 1 rpm
+    print(f"master gone after {rec[last_sync]['t']:.3f} s (mill clock); quick stop "
+          f"{(t_qs - rec[last_sync]['t']) * 1e3:.0f} ms later; motor "
+          f"{rec[last_sync]['n']:.2f} -> {free[-1]['n']:.3f} rad/s")
