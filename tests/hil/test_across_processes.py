@@ -227,6 +227,10 @@ SLOW_RT = ["--clock", "realtime", "--controller", "pid", "--set", "loop.rate_hz=
            "--set", "safety.max_stale_cycles=10"]
 
 
+#: a real-time agc-run opens the host's default control socket unless told otherwise
+NO_SOCKET = ["--set", "control.enabled=false"]
+
+
 def status(sock: Path) -> dict[str, Any]:
     from agc_rt.daemon.control_socket import request
 
@@ -317,7 +321,7 @@ def test_killed_sim_trips_the_master_to_a_safe_state(ns: Netns, peers: list[Peer
     from agc_rt.types import Health
 
     sim = start_sim(ns, peers, group, tmp_path, "--clock", "wall")
-    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, "--duration", "1.5",
+    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, *NO_SOCKET, "--duration", "1.5",
                     "--set", "loop.status_every=0.2",  # a dead drive: deactivate() gives up soon
                     "--set", "hardware.deactivate_cycles=25")
     wait_active(run, 0.4)
@@ -342,7 +346,7 @@ def test_killed_sim_trips_the_master_to_a_safe_state(ns: Netns, peers: list[Peer
 def test_killed_master_lets_the_drive_watchdog_stop_the_motor(
         ns: Netns, peers: list[Peer], group: str, tmp_path: Path) -> None:
     sim = start_sim(ns, peers, group, tmp_path, "--clock", "wall")
-    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, "--scenario", "step-10um",
+    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, *NO_SOCKET, "--scenario", "step-10um",
                     "--duration", "20", "--set", "loop.status_every=0.2")
     wait_active(run, 1.4)  # in the S-curve: the motor runs
     run.proc.kill()
