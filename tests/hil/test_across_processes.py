@@ -321,9 +321,10 @@ def test_killed_sim_trips_the_master_to_a_safe_state(ns: Netns, peers: list[Peer
     from agc_rt.types import Health
 
     sim = start_sim(ns, peers, group, tmp_path, "--clock", "wall")
-    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, *NO_SOCKET, "--duration", "1.5",
+    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, *NO_SOCKET, "--duration", "3",
                     "--set", "loop.status_every=0.2",  # a dead drive: deactivate() gives up soon
-                    "--set", "hardware.deactivate_cycles=25")
+                    "--set", "hardware.deactivate_cycles=25",
+                    "--set", "loop.on_trip=wait")  # keep cycling (and logging) after the trip
     wait_active(run, 0.4)
     sim.proc.kill()
     sim.proc.communicate(timeout=10)
