@@ -13,7 +13,8 @@ both sides (``--bus-option key=value`` adds interface arguments). On ``udp_multi
 never hears its own frames back (:class:`drivers.canbus.NoEcho`). ``--record FILE`` writes what
 the mill did at every SYNC (drive state, output, speed, position) when it stops. SIGUSR1 makes
 the drive fault (EMCY 0x2310, FAULT) at once, for fault and reset drills.
-Exit codes: 0 stopped, 2 usage, 3 the bus, config or record file could not be opened.
+Exit codes: 0 stopped, 2 usage, 3 the bus, config or record file could not be opened,
+4 internal error.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from typing import Any
 
 import click
 
+import agc_rt.console as console
 from agc_rt.config import apply_set, build, load
 from agc_rt.errors import AgcError, ConfigError
 from drivers.canbus import BusConfig, open_bus
@@ -80,6 +82,8 @@ def _write_record(path: str, history: list[SyncRecord]) -> None:
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@console.version_option("agc-sim")
+@console.log_level_option("agc-sim")
 @click.option("-c", "--config", "configs", multiple=True, type=click.Path(dir_okay=False),
               help="YAML config file(s), as for agc-run (plant, sensors, run.seed, run.x0, layout, bus).")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="Override one value.")
@@ -93,7 +97,8 @@ def _write_record(path: str, history: list[SyncRecord]) -> None:
 @click.option("--clock", type=click.Choice(["sync", "wall"]), default="sync", show_default=True,
               help="sync: simulation time = SYNC count x period; wall: heartbeats, the drive's "
                    "watchdog and, when no SYNC comes, the plant on the wall clock.")
-@click.option("--duration", type=float, default=None, help="Stop after this many wall-clock seconds.")
+@click.option("--duration", type=console.seconds(), default=None,
+              help="Stop after this many wall-clock seconds.")
 @click.option("--record", "record", type=click.Path(dir_okay=False), default=None,
               help="Write the mill's record (one CSV line per SYNC) here when it stops.")
 def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None,
@@ -143,5 +148,10 @@ def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None,
     click.echo(f"agc-sim: stopped after {mill.sync_count} SYNCs", err=True)
 
 
+def console_main() -> None:
+    """The ``agc-sim`` console script."""
+    console.main(main, "agc-sim")
+
+
 if __name__ == "__main__":
-    main()
+    console_main()

@@ -19,8 +19,9 @@ PACKAGES = ("agc_rt", "drivers", "sim_backend")
 LAYERS: dict[str, tuple[str, ...]] = {
     # the words every part shares: records, errors, the Protocols, the cylinder's parameters and
     # the plugin tables (strings only, so nothing here imports a device stack)
+    # and what every console script and writer shares: exit codes, --version, the journal format
     "vocabulary": ("agc_rt", "agc_rt.types", "agc_rt.errors", "agc_rt.interfaces", "agc_rt.model",
-                   "agc_rt.registry"),
+                   "agc_rt.registry", "agc_rt.console", "agc_rt.journal"),
     "config": ("agc_rt.config",),  # strict builder, YAML files, section records, AppConfig
     "control": ("agc_rt.control",),  # the control laws
     "cycle": ("agc_rt.cycle",),  # one cycle: loop, supervisor, limits, pacers, references, metrics
