@@ -26,13 +26,14 @@ import math
 import struct
 import time
 from array import array
+from operator import itemgetter
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
 import numpy as np
 
 from agc_rt import bringup
-from agc_rt.config import AppConfig, apply_set, resolve, yaml_load
+from agc_rt.config import AppConfig, apply_set, controllers, resolve, yaml_load
 from agc_rt.cycle.loop import ControlLoop
 from agc_rt.cycle.metrics import MetricsAccumulator
 from agc_rt.datalog.logfile import CYCLE_TOPIC
@@ -44,7 +45,6 @@ from agc_rt.datalog.memory_sink import Event
 from agc_rt.datalog.reader import LogScan, codec_for, decode_event
 from agc_rt.datalog.schema import CycleCodec, LogFormatError
 from agc_rt.errors import ConfigError
-from agc_rt.registry import CONTROLLERS
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick
 
 _D = struct.Struct("<d")
@@ -157,9 +157,7 @@ def replay_config(tree: dict[str, Any], controller: str | None = None,
     if controller is not None:
         # keep each kind's own defaults (the side-by-side sub-mappings), not the flat keys that
         # tuned the logged kind
-        logged = tree.get("controller") or {}
-        tree["controller"] = {"kind": controller, **{k: v for k, v in logged.items()
-                                                     if k in CONTROLLERS and isinstance(v, dict)}}
+        tree["controller"] = controllers.defaults_section(tree.get("controller") or {}, controller)
     for s in sets:
         tree = apply_set(tree, s)
     tree.setdefault("loop", {})
@@ -202,7 +200,7 @@ def bad_cycle(codec: CycleCodec, d: Cycle | None, err: Exception) -> LogFormatEr
 class ReplayPacer:
     """The logged ticks, one per ``next``."""
 
-    virtual = True
+    overruns = missed = 0  #: the logged ticks carry their own ``missed``; none happen here
 
     def __init__(self, feed: _Feed, dt: float) -> None:
         self.feed, self.dt = feed, dt
@@ -304,6 +302,8 @@ class ReplayComparison:
         self.events: list[tuple[float, str, str]] = []
         self.keep = keep_series
         self._diag_keys = [f"diag_{k}" for k in codec.diag_fields]
+        self._diag_of = itemgetter(*self._diag_keys) if len(self._diag_keys) > 1 else (
+            lambda v: [v[k] for k in self._diag_keys])
         self._diag_same_keys: bool | None = None
         self._diag_keyset = set(codec.diag_fields)
         self.cols: dict[str, array] = {k: array("d") for k in  # type: ignore[type-arg]
@@ -342,9 +342,9 @@ class ReplayComparison:
                 else:  # after a controller switch: the log's layout, NaN where a key is missing
                     self.diag_new.extend([rec.diag.get(k, math.nan)  # type: ignore[misc]
                                           for k in self.codec.diag_fields])
-                self.diag_old.extend([v[k] for k in self._diag_keys])
+                self.diag_old.extend(self._diag_of(v))
         if self.metrics is not None:
-            self.metrics.add(self.codec.unflatten(v))
+            self.metrics.add(self.codec.unflatten_without_diag(v))
         if self.keep:
             s = self.series
             s["t"].append(rec.tick.t)
