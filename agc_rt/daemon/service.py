@@ -82,6 +82,7 @@ class Housekeeping:
         self.handle: Callable[[Any, str], Any] | None = None
         self.snapshot: Callable[[], dict[str, Any]] | None = None
         self._opcua_said = False
+        self.t_poll_opcua = 0.0
         self.slack = 0.5 * cfg.loop.dt  #: [s] so that rounding of k * dt never skips a cycle
         # the window since the last status line
         self.win_late_max = 0.0
@@ -142,11 +143,15 @@ class Housekeeping:
         if self.handle is not None and t >= self.t_poll_opcua:
             self.t_poll_opcua = now + self.poll_every
             link.poll(self.handle)
+        while link.notes:
+            note = link.notes.pop(0)
+            flood = note.get("throttled", {}) if isinstance(note, dict) else {}
+            self.loop.event("request", f"opcua: refused as busy (over {note.get('limit')} "
+                            f"requests/s): " + ", ".join(f"{n} from {who}" for who, n in flood.items()),
+                            by=",".join(flood), throttled=flood, ok=False)
         if link.ended and not self._opcua_said:
             self._opcua_said = True
             self.loop.event("error", f"opcua: {link.ended}; the loop goes on without it")
-
-    t_poll_opcua = 0.0
 
     def timing(self) -> dict[str, Any]:
         """The current window's timing, for ``agc-ctl status``."""
