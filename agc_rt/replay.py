@@ -33,7 +33,8 @@ from typing import Any, Iterator, Sequence
 import numpy as np
 
 from agc_rt import bringup
-from agc_rt.config import AppConfig, apply_set, controllers, resolve, yaml_load
+from agc_rt.config import AppConfig, apply_set, resolve, yaml_load
+from agc_rt.config.files import with_controller
 from agc_rt.cycle.loop import ControlLoop
 from agc_rt.cycle.metrics import MetricsAccumulator
 from agc_rt.datalog.logfile import CYCLE_TOPIC
@@ -149,15 +150,16 @@ def _cycle_values(first: LogScan, rest: Sequence[Path], notes: list[str],
 
 def replay_config(tree: dict[str, Any], controller: str | None = None,
                   sets: Sequence[str] = ()) -> AppConfig:
-    """The logged config, with another controller kind (its defaults) and ``--set`` overrides.
+    """The logged config, with another controller kind (with its tuned overlay) and ``--set``
+    overrides.
 
     :raises ConfigError: a bad override.
     """
     tree = copy.deepcopy(tree)
     if controller is not None:
-        # keep each kind's own defaults (the side-by-side sub-mappings), not the flat keys that
-        # tuned the logged kind
-        tree["controller"] = controllers.defaults_section(tree.get("controller") or {}, controller)
+        # the kind with its tuned overlay, as agc-run --controller; each kind's own sub-mapping
+        # stays, the flat keys that tuned the logged kind do not
+        tree = with_controller(tree, controller)
     for s in sets:
         tree = apply_set(tree, s)
     tree.setdefault("loop", {})

@@ -31,6 +31,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
     "composition": ("agc_rt.bringup",),  # the one place a config becomes objects
     "daemon": ("agc_rt.daemon",),  # agc-run as a service: signals, rt setup, socket, operator
     "entry": ("agc_rt.cli", "agc_rt.ctl", "agc_rt.replay"),  # command lines and log replay
+    "identify": ("agc_rt.identify",),  # commissioning: experiments through the daemon, the fit
     "drivers": ("drivers",),
     "sim_backend": ("sim_backend",),
 }
@@ -45,6 +46,7 @@ ALLOWED: dict[str, set[str]] = {
     "composition": {"vocabulary", "config", "cycle", "datalog"},
     "daemon": {"vocabulary", "config", "cycle", "datalog", "composition"},
     "entry": {"vocabulary", "config", "cycle", "datalog", "composition", "daemon"},
+    "identify": {"vocabulary", "config", "cycle", "datalog", "composition", "daemon"},
     # plugins: they parse their own config section with agc_rt.config's builder
     "drivers": {"vocabulary", "config"},
     "sim_backend": {"vocabulary", "config"},
