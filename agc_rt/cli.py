@@ -344,12 +344,23 @@ def log_recover(log: str, out: str | None) -> None:
 @click.option("--start", type=_LOG_TIME, default=None, help="From this log time [s].")
 @click.option("--end", type=_LOG_TIME, default=None, help="Up to this log time [s] (exclusive).")
 @click.option("--list", "list_fields", is_flag=True, help="List the cycle keys and exit.")
+@click.option("--can", "can_out", type=click.Path(dir_okay=False), default=None,
+              help="Write the CAN frames instead, as .asc, .blf, .log (candump), .trc or .csv.")
 @_log_command
 def log_export(log: str, out: str | None, fields: str, start: float | None, end: float | None,
-               list_fields: bool) -> None:
-    """Chosen /agc/cycle fields as CSV or NumPy .npz columns."""
+               list_fields: bool, can_out: str | None) -> None:
+    """Chosen /agc/cycle fields as CSV or NumPy .npz columns (or, with --can, the CAN frames in
+    a format CAN tools read)."""
     from agc_rt.datalog import logtools
 
+    if can_out:
+        from agc_rt.datalog.can_export import CAN_SUFFIXES, export_can
+
+        if Path(can_out).suffix.lower() not in CAN_SUFFIXES:
+            raise click.UsageError(f"--can {can_out}: the suffix chooses the format, one of "
+                                   f"{', '.join(CAN_SUFFIXES)}")
+        click.echo(f"wrote {export_can(log, can_out)} CAN frames to {can_out}")
+        return
     if list_fields:
         click.echo("\n".join(logtools.cycle_keys(log)))
         return

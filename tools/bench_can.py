@@ -1,6 +1,6 @@
 """CAN link benchmark: frames, bytes and bus load per cycle; the driver's CPU cost per cycle.
 
-    python tools/bench_can.py [--cycles 5000]
+    python tools/bench_can.py [--cycles 5000] [--hil SECONDS]
 
 1. Traffic: a lockstep run of the driver against SimulatedMill on the virtual bus, every frame
    counted by a listening handle. Bus load at 1 Mbit/s from the classic 11-bit frame length:
@@ -10,11 +10,17 @@
 3. Alternatives, as ratios in the same run: the precompiled struct codec against canopen's PdoMap
    decoding of the same TPDO; the whole lockstep cycle (driver + mill + plant + virtual bus)
    against real time.
+4. With ``--hil S``: S seconds of the real-time loop (1 kHz, PID, the master produces SYNC)
+   across processes (agc-sim and agc-run on udp_multicast in a private network namespace with
+   only loopback): SYNC period and SYNC -> last TPDO latency (p50/p99/max) seen by a third
+   handle, and agc-run's missed periods. (In process the lockstep handle answers a SYNC inside
+   its send(): there is no transport latency to compare.)
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -139,10 +145,105 @@ def codec_ratio(n: int = 20000) -> tuple[float, float]:
     return t_struct, t_canopen
 
 
+# ---- the link across processes --------------------------------------------------------------------
+def sync_timing(bus: can.BusABC, seconds: float) -> dict[str, list[float]]:
+    """Watch ``bus`` for ``seconds``: SYNC periods and SYNC -> last TPDO latencies [us], from
+    the frames' receive timestamps (the kernel's on udp_multicast, the sender's on virtual).
+    The pressure TPDO (0x187) is sent last; it closes the oldest SYNC still waiting, of at most
+    the last two (an answer later than the next SYNC counts; one after two more does not)."""
+    periods: list[float] = []
+    latency: list[float] = []
+    waiting: deque[float] = deque(maxlen=2)  # an answer may come after the next SYNC, no later
+    t_last: float | None = None
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        msg = bus.recv(0.1)
+        if msg is None:
+            continue
+        if msg.arbitration_id == 0x080:
+            if t_last is not None:
+                periods.append((msg.timestamp - t_last) * 1e6)
+            t_last = msg.timestamp
+            waiting.append(msg.timestamp)
+        elif msg.arbitration_id == 0x187 and waiting:
+            latency.append((msg.timestamp - waiting.popleft()) * 1e6)
+    return {"period": periods, "latency": latency}
+
+
+def pct(xs: list[float]) -> str:
+    if not xs:
+        return "no samples"
+    s = sorted(xs)
+    return (f"p50 {s[len(s) // 2]:.0f}  p99 {s[min(len(s) - 1, int(0.99 * len(s)))]:.0f}  "
+            f"max {s[-1]:.0f} us  (n {len(s)})")
+
+
+#: heartbeat consumer times of 100 ms (30 ms shipped): a shared machine stalls the Python
+#: processes for tens of ms, which would end the run in its first second
+WATCHDOGS_100MS = [x for name in ("drive.master_heartbeat_timeout_ms",
+                                  "nodes.drive.heartbeat_timeout_ms",
+                                  "nodes.encoder.heartbeat_timeout_ms",
+                                  "nodes.pressure.heartbeat_timeout_ms")
+                   for x in ("--set", f"hardware.{name}=100")]
+
+
+def hil_inside(group: str, seconds: float) -> int:
+    """In a private namespace: agc-sim and a real-time agc-run (1 kHz, master SYNC) across
+    processes on ``group``, watched by a third handle."""
+    import json
+    import subprocess
+    import tempfile
+
+    from drivers.canbus import BusConfig, open_bus
+
+    root = Path(__file__).resolve().parent.parent
+    site = str(root / "configs/site/hil-udp.yaml")
+    chan = ["--set", f"hardware.bus.channel={group}"]
+    tmp = Path(tempfile.mkdtemp(prefix="bench-can-"))
+    sim = subprocess.Popen([sys.executable, "-m", "sim_backend.cli", "-c", site, *chan,
+                            "--clock", "wall"], cwd=root, stderr=subprocess.PIPE)
+    assert sim.stderr is not None
+    sim.stderr.readline()  # "serving ..."
+    watch = open_bus(BusConfig("udp_multicast", group))
+    run = subprocess.Popen([sys.executable, "-c", "from agc_rt.cli import agc_run; agc_run()",
+                            "-c", site, *chan, "--clock", "realtime", "--controller", "pid",
+                            "--duration", str(seconds), "--no-log", "-q",
+                            "--set", "control.enabled=false", *WATCHDOGS_100MS,
+                            "--set", "loop.on_trip=wait",  # SYNC goes on after a trip
+                            "--summary", str(tmp / "s.json")], cwd=root,
+                           stderr=subprocess.DEVNULL)
+    timing = sync_timing(watch, seconds + 3.0)
+    run.wait(60)
+    sim.terminate()
+    sim.wait(10)
+    watch.shutdown()
+    summary = json.loads((tmp / "s.json").read_text())
+    print(f"across processes, udp_multicast, agc-run realtime 1 kHz {seconds:g} s "
+          f"(master SYNC, window 800 us, heartbeat timeouts 100 ms; load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs):")
+    print(f"  SYNC period     {pct(timing['period'])}")
+    print(f"  SYNC -> TPDO    {pct(timing['latency'])}")
+    print(f"  agc-run: {run_line(summary)}")
+    return 0
+
+
+def run_line(summary: dict[str, Any]) -> str:
+    trips = summary["trips"]
+    return (f"{summary['cycles']} cycles, missed {summary['missed_cycles']}, held "
+            f"{summary['hold_cycles']}, trips {len(trips)}"
+            + (f" (first: {trips[0]['reason']})" if trips else ""))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycles", type=int, default=5000)
+    ap.add_argument("--hil", type=float, default=0.0, metavar="S",
+                    help="also run S seconds in real time in process and across processes "
+                         "(udp_multicast in a private network namespace; needs root)")
+    ap.add_argument("--_inside", nargs=2, metavar=("GROUP", "S"), help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args._inside:
+        return hil_inside(args._inside[0], float(args._inside[1]))
     tr = traffic(args.cycles)
     cost = driver_cost(args.cycles)
     t_struct, t_canopen = codec_ratio()
@@ -162,6 +263,15 @@ def main() -> int:
     print(f"  lockstep cycle over CAN (driver + SimulatedMill + plant + virtual bus): "
           f"{tr['cycle_us']:.0f} us = real-time factor {tr['rtf']:.1f}; driver share "
           f"{100 * cost['total_p50'] / tr['cycle_us']:.0f} %")
+    if args.hil > 0:
+        import subprocess
+
+        setup = "ip link set lo up && ip route add 239.0.0.0/8 dev lo && exec \"$@\""
+        done = subprocess.run(["unshare", "-n", "sh", "-c", setup, "sh", sys.executable,
+                               __file__, "--_inside", "239.74.200.1", str(args.hil)])
+        if done.returncode != 0:
+            print("across processes: not measured (no private network namespace: needs root "
+                  "and unshare)")
     return 0
 
 
