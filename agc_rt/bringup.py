@@ -17,9 +17,19 @@ from agc_rt.types import CycleRecord
 
 
 def make_controller(cfg: AppConfig) -> Controller[Any]:
+    """The configured controller, wrapped in the disturbance rejection when
+    ``controller.rejection`` switches a feature on (registry ``addon: rejection``)."""
     cls = registry.load("controller", cfg.kind("controller"))
-    config = build(cls.Config, cfg.options("controller"), "controller")
-    return cls(config, cfg.nominal_model, cfg.loop.dt)  # type: ignore[no-any-return]
+    options = cfg.options("controller")
+    rejection = options.pop("rejection", None)
+    config = build(cls.Config, options, "controller")
+    ctrl = cls(config, cfg.nominal_model, cfg.loop.dt)
+    if rejection is not None:
+        wrapper = registry.load("addon", "rejection")
+        rcfg = build(wrapper.Config, rejection, "controller.rejection")
+        if rcfg.active:
+            return wrapper(ctrl, rcfg, cfg.nominal_model, cfg.loop.dt)  # type: ignore[no-any-return]
+    return ctrl  # type: ignore[no-any-return]
 
 
 def controller_config(kind: str, options: dict[str, Any]) -> Any:

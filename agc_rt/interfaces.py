@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Generic, Mapping, NamedTuple, Protocol, TypeVar, runtime_checkable
+from typing import Any, Generic, Mapping, NamedTuple, Protocol, Sequence, TypeVar, runtime_checkable
 
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick
 
@@ -63,6 +63,14 @@ class Retunable(Protocol[S]):
     def retuned(self, old: Any, state: S) -> S:
         """``old``'s ``state`` made consistent with this controller's parameters, so that its
         first command continues ``old``'s (e.g. an integral rescaled to a new integral gain)."""
+
+
+@runtime_checkable
+class ReportsEvents(Protocol):
+    """A controller whose state changes are worth an event (a feature switching itself off)."""
+
+    def events(self, old: Any, new: Any) -> Sequence[tuple[str, str]]:
+        """``(kind, message)`` for each change from state ``old`` to ``new`` (usually none)."""
 
 
 class ReferenceSource(Protocol):

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
-from typing import Mapping
+from typing import Callable, Mapping
 
 from agc_rt.errors import ConfigError
+from agc_rt.mill_disturbance import ForceVariation, RollEccentricity, StripForce
 
 #: rad/s of motor speed per rev/min
 RPM = 2.0 * math.pi / 60.0
@@ -22,11 +23,16 @@ RPM = 2.0 * math.pi / 60.0
 
 @dataclass(frozen=True, slots=True)
 class Disturbance:
-    """Rolling-force disturbance F_d(t) = sum_i amplitude_i sin(omega_i t + phase_i) [N]."""
+    """Rolling-force disturbance F_d(t) [N]: sum_i amplitude_i sin(omega_i t + phase_i), plus the
+    strip's entry and exit, roll eccentricity and a random force variation
+    (:mod:`agc_rt.mill_disturbance`; each off by default)."""
 
     amplitudes: tuple[float, ...] = ()  #: [N]
     omegas: tuple[float, ...] = ()  #: [rad/s]
     phases: tuple[float, ...] = ()  #: [rad]; missing entries are 0
+    strip: StripForce = field(default_factory=StripForce)
+    eccentricity: RollEccentricity = field(default_factory=RollEccentricity)
+    variation: ForceVariation = field(default_factory=ForceVariation)
 
     def __post_init__(self) -> None:
         if len(self.amplitudes) != len(self.omegas):
@@ -36,9 +42,30 @@ class Disturbance:
 
     def __call__(self, t: float) -> float:
         f = 0.0
-        for i, (a, w) in enumerate(zip(self.amplitudes, self.omegas)):
-            f += a * math.sin(w * t + (self.phases[i] if i < len(self.phases) else 0.0))
-        return f
+        for a, w, ph in self.sines():
+            f += a * math.sin(w * t + ph)
+        extra = self.extra()
+        return f + extra(t) if extra is not None else f
+
+    def sines(self) -> tuple[tuple[float, float, float], ...]:
+        """(amplitude, omega, phase) of every fixed-frequency sinusoid (the force variation's too)."""
+        own = tuple((a, w, self.phases[i] if i < len(self.phases) else 0.0)
+                    for i, (a, w) in enumerate(zip(self.amplitudes, self.omegas)))
+        return own + self.variation.sines
+
+    def extra(self) -> Callable[[float], float] | None:
+        """The strip and eccentricity force ``t -> F`` [N], or None when both are off."""
+        strip, ecc = self.strip, self.eccentricity
+        if strip.active and ecc.active:
+            return lambda t: strip(t) + ecc(t)
+        if strip.active:
+            return strip
+        return ecc if ecc.active else None
+
+    def roll_speed(self, t: float) -> float:
+        """[rad/s] the work-roll angular speed a mill measures; NaN when the rolls do not turn."""
+        ecc = self.eccentricity
+        return ecc.speed_at(t) if ecc.active else math.nan
 
 
 @dataclass(frozen=True, slots=True)

@@ -39,7 +39,13 @@ SINKS: dict[str, str] = {
     "mcap": "agc_rt.datalog.mcap_sink:build_sink",
 }
 
-TABLES = {"controller": CONTROLLERS, "hardware": HARDWARE, "reference": REFERENCES, "sink": SINKS}
+#: features that wrap any controller; each a class with a nested frozen ``Config`` and
+#: ``__init__(self, inner, config, model, dt)``, itself a Controller
+ADDONS: dict[str, str] = {
+    "rejection": "agc_rt.control.rejection:Rejecting",
+}
+
+TABLES = {"controller": CONTROLLERS, "addon": ADDONS, "hardware": HARDWARE, "reference": REFERENCES, "sink": SINKS}
 
 
 def load(table: str, kind: str) -> Any:

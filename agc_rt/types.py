@@ -79,6 +79,7 @@ class Measurement:
     health: Health = Health.OK  #: communication facts for the supervisor
     emcy_code: int = 0  #: last EMCY error code (CiA 301), 0 if none
     x_true: float = math.nan  #: [m] simulation ground truth; NaN on real hardware. Never for control.
+    roll_speed: float = math.nan  #: [rad/s] measured work-roll angular speed; NaN if not measured
 
 
 @dataclass(frozen=True, slots=True)

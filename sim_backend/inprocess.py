@@ -22,7 +22,7 @@ from sim_backend.sensors import SensorParams, Sensors
 class SensorFault:
     """Replace one measured signal by ``value`` from ``start`` to ``end`` [s] (fault injection)."""
 
-    signal: Literal["x", "p_a", "p_b", "omega"] = "x"
+    signal: Literal["x", "p_a", "p_b", "omega", "roll_speed"] = "x"
     value: float | str = "nan"  #: a number, or "nan" / "inf" / "-inf"
     start: float = 0.0  #: [s]
     end: float | None = None  #: [s]; None = to the end of the run
@@ -43,15 +43,19 @@ class SensorFault:
 class SimOptions:
     substeps: int | None = None  #: plant sub-steps per control period (None: the plant's default)
     sensor_faults: tuple[SensorFault, ...] = field(default_factory=tuple)
+    #: [-] the measured roll speed is the true one times this (a wrong roll diameter, say)
+    roll_speed_gain: float = 1.0
 
 
 class SimHardware:
     """In-process simulated mill. ``x0`` is the initial (equilibrium) position [m]."""
 
     def __init__(self, plant: PumpCylinderPlant, sensors: Sensors, dt: float, x0: float,
-                 sensor_faults: tuple[SensorFault, ...] = ()) -> None:
+                 sensor_faults: tuple[SensorFault, ...] = (), roll_speed_gain: float = 1.0) -> None:
         self.plant, self.sensors, self.dt, self.x0 = plant, sensors, dt, x0
         self.sensor_faults = sensor_faults
+        self.roll_speed_gain = roll_speed_gain
+        self._roll_speed = plant.params.disturbance.roll_speed
         self.active_cmd = 0.0  #: [rad/s] the speed command the drive applies now
         self.pending_cmd = 0.0  #: [rad/s] written this cycle, applied at the next sample instant
         self.drive = DriveState.SWITCH_ON_DISABLED
@@ -78,7 +82,8 @@ class SimHardware:
         state = self.plant.state
         x_m, p1_m, p2_m, omega_m = self.sensors.sample(state)
         # the sample instant is the tick (the SYNC); the plant clock only accumulates dt
-        meas = Measurement(tick.t, x_m, p1_m, p2_m, omega_m, self.drive, x_true=state.x)
+        meas = Measurement(tick.t, x_m, p1_m, p2_m, omega_m, self.drive, x_true=state.x,
+                           roll_speed=self.roll_speed_gain * self._roll_speed(self.plant.t))
         for fault in self.sensor_faults:
             if fault.active(meas.t):
                 meas = _replace(meas, fault.signal, float(fault.value))
@@ -116,7 +121,7 @@ def build_hardware(cfg: Any) -> SimHardware:
     options = build(SimOptions, cfg.options("hardware"), "hardware")
     plant = PumpCylinderPlant(cfg.plant, substeps=options.substeps)
     return SimHardware(plant, Sensors(sensor_params), cfg.loop.dt, cfg.run.x0,
-                       options.sensor_faults)
+                       options.sensor_faults, options.roll_speed_gain)
 
 
 __all__ = ["SimHardware", "build_hardware", "CylinderParams"]

@@ -64,11 +64,9 @@ class PumpCylinderPlant:
         p = params
         self._preset_r = p.preset == "R"
         self._lugre = lugre.LugreParams.from_cylinder(p)
-        dist = p.disturbance
-        self._dist = tuple(
-            (a, w, dist.phases[i] if i < len(dist.phases) else 0.0)
-            for i, (a, w) in enumerate(zip(dist.amplitudes, dist.omegas)) if a != 0.0
-        )
+        self._dist = tuple(s for s in p.disturbance.sines() if s[0] != 0.0)
+        #: strip entry/exit and eccentricity force, t -> F [N] (None: off)
+        self._extra = p.disturbance.extra()
         self._auto: dict[float, int] = {}
         self._per_dt: dict[float, tuple] = {}
         self._k = (
@@ -250,6 +248,7 @@ class PumpCylinderPlant:
          damp, F_L0x, Ks, pc, prel, pfloor, p_acc, K_cv, K_rv, K_line, preset_r, ripple, teeth,
          n_max, tau, amax, band, motor2, wn2, zw2) = self._k
         dist = self._dist
+        extra = self._extra
         x, v, z, p1, p2, n, a_m, th = self._state
         t = self._t
         nc = u if -n_max <= u <= n_max else (n_max if u > 0.0 else -n_max)
@@ -258,7 +257,7 @@ class PumpCylinderPlant:
 
         # node force without the damping term: hydraulic - bristle spring (+ lagged sigma1 s z)
         # - mill spring and preload - disturbance
-        fd = 0.0
+        fd = 0.0 if extra is None else extra(t)
         for a_i, w_i, ph_i in dist:
             fd += a_i * _sin(w_i * t + ph_i)
         fn = A1 * p1 - A2 * p2 - sig0 * z + sig1 * s * z - F_L0x - Ks * x - fd
@@ -356,8 +355,10 @@ class PumpCylinderPlant:
                 vh = 0.0
             # --- node force at the end of the sub-step, then the second half kick
             fd = 0.0
-            if dist:
+            if dist or extra is not None:
                 t_node = t + (i + 1) * h
+                if extra is not None:
+                    fd = extra(t_node)
                 for a_i, w_i, ph_i in dist:
                     fd += a_i * _sin(w_i * t_node + ph_i)
             fn = A1 * p1 - A2 * p2 - sig0 * z + sig1 * s * z - F_L0x - Ks * x - fd

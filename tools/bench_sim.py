@@ -69,11 +69,19 @@ def arc_before_after(args: argparse.Namespace) -> None:
     arc, arc_in = closed_loop("arc_lugre")
     pid, pid_in = closed_loop("pid")
     old = reference_of(arc)
-    us: dict[str, list[float]] = {"ARC before": [], "ARC after": [], "PID": []}
-    for _ in range(args.bursts // 10):  # interleaved, so all three see the same host
+    # ARC with the disturbance rejection on (observer + harmonic, agc_rt.control.rejection), on
+    # the eccentricity scenario's inputs (roll speed measured)
+    scenario, args.scenario = args.scenario, "eccentricity"
+    rej, rej_in = closed_loop("arc_lugre", ("controller.rejection.observer=true",
+                                            "controller.rejection.harmonic=true"))
+    args.scenario = scenario
+    us: dict[str, list[float]] = {"ARC before": [], "ARC after": [], "PID": [],
+                                  "ARC after + rejection (eccentricity)": []}
+    for _ in range(args.bursts // 10):  # interleaved, so all of them see the same host
         us["ARC before"].append(burst_us(old, arc_in, 10))
         us["ARC after"].append(burst_us(arc, arc_in, 10))
         us["PID"].append(burst_us(pid, pid_in, 10))
+        us["ARC after + rejection (eccentricity)"].append(burst_us(rej, rej_in, 10))
     before = min(us["ARC before"])
     table(f"ARC update on {args.scenario} closed-loop inputs, Python {sys.version.split()[0]}, "
           f"best of {args.bursts} bursts of 200 updates", ("update", "us", "vs ARC before"),

@@ -169,6 +169,13 @@ class MetricsConfig:
     band: float = 2.0e-6  #: [m] settling band of the scenario
     motion: tuple[float, float] | None = None  #: [s] window of "tracking error during motion"
     step: float | None = None  #: [m] commanded step size (for overshoot), None for no step
+    #: [s] disturbance edges (strip entry, exit): peak deviation after each, and the time until
+    #: the error stays inside ``recovery_band`` (up to the next edge or the end)
+    edges: tuple[float, ...] = ()
+    recovery_band: float = 1.0e-6  #: [m]
+    #: [-] error amplitude at these multiples of the measured roll speed (order tracking over
+    #: the window; the frequencies move with the speed)
+    orders: tuple[float, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True, slots=True)

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from agc_rt.config import LimitsConfig, SafetyConfig
 from agc_rt.cycle import limits as limits_mod
@@ -33,7 +33,8 @@ from agc_rt.cycle.lifecycle import Lifecycle, Refused, State, StopLatch, Transit
 from agc_rt.cycle.safety import Counters, Finding, Reaction, Rule, Supervisor
 from agc_rt.cycle.setpoint import Move, SetpointReference
 from agc_rt.errors import AgcError
-from agc_rt.interfaces import Controller, CycleSink, Hardware, Pacer, ReferenceSource
+from agc_rt.interfaces import (Controller, CycleSink, Hardware, Pacer, ReferenceSource,
+                               ReportsEvents)
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick, Verdict
 
 SAFE_COMMAND = Command(0.0, enable=False)
@@ -102,6 +103,7 @@ class ControlLoop:
         self.result = LoopResult()
         self.controller: Controller[Any] = controller
         self.controller_kind = controller_kind
+        self._controller_events = _events_of(controller)
         self._diag_nan = self._nan_diag(controller)
         self.ctrl_state: Any = None  #: None: reset (bumpless) at the next active cycle
         self.counters = Counters()
@@ -244,6 +246,8 @@ class ControlLoop:
                                                         ref.x)
         if finding is None:
             out, verdict, reason = applied, Verdict.OK, ""
+            if self._controller_events is not None:
+                self._report_controller_events(self.ctrl_state, step.state)
             self.ctrl_state, self.last_applied = step.state, applied.omega
         elif finding.reaction is Reaction.HOLD:
             out, verdict, reason = Command(self.last_applied), Verdict.HOLD, finding.reason
@@ -257,6 +261,11 @@ class ControlLoop:
         t3 = perf()
         return CycleRecord(tick, meas, ref, step.command, out, clipped, verdict, reason,
                            step.diag, t1 - t0, t2 - t1, t3 - t2)
+
+    def _report_controller_events(self, old: Any, new: Any) -> None:
+        assert self._controller_events is not None
+        for kind, message in self._controller_events(old, new):
+            self.event(kind, message)
 
     def _stopping(self, tick: Tick, meas: Measurement, t0: float, t1: float) -> CycleRecord:
         perf = time.perf_counter
@@ -538,6 +547,7 @@ class ControlLoop:
         except Exception as err:
             raise Refused(f"controller {kind!r}: {err}") from err
         self.controller, self.controller_kind = controller, kind
+        self._controller_events = _events_of(controller)
         self._diag_nan = self._nan_diag(controller)
         self.ctrl_state = None
         self._handover = _NAN if state is State.ACTIVE else None
@@ -573,3 +583,8 @@ class ControlLoop:
         if finding is not None:
             raise Refused(f"cannot {action}: {finding.reason}")
         return meas
+
+
+def _events_of(controller: Controller[Any]) -> Callable[[Any, Any], Sequence[tuple[str, str]]] | None:
+    """The controller's state-change reporter, if it declares one (:class:`ReportsEvents`)."""
+    return controller.events if isinstance(controller, ReportsEvents) else None

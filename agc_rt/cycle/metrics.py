@@ -76,6 +76,12 @@ class MetricsAccumulator:
         self.dt = 0.0
         self.trips: list[dict[str, Any]] = []
         self.holds = 0
+        self.edges = sorted(cfg.edges)
+        self.edge_peak = [0.0] * len(self.edges)  #: [m] max |e| from each edge to the next
+        self.edge_last_out: list[float | None] = [None] * len(self.edges)  #: last |e| > band
+        self.roll_angle = 0.0  #: [rad] integrated measured roll speed (orders)
+        self.order_sums = [0j] * len(cfg.orders)  #: [m s] int e exp(-j r phi) dt over the window
+        self.order_time = 0.0  #: [s] window time the sums cover
 
     def add(self, rec: CycleRecord) -> None:
         tick, meas = rec.tick, rec.meas
@@ -106,6 +112,43 @@ class MetricsAccumulator:
             self.max_tracking = max(self.max_tracking, ae)
         if self.x_final is not None and self.cfg.step and self.cfg.step > 0:
             self.overshoot = max(self.overshoot, x - self.x_final)
+        if self.edges:
+            self._add_edges(t, ae)
+        if self.order_sums:
+            self._add_orders(t, e, meas.roll_speed, tick.dt)
+
+    def _add_edges(self, t: float, ae: float) -> None:
+        edges = self.edges
+        i = len(edges) - 1
+        while i >= 0 and t < edges[i]:
+            i -= 1
+        if i < 0:
+            return
+        if ae > self.edge_peak[i]:
+            self.edge_peak[i] = ae
+        if ae > self.cfg.recovery_band:
+            self.edge_last_out[i] = t
+
+    def _add_orders(self, t: float, e: float, roll_speed: float, dt: float) -> None:
+        if not math.isfinite(roll_speed):
+            return
+        self.roll_angle += roll_speed * dt
+        if t >= self.w_start and (self.w_end is None or t <= self.w_end):
+            phi = self.roll_angle
+            for k, r in enumerate(self.cfg.orders):
+                self.order_sums[k] += e * dt * complex(math.cos(r * phi), -math.sin(r * phi))
+            self.order_time += dt
+
+    def _edge_summary(self) -> list[dict[str, Any]]:
+        out = []
+        for i, t_edge in enumerate(self.edges):
+            last = self.edge_last_out[i]
+            end = self.edges[i + 1] if i + 1 < len(self.edges) else self.t_end
+            recovered = last is None or last + self.dt < end
+            out.append({"t": t_edge, "peak_deviation_um": self.edge_peak[i] * 1e6,
+                        "recovery_s": (0.0 if last is None else last + self.dt - t_edge)
+                        if recovered else None})
+        return out
 
     def summary(self) -> dict[str, Any]:
         um = 1e6
@@ -144,6 +187,11 @@ class MetricsAccumulator:
             "compute_p50_us": pct(self.compute_hist, 50, us),
             "compute_p99_us": pct(self.compute_hist, 99, us),
             "trips": list(self.trips),
+            **({"edges": self._edge_summary()} if self.edges else {}),
+            **({"orders_um": {f"{r:g}": 2.0 * abs(s) / self.order_time * um
+                              if self.order_time > 0 else None
+                              for r, s in zip(self.cfg.orders, self.order_sums)}}
+               if self.cfg.orders else {}),
         }
 
 

@@ -291,6 +291,9 @@ def codec_for(scan: LogScan, channel_id: int) -> CycleCodec:
                              f"{schema.SCHEMA_VERSION}")
     diag = [k[len("diag_"):] for k in keys if k.startswith("diag_")]
     codec = CycleCodec(diag)
+    absent = [k for k in schema.ADDED_LATER if k in codec.keys and k not in keys]
+    if absent:  # a log from before those fields were added
+        codec = CycleCodec(diag, absent=absent)
     if list(codec.keys) != keys:
         missing = sorted(set(codec.keys) - set(keys))
         extra = sorted(set(keys) - set(codec.keys))

@@ -43,6 +43,9 @@ except ImportError:  # pragma: no cover - exercised by the backend-parametrised 
 
 #: bump when the message layout changes incompatibly (readers check it)
 SCHEMA_VERSION = 1
+#: keys added to the records after the logs of this schema version began, each the last field of
+#: its record with a default: a log without them still reads (logs written since carry them)
+ADDED_LATER: tuple[str, ...] = ("meas_roll_speed",)
 
 CYCLE_SCHEMA_NAME = "agc.Cycle"
 EVENT_SCHEMA_NAME = "agc.Event"
@@ -195,10 +198,17 @@ class CycleCodec:
     :param backend: the JSON implementation (default: orjson if installed, else :mod:`json`).
     """
 
-    def __init__(self, diag_fields: Iterable[str] = (), backend: JsonBackend | None = None) -> None:
+    def __init__(self, diag_fields: Iterable[str] = (), backend: JsonBackend | None = None,
+                 absent: Iterable[str] = ()) -> None:
         self.diag_fields = tuple(str(k) for k in diag_fields)
         self.backend = backend or DEFAULT_BACKEND
-        self.fields = _record_fields(self.diag_fields)
+        every = _record_fields(self.diag_fields)
+        #: keys of :data:`ADDED_LATER` that the log being read does not have (decoded as their
+        #: defaults: each is the last field of its record, so the records are built without it)
+        self.absent = frozenset(absent)
+        if not self.absent <= set(ADDED_LATER):
+            raise ValueError(f"only {sorted(ADDED_LATER)} may be absent, got {sorted(self.absent)}")
+        self.fields = tuple(f for f in every if f.key not in self.absent)
         self.keys = tuple(f.key for f in self.fields)
         self._float_idx = tuple(i for i, f in enumerate(self.fields) if f.kind is float)
         self._floats_of = itemgetter(*self._float_idx)
@@ -285,6 +295,8 @@ class CycleCodec:
         def args(prefix: str, cls: type) -> str:
             out = []
             for sub in dataclasses.fields(cls):
+                if f"{prefix}_{sub.name}" in self.absent:
+                    break  # a trailing field the log predates: the record's default
                 f = kinds[f"{prefix}_{sub.name}"]
                 v = f"d[{f.key!r}]"
                 out.append(f"{f.enum.__name__}[{v}]" if f.enum is not None else v)

@@ -21,6 +21,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
     # the plugin tables (strings only, so nothing here imports a device stack)
     # and what every console script and writer shares: exit codes, --version, the journal format
     "vocabulary": ("agc_rt", "agc_rt.types", "agc_rt.errors", "agc_rt.interfaces", "agc_rt.model",
+                   "agc_rt.mill_disturbance",
                    "agc_rt.registry", "agc_rt.console", "agc_rt.journal"),
     "config": ("agc_rt.config",),  # strict builder, YAML files, section records, AppConfig
     "control": ("agc_rt.control",),  # the control laws

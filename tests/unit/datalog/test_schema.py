@@ -66,7 +66,7 @@ def float_values(rec: CycleRecord, codec: CycleCodec) -> list[float]:
 
 def test_keys_follow_the_record_types() -> None:
     codec = CycleCodec(DIAG)
-    expected_count = 5 + 10 + 4 + 2 + 2 + 3 + len(DIAG) + 3  # Tick, Measurement, Reference, ...
+    expected_count = 5 + 11 + 4 + 2 + 2 + 3 + len(DIAG) + 3  # Tick, Measurement, Reference, ...
     assert len(codec.keys) == expected_count
     for key in ("tick_seq", "tick_t", "tick_lateness", "meas_x", "meas_p_a", "meas_drive",
                 "meas_x_true", "ref_x", "ref_j", "raw_omega", "applied_enable", "clipped",

@@ -1,0 +1,177 @@
+"""The disturbance scenarios in the closed loop (lockstep, in-process mill): bounds for every
+controller with and without the rejection features, the observer's force estimate against the
+plant's true load, the harmonic compensation's convergence and its behaviour with a wrong or a
+missing roll speed."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from agc_rt import bringup
+from agc_rt.control.rejection import Rejecting, RejectionConfig
+from agc_rt.interfaces import Step
+from agc_rt.model import CylinderParams
+from agc_rt.types import Command, Measurement, Reference
+from agc_rt.config import CONFIG_DIR, load
+from agc_rt.datalog.memory_sink import MemorySink
+
+OBSERVER = "controller.rejection.observer=true"
+HARMONIC = "controller.rejection.harmonic=true"
+
+
+def run(scenario: str, kind: str, *sets: str, duration: float | None = None) -> Any:
+    """A lockstep run with the kind's tuned overlay, as tools/disturbance_table.py runs it."""
+    extra = [f"loop.duration={duration}"] if duration else []
+    tuned = CONFIG_DIR / "controller" / f"{kind}.yaml"
+    cfg = load([tuned] if tuned.exists() else [],
+               ["hardware.kind=sim", f"controller.kind={kind}", *extra, *sets], scenario)
+    memory = MemorySink()
+    out = bringup.run_lockstep(cfg, sinks=[memory])
+    return cfg, out, memory
+
+
+# (scenario, kind, sets) -> (figure, bound [um]): about twice the value measured with
+# `pytest --bounds-report` style runs of this test (seed 1, shortened runs: strip entry 3.5 s with
+# the exit at 3 s, the others 3 s; docs/controllers.md sec. 6 has the full-length figures)
+SHORT = {"strip-entry": 3.5, "eccentricity": 3.0, "force-variation": 3.0}
+BOUNDS: dict[tuple[str, str, tuple[str, ...]], tuple[str, float]] = {
+    # measured 162.6 um / 139 ms, 162.0 um / never back inside 1 um, 160.8 um / 179 ms; the
+    # pump's limit is 121 um and 71 ms for any controller (tools/disturbance_table.py limits)
+    ("strip-entry", "pid", (OBSERVER,)): ("entry", 330.0),
+    ("strip-entry", "fuzzy_imc", (OBSERVER,)): ("entry", 330.0),
+    ("strip-entry", "arc_lugre", (OBSERVER,)): ("entry", 330.0),
+    ("eccentricity", "pid", ()): ("max", 0.13),  # measured 0.0648 um
+    ("eccentricity", "fuzzy_imc", ()): ("max", 0.15),  # 0.0749
+    ("eccentricity", "arc_lugre", ()): ("max", 0.17),  # 0.0869
+    ("eccentricity", "arc_lugre", (OBSERVER, HARMONIC)): ("max", 0.19),  # 0.0937
+    ("force-variation", "pid", (OBSERVER,)): ("max", 0.29),  # 0.147
+    ("force-variation", "fuzzy_imc", (OBSERVER,)): ("max", 0.25),  # 0.123
+    ("force-variation", "arc_lugre", (OBSERVER,)): ("max", 0.27),  # 0.134
+}
+#: [s] recovery to +-1 um after the entry, about twice the measured (fuzzy IMC: not asserted,
+#: it stays 1-2 um off on the loaded mill; docs/controllers.md sec. 6)
+RECOVERY = {"pid": 0.28, "arc_lugre": 0.36}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario, kind, sets", list(BOUNDS),
+                         ids=[f"{s}-{k}-{'+'.join(x.split('.')[-1] for x in z) or 'plain'}"
+                              for s, k, z in BOUNDS])
+def test_closed_loop_bounds(scenario: str, kind: str, sets: tuple[str, ...]) -> None:
+    _, out, _ = run(scenario, kind, *sets, duration=SHORT[scenario])
+    s = out.summary
+    assert not s["trips"]
+    what, bound = BOUNDS[(scenario, kind, sets)]
+    if what == "entry":
+        entry = s["edges"][0]
+        print(f"BOUND {scenario} {kind} {sets} entry {entry['peak_deviation_um']:.4g} "
+              f"recovery {entry['recovery_s']}")
+        assert entry["peak_deviation_um"] <= bound
+        if kind in RECOVERY:
+            assert entry["recovery_s"] is not None and entry["recovery_s"] <= RECOVERY[kind]
+    else:
+        print(f"BOUND {scenario} {kind} {sets} max {s['max_abs_error_um']:.4g}")
+        assert s["max_abs_error_um"] <= bound
+
+
+def test_the_observer_estimates_the_plant_load_within_its_filter() -> None:
+    """F_d_hat against the plant's true disturbance force run through the observer's own
+    double-pole filter by scipy (an independent discretisation): within 6 kN everywhere, strip
+    entry and exit included (friction, up to Fs = 4.5 kN, is left in the estimate by design; the
+    10 kPa pressure noise is 0.9 kN per sample before the filter; measured 4.7 kN); and within
+    6 kN of the unfiltered truth outside the edges."""
+    cfg, out, memory = run("strip-entry", "pid", OBSERVER, duration=3.5)
+    t = np.array([r.tick.t for r in memory.records])
+    est = np.array([r.diag["F_d_hat"] for r in memory.records])
+    truth = np.array([cfg.plant.disturbance(x) for x in t])
+    w = 300.0
+    sys_d = signal.cont2discrete(([w * w], [1.0, 2.0 * w, w * w]), cfg.loop.dt, method="zoh")
+    filtered = signal.lfilter(sys_d[0].ravel(), sys_d[1], truth)
+    # lfilter's ZOH answers sample k's input at k + 1; the observer takes sample k as the input
+    # held over the step that ends at k, so it is one sample ahead of that
+    err = np.abs(est[:-1] - filtered[1:])[t[:-1] > 0.05]
+    assert err.max() < 6.0e3, err.max()
+    calm = (np.abs(t - 1.02) > 0.08) & (np.abs(t - 3.02) > 0.08) & (t > 0.05)
+    assert np.abs(est - truth)[calm].max() < 6.0e3
+
+
+class _Silent:
+    """An inner controller that commands nothing: the estimator alone is under test."""
+
+    diag_fields: tuple[str, ...] = ()
+
+    def reset(self, meas: Measurement, ref: Reference) -> None:
+        return None
+
+    def update(self, state: None, meas: Measurement, ref: Reference, dt: float) -> Step[None]:
+        return Step(None, Command(0.0), {})
+
+
+def _estimator_run(gain: float, turns: float, gamma: float = 2.0) -> tuple[Any, list[complex]]:
+    """Feed the wrapper pressures holding three roll-locked force components at a constant
+    roll speed of 10 rad/s (measured as ``gain`` times that) for ``turns`` work-roll turns."""
+    model = CylinderParams(Ks=1.5e9, F_L0=600e3, x_ref=0.08206)
+    cfg = RejectionConfig(harmonic=True, harmonics=(1.0, 2.0, 3.0), harm_rate=gamma)
+    rej = Rejecting(_Silent(), cfg, model, 1e-3)
+    w, comps = 10.0, ((1.0, 3000.0, 0.5), (2.0, 1500.0, 2.0), (3.0, 500.0, 4.0))
+    truth = [a * complex(math.cos(ph - math.pi / 2), math.sin(ph - math.pi / 2))
+             for _, a, ph in comps]  # a sin(r phi + ph) = Re(c e^{j r phi})
+    x, p_b = 0.08206, 1.4e6
+
+    def meas(k: int) -> Measurement:
+        phi = w * k * 1e-3
+        f = sum(a * math.sin(r * phi + ph) for r, a, ph in comps)
+        return Measurement(k * 1e-3, x, (600e3 + f + model.A2 * p_b) / model.A1, p_b, 0.0,
+                           roll_speed=gain * w)
+
+    state = rej.reset(meas(0), Reference(x))
+    for k in range(1, int(turns * 2 * math.pi / w / 1e-3) + 1):
+        step = rej.update(state, meas(k), Reference(x), 1e-3)
+        state = step.state
+    q = [(300.0 / (complex(0.0, r * w) + 300.0)) ** 2 for r, _, _ in comps]
+    return state, [c / qk - t for c, qk, t in zip(state.c, q, truth)]
+
+
+def test_harmonic_estimate_converges_within_a_stated_number_of_roll_turns() -> None:
+    """Each phasor converges as exp(-gamma t): with gamma = 2 1/s to 5 % in 3/gamma = 1.5 s,
+    2.4 turns of a work roll at 10 rad/s; the fitted force (divided by the observer's filter)
+    is within 2 % of the largest component (60 N) after 3 turns, for every component."""
+    _, errors = _estimator_run(1.0, turns=3.0)
+    for err in errors:
+        assert abs(err) < 0.02 * 3000.0, errors
+    _, early = _estimator_run(1.0, turns=0.5)  # and not before: the rate is what is stated
+    assert abs(early[0]) > 0.2 * 3000.0
+
+
+def test_harmonic_estimate_stays_bounded_with_a_wrong_roll_speed() -> None:
+    """10 % off: the components slip against the phasors, the fit cannot lock, and the
+    projection keeps every phasor inside its disk (harm_max), so the output stays bounded."""
+    state, _ = _estimator_run(1.1, turns=20.0, gamma=20.0)
+    assert all(abs(c) <= 2.0e4 * (1 + 1e-12) for c in state.c)
+    state, errors = _estimator_run(1.1, turns=20.0)
+    assert all(abs(c) <= 2.0e4 * (1 + 1e-12) for c in state.c)
+    assert max(abs(e) for e in errors) > 0.2 * 3000.0  # it did not (and could not) converge
+
+
+def test_a_wrong_roll_speed_stays_bounded_and_a_missing_one_switches_off_with_an_event() -> None:
+    base = ("loop.duration=3.0",)
+    _, ref, _ = run("eccentricity", "pid", OBSERVER, *base)
+    _, wrong, _ = run("eccentricity", "pid", OBSERVER, HARMONIC, "hardware.roll_speed_gain=1.1",
+                      *base)
+    assert not wrong.summary["trips"]
+    # measured 1.3x the run without the harmonic part (docs/controllers.md sec. 6)
+    assert wrong.summary["max_abs_error_um"] <= 3.0 * ref.summary["max_abs_error_um"]
+    fault = ("hardware.sensor_faults=[{signal: roll_speed, value: nan, start: 1.5, end: 2.5}]",)
+    _, missing, memory = run("eccentricity", "pid", OBSERVER, HARMONIC, *base, *fault)
+    assert not missing.summary["trips"]
+    notes = [(e.t, e.message) for e in memory.events if e.kind == "rejection"]
+    assert [(m.endswith(" on"), round(t, 2)) for t, m in notes] == [
+        (True, 0.0), (False, 1.5), (True, 2.5)], notes
+    during = [r.diag for r in memory.records if 1.6 <= r.tick.t <= 2.4]
+    assert all(d["harm_active"] == 0.0 and d["u_harm"] == 0.0 for d in during)
+    assert missing.summary["max_abs_error_um"] <= 3.0 * ref.summary["max_abs_error_um"]
