@@ -68,6 +68,8 @@ def figures(summary: dict[str, Any]) -> dict[str, float | None]:
                                     "rms": summary.get("rms_error_um")}
     for i, e in enumerate(summary.get("edges", [])):
         name = "entry" if i == 0 else "exit" if i == 1 else f"edge{i}"
+        if e["peak_deviation_um"] is None:
+            continue
         out[f"{name} peak"] = e["peak_deviation_um"]
         out[f"{name} recovery"] = e["recovery_s"] * 1e3 if e["recovery_s"] is not None else None
     orders = summary.get("orders_um")

@@ -142,6 +142,9 @@ class MetricsAccumulator:
     def _edge_summary(self) -> list[dict[str, Any]]:
         out = []
         for i, t_edge in enumerate(self.edges):
+            if t_edge > self.t_end:  # the run ended before this edge
+                out.append({"t": t_edge, "peak_deviation_um": None, "recovery_s": None})
+                continue
             last = self.edge_last_out[i]
             end = self.edges[i + 1] if i + 1 < len(self.edges) else self.t_end
             recovered = last is None or last + self.dt < end
