@@ -117,6 +117,7 @@ class Rejecting:
     """A controller with the rejection features added to its command (see the module doc)."""
 
     Config = RejectionConfig
+    diag_fields_added = REJECTION_FIELDS  #: the keys it adds to its controller's diag
 
     def __init__(self, inner: Any, config: RejectionConfig, model: CylinderParams,
                  dt: float) -> None:
