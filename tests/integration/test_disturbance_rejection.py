@@ -175,3 +175,19 @@ def test_a_wrong_roll_speed_stays_bounded_and_a_missing_one_switches_off_with_an
     during = [r.diag for r in memory.records if 1.6 <= r.tick.t <= 2.4]
     assert all(d["harm_active"] == 0.0 and d["u_harm"] == 0.0 for d in during)
     assert missing.summary["max_abs_error_um"] <= 3.0 * ref.summary["max_abs_error_um"]
+
+
+def test_a_run_with_the_rejection_logs_the_roll_speed_and_replays_bit_for_bit(
+        tmp_path: Any) -> None:
+    from agc_rt.replay import iter_records, replay
+
+    path = tmp_path / "rej.mcap"
+    cfg = load([], ["hardware.kind=sim", "controller.kind=arc_lugre", "loop.duration=0.4",
+                    "loop.clock=lockstep", "log.writer=thread", OBSERVER, HARMONIC],
+               "eccentricity")
+    bringup.run(cfg, log_path=path)
+    r = replay([path])
+    assert r.comparison.bit_exact and r.comparison.diag_equal == r.comparison.cycles == 400
+    recs = list(iter_records([path]))
+    assert recs[10].meas.roll_speed == pytest.approx(4.44)
+    assert "F_d_hat" in recs[10].diag and recs[10].diag["harm_active"] == 1.0
