@@ -121,6 +121,14 @@ class ArcConfig:
     dc_f3: bool = True  #: desired compensation: f3 uses xd' instead of the velocity estimate
     dc_spring: bool = True  #: desired compensation: Ks (xd - x_ref) instead of Ks (x1 - x_ref)
     u_max: float = 300.0  #: [rad/s] command saturation (anti-windup freezes dn and integrals)
+    #: [-] roll orders (turns per work-roll turn, the stand's geometry) whose periodic force the
+    #: regressor carries as sine/cosine terms adapted under projection (docs/controllers.md 6.2);
+    #: empty: none, the law exactly as without
+    harmonics: tuple[float, ...] = ()
+    #: [N/(m/s) / s] adaptation gain of each harmonic phasor (1e8 and up degrade the loop here)
+    gamma_h: float = 1.0e7
+    h_max: float = 2.0e4  #: [N] projection disk of each harmonic phasor
+    roll_speed_min: float = 0.1  #: [rad/s] a smaller or non-finite roll speed: harmonics off
 
     def __post_init__(self) -> None:
         for name in ("k1", "eso_omega", "v_eps", "u_max", "eps2", "eps3"):
@@ -141,6 +149,13 @@ class ArcConfig:
         lo, hi = self.dn_bounds
         _check(_finite(lo) and _finite(hi) and lo < hi, "dn_bounds", "must be finite with lo < hi",
                self.dn_bounds)
+        _check(all(_finite(r) and r > 0.0 for r in self.harmonics), "harmonics",
+               "must be finite numbers > 0", self.harmonics)
+        for name in ("gamma_h", "roll_speed_min"):
+            v = getattr(self, name)
+            _check(_finite(v) and v >= 0.0, name, "must be a finite number >= 0", v)
+        _check(_finite(self.h_max) and self.h_max > 0.0, "h_max", "must be a finite number > 0",
+               self.h_max)
 
 
 @dataclass(frozen=True, slots=True)
@@ -196,6 +211,9 @@ class ArcState(NamedTuple):
     saturated: bool  #: the last command was clipped at u_max
     n_prev: float = 0.0  #: [rad/s] previous measured motor speed (trapezoidal pump volume)
     vbw: float = 0.0  #: [m/s] low-passed (ESO - pump) velocity difference (vel_blend_omega)
+    phi: float = 0.0  #: [rad] work-roll angle, integrated from the measured roll speed
+    hc: tuple[complex, ...] = ()  #: [N] harmonic phasors: the force sum Re(c_k e^{j r_k phi})
+    h_on: bool = False  #: the harmonic terms are on (a usable roll speed)
 
 
 DIAG_FIELDS: tuple[str, ...] = (
@@ -265,6 +283,8 @@ class _ArcLaw:
         self._nk2s1 = -c.k2s1
         self._mk1 = m * k1
         self.update = self._make_update()  # type: ignore[method-assign]
+        if c.harmonics:  # only then does the loop ask for events (interfaces.ReportsEvents)
+            self.events = self._events
 
     @property
     def bounds(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -286,7 +306,8 @@ class _ArcLaw:
         x0 = meas.x if _isfinite(meas.x) else ref.x
         return ArcState(x0, 0.0, 0.0, self._th0[0], self._th0[1], self._th0[2],
                         clip(th4, self._lo[3], self._hi[3]), 0.0, 0.0, 0.0, False,
-                        meas.omega if _isfinite(meas.omega) else 0.0, 0.0)
+                        meas.omega if _isfinite(meas.omega) else 0.0, 0.0, 0.0,
+                        (0j,) * len(self.config.harmonics), False)
 
     # -- one cycle --------------------------------------------------------------------------------
     #: One control step (docs/controllers.md 2.6), ``(state, meas, ref, dt) -> Step``. Pure;
@@ -311,6 +332,8 @@ class _ArcLaw:
         lam2, v_eps, eps2, vs, Fc, dF, sigma0, na1 = self._fric_k
         lin_k, k2s1, nk2s1, mk1 = self._lin_k, self._k2s1, self._nk2s1, self._mk1
         nzm, nu_max = -zm, -u_max
+        orders = self.config.harmonics
+        harmonic_force, harmonic_adapt = self._harmonic_force, self._harmonic_adapt
         diag_template = dict.fromkeys(self.diag_fields, math.nan)
         dt_nominal, diag_fields, lg, smooth_gains = self.dt, self.diag_fields, self._lg, \
             self._smooth_gains
@@ -326,7 +349,7 @@ class _ArcLaw:
             if not _isfinite(y + pa + pb + rx + rv + ra + rj):
                 # keep the memory; a non-finite command makes the supervisor trip
                 return Step(state, Command(math.nan), dict.fromkeys(diag_fields, math.nan))
-            xh, vh, ah, th1, th2, th3, th4, z1, z2, ie1, _, n_prev, vbw = state
+            xh, vh, ah, th1, th2, th3, th4, z1, z2, ie1, _, n_prev, vbw, phi, hc, h_on = state
 
             # 1. velocity (and acceleration) from the measured position (+ the pump speed):
             #    filters.eso_step with a_in = 0
@@ -392,6 +415,10 @@ class _ArcLaw:
             f_fric = th1 * z1 + th2 * phi2 + th3 * v_fr
             spring = Ks * ((rx if dc_spring else x1) - x_ref)
             alpha2a = spring + f_fric + th4 + m * (ra - k1 * (x2 - rv) - kI * e1)
+            if orders:  # the periodic force of the roll orders, a regressor of phasors
+                phi, rots, f_h = harmonic_force(phi, hc, meas.roll_speed, dt)
+                h_on = rots is not None
+                alpha2a += f_h
             if smooth:
                 k2s2, k3s2 = smooth_gains(s, x2)
                 nk3s2 = -k3s2
@@ -478,6 +505,10 @@ class _ArcLaw:
             # 6. control: model compensation + linear + robust (+ flow-domain P+I on e1)
             alpha2c_base = (da_dt + da_dx1 * x2 + da_dx2 * x2dot_hat + z1 * r1 + phi2 * r2
                             + v_fr * r3 + th1 * z1dot - th2 * s * z2dot - k2kI * e1)
+            if orders and h_on:
+                hc_old = hc
+                hc, dh = harmonic_adapt(hc, rots, cc, dt, meas.roll_speed)
+                alpha2c_base += dh
             u_s1 = nk3s1 * e3 / g3
             u_s2 = nk3s2 * e3 / g3
             u_flow = nqa * (kp_flow * e1 + ki_flow * ie1)
@@ -489,6 +520,8 @@ class _ArcLaw:
             if saturated:
                 # anti-windup: freeze the integral-like states (dn, int e1) for this sample
                 th4n, ie1n = th4, ie1
+                if orders and h_on:
+                    hc = hc_old  # the harmonic phasors are integral-like too
                 alpha2c_dot = alpha2c_base
                 u_a = (f3 + alpha2c_dot) / g3
                 u = u_a + u_s1 + u_s2 + u_flow
@@ -497,7 +530,7 @@ class _ArcLaw:
                     u = 0.0
 
             new = _tuple_new(ArcState, (xh, vh, ah, th1n, th2n, th3n, th4n, z1n, z2n, ie1n, saturated,
-                                        omega if omega_ok else n_prev, vbw))
+                                        omega if omega_ok else n_prev, vbw, phi, hc, h_on))
             # a copy of the keyed template and one store per key: no rehashing (0.9 vs 1.4 us
             # for a 29-key literal, which grows its table twice)
             diag = diag_template.copy()
@@ -533,6 +566,45 @@ class _ArcLaw:
             return _tuple_new(Step, (new, _command(u), diag))
 
         return update
+
+    # -- harmonic regressor terms (only with ``harmonics``; docs/controllers.md 6.2) -------------
+    def _harmonic_force(self, phi: float, hc: tuple[complex, ...], roll_speed: float,
+                        dt: float) -> tuple[float, list[complex] | None, float]:
+        """(angle, the phasors e^{j r_k phi} or None when the roll speed is not usable, the
+        modelled periodic force sum Re(c_k e^{j r_k phi}) [N])."""
+        c = self.config
+        if not (_isfinite(roll_speed) and roll_speed >= c.roll_speed_min):
+            return phi, None, 0.0
+        phi += roll_speed * dt
+        rots = [complex(math.cos(r * phi), math.sin(r * phi)) for r in c.harmonics]
+        return phi, rots, sum((ck * rk).real for ck, rk in zip(hc, rots))
+
+    def _harmonic_adapt(self, hc: tuple[complex, ...], rots: list[complex], cc: float, dt: float,
+                        roll_speed: float) -> tuple[tuple[complex, ...], float]:
+        """One projected step of c_k' = -gamma_h c e^{-j r_k phi} (the gradient of the force model
+        Re(c e^{j theta}) times the adaptation signal, as for dn), kept in |c_k| <= h_max; and the
+        computable part of the model's rate, Re(c_k' e^{j theta}) + Re(j r_k w c_k e^{j theta})."""
+        g = -self.config.gamma_h * cc * dt
+        h_max = self.config.h_max
+        out = []
+        rate = 0.0
+        for ck, rk, r in zip(hc, rots, self.config.harmonics):
+            cn = ck + g * rk.conjugate()
+            a = abs(cn)
+            if a > h_max:  # projection onto the disk: keeps the phasor bounded whatever happens
+                cn *= h_max / a
+            rate += ((cn - ck) / dt * rk).real + (complex(0.0, r * roll_speed) * ck * rk).real
+            out.append(cn)
+        return tuple(out), rate
+
+    def _events(self, old: ArcState, new: ArcState) -> list[tuple[str, str]]:
+        """The harmonic terms switching on or off (``interfaces.ReportsEvents``)."""
+        if old.h_on == new.h_on:
+            return []
+        if new.h_on:
+            return [("controller", "roll speed usable: harmonic regressor on")]
+        return [("controller", f"roll speed missing or below {self.config.roll_speed_min} rad/s: "
+                               "harmonic regressor off")]
 
     def _smooth_gains(self, s: float, x2: float) -> tuple[float, float]:
         """h^2/(4 eps) robust gains (docs/controllers.md 2.5), using |z~| <= 2 z_max."""

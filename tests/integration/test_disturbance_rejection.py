@@ -54,7 +54,7 @@ BOUNDS: dict[tuple[str, str, tuple[str, ...]], tuple[str, float]] = {
     ("force-variation", "arc_lugre", (OBSERVER,)): ("max", 0.27),  # 0.134
 }
 #: [s] recovery to +-1 um after the entry, about twice the measured (fuzzy IMC: not asserted,
-#: it stays 1-2 um off on the loaded mill; docs/controllers.md sec. 6)
+#: the entry drives it into a +-45 um oscillation it does not leave; docs/controllers.md sec. 6)
 RECOVERY = {"pid": 0.28, "arc_lugre": 0.36}
 
 
@@ -191,3 +191,22 @@ def test_a_run_with_the_rejection_logs_the_roll_speed_and_replays_bit_for_bit(
     recs = list(iter_records([path]))
     assert recs[10].meas.roll_speed == pytest.approx(4.44)
     assert "F_d_hat" in recs[10].diag and recs[10].diag["harm_active"] == 1.0
+
+
+def test_arc_harmonic_regressor_stays_bounded_and_switches_off_without_a_roll_speed() -> None:
+    """The ARC form (sine/cosine terms in the regressor, controller.harmonics): with the roll
+    speed 10 % off it stays bounded (measured 0.124 um max with the true speed, 0.126 without the
+    terms); a missing speed switches the terms off and on again with an event each."""
+    orders = "controller.harmonics=[0.5625, 1.125, 1.0, 2.0, 3.0]"
+    base = ("loop.duration=3.0",)
+    _, plain, _ = run("eccentricity", "arc_lugre", *base)
+    _, wrong, _ = run("eccentricity", "arc_lugre", orders, "hardware.roll_speed_gain=1.1", *base)
+    assert not wrong.summary["trips"]
+    assert wrong.summary["max_abs_error_um"] <= 2.0 * plain.summary["max_abs_error_um"]
+    fault = ("hardware.sensor_faults=[{signal: roll_speed, value: nan, start: 1.5, end: 2.5}]",)
+    _, missing, memory = run("eccentricity", "arc_lugre", orders, *base, *fault)
+    assert not missing.summary["trips"]
+    notes = [(round(e.t, 2), e.message.endswith(" on")) for e in memory.events
+             if "harmonic regressor" in e.message]
+    assert notes == [(0.0, True), (1.5, False), (2.5, True)], notes
+    assert missing.summary["max_abs_error_um"] <= 2.0 * plain.summary["max_abs_error_um"]
