@@ -27,16 +27,24 @@ HARDWARE: dict[str, str] = {
     "cia402": "drivers.cia402.plugin:build_hardware",
 }
 
+#: each entry is ``check(cfg: AppConfig) -> None`` for ``agc-run --check``: what the hardware
+#: would open (a bus), opened and closed, nothing sent; raises HardwareError or ConfigError
+HARDWARE_CHECKS: dict[str, str] = {
+    "cia402": "drivers.cia402.plugin:check_hardware",
+}
+
 REFERENCES: dict[str, str] = {
     "hold": "agc_rt.cycle.reference:Hold",
     "scurve": "agc_rt.cycle.reference:SCurve",
     "sine": "agc_rt.cycle.reference:PaperSine",
+    "identify": "agc_rt.identify.program:IdentifyProgram",  # commissioning excitation
+    "multisine": "agc_rt.identify.program:Multisine",  # persistent excitation (on-line study)
 }
 
 #: each entry is a factory ``build(cfg: AppConfig, path: str | None) -> CycleSink``
 SINKS: dict[str, str] = {
     "memory": "agc_rt.datalog.memory_sink:build_sink",
-    "mcap": "agc_rt.datalog.mcap_sink:build_sink",
+    "mcap": "agc_rt.datalog.plugin:build_sink",
 }
 
 #: features that wrap any controller; each a class with a nested frozen ``Config`` and
@@ -45,7 +53,8 @@ ADDONS: dict[str, str] = {
     "rejection": "agc_rt.control.rejection:Rejecting",
 }
 
-TABLES = {"controller": CONTROLLERS, "addon": ADDONS, "hardware": HARDWARE, "reference": REFERENCES, "sink": SINKS}
+TABLES = {"controller": CONTROLLERS, "addon": ADDONS, "hardware": HARDWARE,
+          "reference": REFERENCES, "sink": SINKS, "hardware_check": HARDWARE_CHECKS}
 
 
 def load(table: str, kind: str) -> Any:

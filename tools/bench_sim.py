@@ -29,7 +29,7 @@ from typing import Any, Sequence
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agc_rt import bringup  # noqa: E402
-from agc_rt.config import build, load  # noqa: E402
+from agc_rt.config import build, load, load_tree, resolve  # noqa: E402
 from sim_backend.plant import PumpCylinderPlant  # noqa: E402
 from sim_backend.sensors import SensorParams, Sensors  # noqa: E402
 
@@ -135,15 +135,16 @@ def main() -> None:
     ap.add_argument("--arc", action="store_true", help="ARC update and replay, before vs after")
     ap.add_argument("--bursts", type=int, default=300, help="with --arc: bursts per update form")
     ap.add_argument("--scenario", default="step-10um")
-    ap.add_argument("--controller", default="pid")
+    ap.add_argument("--controller", default="pid", help="kind, with its tuned overlay")
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     if args.arc:
         arc_before_after(args)
         return
-    cfg = load([], [f"controller.kind={args.controller}", f"loop.duration={args.seconds}",
-                    "loop.clock=lockstep", "log.enabled=false", "hardware.kind=sim"], args.scenario)
+    cfg = resolve(load_tree([], [f"loop.duration={args.seconds}", "loop.clock=lockstep",
+                                 "log.enabled=false", "hardware.kind=sim"], args.scenario,
+                            controller=args.controller))
 
     rtf = []
     for _ in range(args.repeat):
