@@ -51,7 +51,7 @@ def main() -> None:
 def certs(folder: str, host: str, app_uri: str) -> None:
     """Self-signed server and client certificates (DER) and keys (PEM, mode 0600) in FOLDER."""
     try:
-        made = asyncio.run(make_certs(Path(folder), host, app_uri))
+        made = asyncio.run(make_certs(Path(folder).resolve(), host, app_uri))
     except ImportError:
         click.echo("agc-opcua: needs asyncua (pip install 'agc_rt[plant]')", err=True)
         sys.exit(EXIT_FAILED)

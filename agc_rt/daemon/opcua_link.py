@@ -163,7 +163,9 @@ def check_password(stored: str, password: str) -> bool:
 
 # ---- the link ----------------------------------------------------------------------------------
 def encode(message: Mapping[str, Any]) -> bytes:
-    return json.dumps(message, separators=(",", ":"), allow_nan=False, default=str).encode()
+    # NaN passes (both ends are Python json): a NaN argument is refused by the Operator with
+    # the control socket's reason, not lost in encoding
+    return json.dumps(message, separators=(",", ":"), default=str).encode()
 
 
 class OpcUaLink:

@@ -133,7 +133,8 @@ class RuntimeParams:
         loop.event(EVENT, f"{name} = {value:g} (was {'derived' if old is None else f'{old:g}'})",
                    name=name, value=value, old=old, seq=loop.tick.seq,
                    controller=loop.controller_kind, by=by)
-        return f"{name} = {value:g} from the next cycle (was {old})"
+        was = "derived" if old is None else f"{old:g}"
+        return f"{name} = {value:g} from the next cycle (was {was})"
 
     def _set_controller(self, field: str, value: float) -> None:
         loop, kind = self.loop, self.loop.controller_kind

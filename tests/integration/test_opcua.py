@@ -208,6 +208,8 @@ def test_move_then_stop_reset_start_and_refusals_change_nothing(daemon: Daemon) 
             ok, msg = await call(client, "Move", 0.5, 1.0)
             assert not ok and "target 500.0000 mm outside the allowed range" in msg
             assert await read(client, "Reference") == pytest.approx(target, abs=1e-9)
+            ok, msg = await call(client, "Move", float("nan"), 1.0)
+            assert (ok, msg) == (False, "bad request: move.x must be a finite number, got nan")
             ok, msg = await call(client, "Reset")
             assert not ok and msg.startswith("cannot reset while active")
             ok, msg = await call(client, "Stop")
