@@ -27,6 +27,12 @@ HARDWARE: dict[str, str] = {
     "cia402": "drivers.cia402.plugin:build_hardware",
 }
 
+#: each entry is ``check(cfg: AppConfig) -> None`` for ``agc-run --check``: what the hardware
+#: would open (a bus), opened and closed, nothing sent; raises HardwareError or ConfigError
+HARDWARE_CHECKS: dict[str, str] = {
+    "cia402": "drivers.cia402.plugin:check_hardware",
+}
+
 REFERENCES: dict[str, str] = {
     "hold": "agc_rt.cycle.reference:Hold",
     "scurve": "agc_rt.cycle.reference:SCurve",
@@ -41,7 +47,14 @@ SINKS: dict[str, str] = {
     "mcap": "agc_rt.datalog.plugin:build_sink",
 }
 
-TABLES = {"controller": CONTROLLERS, "hardware": HARDWARE, "reference": REFERENCES, "sink": SINKS}
+#: features that wrap any controller; each a class with a nested frozen ``Config`` and
+#: ``__init__(self, inner, config, model, dt)``, itself a Controller
+ADDONS: dict[str, str] = {
+    "rejection": "agc_rt.control.rejection:Rejecting",
+}
+
+TABLES = {"controller": CONTROLLERS, "addon": ADDONS, "hardware": HARDWARE,
+          "reference": REFERENCES, "sink": SINKS, "hardware_check": HARDWARE_CHECKS}
 
 
 def load(table: str, kind: str) -> Any:

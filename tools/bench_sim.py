@@ -29,7 +29,7 @@ from typing import Any, Sequence
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agc_rt import bringup  # noqa: E402
-from agc_rt.config import build, load  # noqa: E402
+from agc_rt.config import build, load, load_tree, resolve  # noqa: E402
 from sim_backend.plant import PumpCylinderPlant  # noqa: E402
 from sim_backend.sensors import SensorParams, Sensors  # noqa: E402
 
@@ -69,11 +69,19 @@ def arc_before_after(args: argparse.Namespace) -> None:
     arc, arc_in = closed_loop("arc_lugre")
     pid, pid_in = closed_loop("pid")
     old = reference_of(arc)
-    us: dict[str, list[float]] = {"ARC before": [], "ARC after": [], "PID": []}
-    for _ in range(args.bursts // 10):  # interleaved, so all three see the same host
+    # ARC with the disturbance rejection on (observer + harmonic, agc_rt.control.rejection), on
+    # the eccentricity scenario's inputs (roll speed measured)
+    scenario, args.scenario = args.scenario, "eccentricity"
+    rej, rej_in = closed_loop("arc_lugre", ("controller.rejection.observer=true",
+                                            "controller.rejection.harmonic=true"))
+    args.scenario = scenario
+    us: dict[str, list[float]] = {"ARC before": [], "ARC after": [], "PID": [],
+                                  "ARC after + rejection (eccentricity)": []}
+    for _ in range(args.bursts // 10):  # interleaved, so all of them see the same host
         us["ARC before"].append(burst_us(old, arc_in, 10))
         us["ARC after"].append(burst_us(arc, arc_in, 10))
         us["PID"].append(burst_us(pid, pid_in, 10))
+        us["ARC after + rejection (eccentricity)"].append(burst_us(rej, rej_in, 10))
     before = min(us["ARC before"])
     table(f"ARC update on {args.scenario} closed-loop inputs, Python {sys.version.split()[0]}, "
           f"best of {args.bursts} bursts of 200 updates", ("update", "us", "vs ARC before"),
@@ -127,15 +135,16 @@ def main() -> None:
     ap.add_argument("--arc", action="store_true", help="ARC update and replay, before vs after")
     ap.add_argument("--bursts", type=int, default=300, help="with --arc: bursts per update form")
     ap.add_argument("--scenario", default="step-10um")
-    ap.add_argument("--controller", default="pid")
+    ap.add_argument("--controller", default="pid", help="kind, with its tuned overlay")
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     if args.arc:
         arc_before_after(args)
         return
-    cfg = load([], [f"controller.kind={args.controller}", f"loop.duration={args.seconds}",
-                    "loop.clock=lockstep", "log.enabled=false", "hardware.kind=sim"], args.scenario)
+    cfg = resolve(load_tree([], [f"loop.duration={args.seconds}", "loop.clock=lockstep",
+                                 "log.enabled=false", "hardware.kind=sim"], args.scenario,
+                            controller=args.controller))
 
     rtf = []
     for _ in range(args.repeat):
