@@ -217,14 +217,17 @@ def wire(path: Path) -> list[tuple[float, int, str]]:
 
 
 # real time on a shared 2-core CI host: 250 Hz with a 3.5 ms SYNC window, and watchdog timeouts
-# of 100 ms, so that host stalls do not trip the run; what is tested is the enabling path
+# of 100 ms, so that host stalls do not trip the run; what is tested is the link's behaviour
 SLOW_RT = ["--clock", "realtime", "--controller", "pid", "--set", "loop.rate_hz=250",
            "--set", "hardware.master.sync_window_us=3500",
            "--set", "hardware.drive.master_heartbeat_timeout_ms=100",
            "--set", "hardware.nodes.drive.heartbeat_timeout_ms=100",
            "--set", "hardware.nodes.encoder.heartbeat_timeout_ms=100",
            "--set", "hardware.nodes.pressure.heartbeat_timeout_ms=100",
-           "--set", "safety.max_stale_cycles=10"]
+           "--set", "safety.max_stale_cycles=10",
+           # PID at 250 Hz with the host's stalls holds to ~0.1 mm only: the following-error
+           # rule would end the run; these tests are about the link, not the tracking
+           "--set", "safety.max_following_error=0"]
 
 
 #: a real-time agc-run opens the host's default control socket unless told otherwise
@@ -347,9 +350,9 @@ def test_killed_sim_trips_the_master_to_a_safe_state(ns: Netns, peers: list[Peer
 def test_killed_master_lets_the_drive_watchdog_stop_the_motor(
         ns: Netns, peers: list[Peer], group: str, tmp_path: Path) -> None:
     sim = start_sim(ns, peers, group, tmp_path, "--clock", "wall")
-    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, *NO_SOCKET, "--scenario", "step-10um",
+    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, *NO_SOCKET,
                     "--duration", "20", "--set", "loop.status_every=0.2")
-    wait_active(run, 1.4)  # in the S-curve: the motor runs
+    wait_active(run, 1.0)  # holding: the motor runs at the leakage's speed
     run.proc.kill()
     run.proc.communicate(timeout=10)
     time.sleep(0.6)  # the drive's 100 ms consumer time, its quick stop, on the wall clock
