@@ -28,8 +28,11 @@ plant:
         - {ratio: 3.0, amplitude: 500.0, phase: 4.0}
 reference: {kind: hold, x0: 0.08206}
 metrics: {window: [1.0, null], settle_from: 1.0, band: 1.0e-6, orders: [0.5625, 1.125, 1.0, 2.0, 3.0]}
-controller:
-  rejection: {harmonics: [0.5625, 1.125, 1.0, 2.0, 3.0]}
+controller:  # per kind, so that --controller KIND (which leaves the flat keys out) keeps it
+  pid: {rejection: {harmonics: [0.5625, 1.125, 1.0, 2.0, 3.0]}}
+  fuzzy_imc: {rejection: {harmonics: [0.5625, 1.125, 1.0, 2.0, 3.0]}}
+  arc_lugre: {rejection: {harmonics: [0.5625, 1.125, 1.0, 2.0, 3.0]}}
+  arc_lugre_paper: {rejection: {harmonics: [0.5625, 1.125, 1.0, 2.0, 3.0]}}
 sensors:
   position_quantum: 1.0e-7
   position_noise: 5.0e-8
