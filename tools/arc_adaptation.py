@@ -19,20 +19,23 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agc_rt import bringup  # noqa: E402
-from agc_rt.config import load  # noqa: E402
+from agc_rt.config import load_tree, resolve  # noqa: E402
 
-REFERENCES = {
-    "paper-sine": [],
-    "multisine": ["reference.kind=multisine", "reference.x0=0.082"],
+REFERENCES: dict[str, dict | None] = {
+    "paper-sine": None,  # the scenario's own
+    "multisine": {"kind": "multisine", "x0": 0.082},  # agc_rt.identify.program.Multisine
 }
 CONTROLLERS = ("arc_lugre_paper", "arc_lugre")
 
 
-def run(controller: str, ref_sets: list[str], variant: list[str], seconds: float) -> tuple:
+def run(controller: str, reference: dict | None, variant: list[str], seconds: float) -> tuple:
     sets = ["loop.clock=lockstep", "log.enabled=false", "hardware.kind=sim",
-            f"loop.duration={seconds}", f"metrics.window=[2.0, {seconds}]", *ref_sets, *variant]
+            f"loop.duration={seconds}", f"metrics.window=[2.0, {seconds}]", *variant]
     files = ["configs/conditions/nominal.yaml", f"configs/controller/{controller}.yaml"]
-    cfg = load(files, sets, "paper-sine")
+    tree = load_tree(files, sets, "paper-sine")
+    if reference is not None:
+        tree["reference"] = dict(reference)
+    cfg = resolve(tree)
     outcome = bringup.run_lockstep(cfg)
     p = cfg.plant
     truth = (p.sigma0, p.sigma1, p.sigma1 + p.sigma2)
@@ -58,9 +61,9 @@ def main() -> int:
           "sigma1+sigma2 | max / rms error [um] |")
     print("|---|---|---|---|---|")
     for controller in CONTROLLERS:
-        for ref, ref_sets in REFERENCES.items():
+        for ref, reference in REFERENCES.items():
             for label, sets in variants:
-                rows, s = run(controller, ref_sets, sets, args.seconds)
+                rows, s = run(controller, reference, sets, args.seconds)
                 traj = "; ".join(f"{t:g}: {a:.2f} {b:.2f} {c:.2f}" for t, (a, b, c) in rows)
                 print(f"| {controller} | {ref} | {label} | {traj} | "
                       f"{s['max_abs_error_um']:.3g} / {s['rms_error_um']:.3g} |", flush=True)

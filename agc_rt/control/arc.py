@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Literal, NamedTuple
 
 from agc_rt.control import lugre
+from agc_rt.control import estimator
 from agc_rt.control.adaptation import clip, projected_step
 from agc_rt.control.filters import eso_gains
 from agc_rt.errors import ConfigError
@@ -121,8 +122,18 @@ class ArcConfig:
     dc_f3: bool = True  #: desired compensation: f3 uses xd' instead of the velocity estimate
     dc_spring: bool = True  #: desired compensation: Ks (xd - x_ref) instead of Ks (x1 - x_ref)
     u_max: float = 300.0  #: [rad/s] command saturation (anti-windup freezes dn and integrals)
+    #: on-line estimation beside the gradient law (agc_rt.control.estimator): none (as
+    #: published), rls (RLS on the force balance moves sigma0, sigma1, sigma1 + sigma2) or
+    #: composite (both); forgetting factor, filter time [s], initial and largest covariance
+    estimator: Literal["none", "rls", "composite"] = "none"
+    rls_lambda: float = 0.9995
+    rls_tau: float = 0.02
+    rls_p0: float = 1.0
+    rls_pmax: float = 10.0
 
     def __post_init__(self) -> None:
+        _check(0.9 <= self.rls_lambda <= 1.0 and self.rls_tau > 0.0 and 0.0 < self.rls_p0
+               <= self.rls_pmax, "rls_lambda", "rls options out of range", self.rls_lambda)
         for name in ("k1", "eso_omega", "v_eps", "u_max", "eps2", "eps3"):
             v = getattr(self, name)
             _check(_finite(v) and v > 0.0, name, "must be a finite number > 0", v)
@@ -265,6 +276,7 @@ class _ArcLaw:
         self._nk2s1 = -c.k2s1
         self._mk1 = m * k1
         self.update = self._make_update()  # type: ignore[method-assign]
+        estimator.attach(self)  # wraps reset/update unless estimator: none
 
     @property
     def bounds(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
