@@ -23,6 +23,8 @@ def write(ident: Identification, path: Path, wall_s: float | None = None) -> tup
     path.parent.mkdir(parents=True, exist_ok=True)
     pngs, note = _plots(ident, path)
     lines = ["# Identification report", ""]
+    if note:  # how to get the plots, first
+        lines += [note.strip().strip("()").capitalize() + ".", ""]
     mill = sum(log.t[-1] for log in ident.logs)
     lines += [f"{len(ident.logs)} experiment logs, {mill:.1f} s of mill time"
               + (f", fit {wall_s:.1f} s wall" if wall_s is not None else "") + ".", ""]
@@ -55,8 +57,6 @@ def write(ident: Identification, path: Path, wall_s: float | None = None) -> tup
             lines.append(f"| {v * 1e3:.4g} | {F - sf.F0.value:.1f} | {se:.1f} | "
                          f"{float(sf.curve(np.array([v]))[0]):.1f} |")
     lines += [""] + [f"![{name}]({png.name})" for name, png in pngs] + [""]
-    if note:
-        lines += [note.strip(), ""]
     path.write_text("\n".join(lines))
     return path, note
 
