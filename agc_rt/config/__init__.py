@@ -22,13 +22,14 @@ from agc_rt.model import Disturbance
 if TYPE_CHECKING:
     from agc_rt.config.app import AppConfig, load, resolve
     from agc_rt.config.files import (CONFIG_DIR, apply_set, deep_merge, load_tree, named_file,
-                                     read_yaml, scenario_path, yaml_dump, yaml_load)
+                                     read_yaml, scenario_path, tuned_overlay, with_controller,
+                                     yaml_dump, yaml_load)
 
 #: name -> the submodule that defines it (imported when the name is first asked for)
 _LAZY = {"AppConfig": "app", "load": "app", "resolve": "app", "CONFIG_DIR": "files",
          "apply_set": "files", "deep_merge": "files", "load_tree": "files", "named_file": "files",
          "read_yaml": "files", "scenario_path": "files", "yaml_dump": "files",
-         "yaml_load": "files"}
+         "yaml_load": "files", "tuned_overlay": "files", "with_controller": "files"}
 
 
 def __getattr__(name: str) -> Any:  # PEP 562: the YAML side on first use
@@ -41,6 +42,7 @@ def __getattr__(name: str) -> Any:  # PEP 562: the YAML side on first use
 
 __all__ = ["AppConfig", "ConfigError", "build", "load", "load_tree", "resolve", "deep_merge",
            "apply_set", "read_yaml", "yaml_load", "yaml_dump", "named_file", "scenario_path",
+           "tuned_overlay", "with_controller",
            "CONFIG_DIR", "Disturbance", "ControlConfig", "LimitsConfig", "LoopConfig",
            "MetricsConfig", "ModelConfig", "RtConfig", "RunConfig", "SafetyConfig",
            "ScenarioConfig"]

@@ -7,8 +7,8 @@ A ``controller`` section holds the configured kind's flat options beside one sub
 * a run-time switch or retune (``agc-ctl controller KIND``, parameters set at run time):
   :func:`options_for` gives another kind its overlay ``configs/controller/<kind>.yaml`` (the
   tuned gains) under its own sub-mapping, and :func:`build_controller` builds it from them;
-* a replay with another kind (:func:`defaults_section`): that kind's sub-mappings only, without
-  the flat keys that tuned the logged kind;
+* a replay with another kind: :func:`agc_rt.config.files.with_controller`, as ``agc-run
+  --controller`` (the kind with its overlay; the flat keys that tuned the logged kind go);
 * the log's schema, before the first cycle (:func:`diag_fields`).
 """
 
@@ -20,7 +20,7 @@ from typing import Any, Mapping
 from agc_rt import registry
 from agc_rt.config.app import AppConfig
 from agc_rt.config.builder import build
-from agc_rt.config.files import CONFIG_DIR, deep_merge, read_yaml
+from agc_rt.config.files import deep_merge, tuned_overlay
 from agc_rt.interfaces import Controller
 
 
@@ -54,12 +54,9 @@ def build_controller(cfg: AppConfig, kind: str | None = None,
 
 
 def overlay(kind: str) -> dict[str, Any]:
-    """The kind's shipped tuning ``configs/controller/<kind>.yaml`` (without ``kind``), or {}."""
-    path = CONFIG_DIR / "controller" / f"{kind}.yaml"
-    options: dict[str, Any] = read_yaml(path) if path.exists() else {}
-    options = dict(options.get("controller", options))
-    options.pop("kind", None)
-    return options
+    """The kind's tuning ``controller/<kind>.yaml`` (without ``kind``), or {}: the working
+    directory's, the site's or the shipped one (agc_rt.config.locations)."""
+    return tuned_overlay(kind)[0]
 
 
 def options_for(cfg: AppConfig, kind: str) -> dict[str, Any]:
@@ -73,10 +70,3 @@ def options_for(cfg: AppConfig, kind: str) -> dict[str, Any]:
     if isinstance(own, dict):
         options = deep_merge(options, own)
     return options
-
-
-def defaults_section(section: Mapping[str, Any], kind: str) -> dict[str, Any]:
-    """The ``controller`` section for ``kind`` with each kind's own defaults (the side-by-side
-    sub-mappings of ``section``), not the flat keys that tuned the configured kind."""
-    return {"kind": kind, **{k: v for k, v in section.items()
-                             if k in registry.CONTROLLERS and isinstance(v, dict)}}
