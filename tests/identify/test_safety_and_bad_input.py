@@ -95,9 +95,11 @@ def test_drive_fault_over_can_ends_with_the_drive_disabled(tmp_path: Path) -> No
 
 def test_fit_rejects_logs_that_are_not_identification_runs(tmp_path: Path) -> None:
     log = tmp_path / "normal.mcap"
+    # the writer on a thread: a writer process may start slowly on a loaded host
     res = CliRunner().invoke(agc_run, ["--set", "hardware.kind=sim", "--clock", "lockstep",
-                                       "--duration", "0.2", "--log", str(log), "-q"])
-    assert res.exit_code == 0
+                                       "--duration", "0.2", "--log", str(log), "-q",
+                                       "--set", "log.writer=thread"])
+    assert res.exit_code == 0, res.output
     code, _, stderr = identify("fit", str(log), "-o", str(tmp_path / "o.yaml"))
     assert code == 3
     assert "not an identification experiment (reference kind 'hold'" in one_error_line(stderr)
@@ -121,7 +123,7 @@ def test_fit_rejects_damaged_short_missing_and_foreign_files(default_logs: list[
     res = CliRunner().invoke(agc_run, [
         "--set", "hardware.kind=sim", "--clock", "lockstep", "--duration", "1.0", "--log",
         str(short), "-q", "--set", "reference.kind=identify", "--set",
-        "reference.experiment=sweep", "--set", "controller.kind=pid"])
+        "reference.experiment=sweep", "--set", "controller.kind=pid", "--set", "log.writer=thread"])
     assert res.exit_code == 0, res.output
     for path, what in ((damaged, "damaged"), (truncated, "damaged"), (foreign, "not a readable"),
                        (short, "holds 0.999 s of the"), (tmp_path / "none.mcap", "no such file")):
