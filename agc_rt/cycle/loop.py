@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, NamedTuple
+from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 from agc_rt.config import LimitsConfig, SafetyConfig
 from agc_rt.cycle import limits as limits_mod
@@ -47,6 +47,7 @@ from agc_rt.interfaces import (
     Hardware,
     Pacer,
     ReferenceSource,
+    ReportsEvents,
 )
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick, Verdict
 
@@ -154,6 +155,7 @@ class ControlLoop:
         self.result = LoopResult()
         self.controller: Controller[Any] = controller
         self.controller_kind = controller_kind
+        self._controller_events = _events_of(controller)
         self._diag_nan = self._nan_diag(controller)
         self.ctrl_state: Any = None  #: None: reset (bumpless) at the next active cycle
         self.counters = Counters()
@@ -312,6 +314,8 @@ class ControlLoop:
                                                         ref.x)
         if finding is None:
             out, verdict, reason = applied, Verdict.OK, ""
+            if self._controller_events is not None:
+                self._report_controller_events(self.ctrl_state, step.state)
             self.ctrl_state, self.last_applied = step.state, applied.omega
         elif finding.reaction is Reaction.HOLD:
             out, verdict, reason = Command(self.last_applied), Verdict.HOLD, finding.reason
@@ -319,6 +323,11 @@ class ControlLoop:
         else:
             out, verdict, reason = self._begin_trip(finding), Verdict.TRIP, finding.reason
         return Decision(ref, step.command, out, clipped, verdict, reason, step.diag)
+
+    def _report_controller_events(self, old: Any, new: Any) -> None:
+        assert self._controller_events is not None
+        for kind, message in self._controller_events(old, new):
+            self.event(kind, message)
 
     def _stopping(self, tick: Tick, meas: Measurement) -> Decision:
         self._stage = _SUPERVISOR
@@ -605,6 +614,7 @@ class ControlLoop:
         except Exception as err:
             raise Refused(f"controller {kind!r}: {err}") from err
         self.controller, self.controller_kind = controller, kind
+        self._controller_events = _events_of(controller)
         self._diag_nan = self._nan_diag(controller)
         self.ctrl_state = None
         self._handover = _NAN if state is State.ACTIVE else None
@@ -640,3 +650,8 @@ class ControlLoop:
         if finding is not None:
             raise Refused(f"cannot {action}: {finding.reason}")
         return meas
+
+
+def _events_of(controller: Controller[Any]) -> Callable[[Any, Any], Sequence[tuple[str, str]]] | None:
+    """The controller's state-change reporter, if it declares one (:class:`ReportsEvents`)."""
+    return controller.events if isinstance(controller, ReportsEvents) else None

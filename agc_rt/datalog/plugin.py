@@ -56,7 +56,7 @@ def diag_fields_of(cfg: Any) -> tuple[str, ...] | None:
     from agc_rt.config import controllers
 
     try:
-        return controllers.diag_fields(cfg.kind("controller"))
+        return controllers.diag_fields(cfg.kind("controller"), cfg.options("controller"))
     except Exception:  # an unknown kind is reported by the controller's own build
         return None
 
