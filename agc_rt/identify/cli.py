@@ -125,8 +125,12 @@ def run_cmd(configs: tuple[str, ...], sets: tuple[str, ...], window: tuple[str, 
             out_dir: str | None) -> None:
     """Run the commissioning sequence through the daemon, then fit and write the overlay."""
     from agc_rt.config import load_tree
-    from agc_rt.identify import sequence
+    from agc_rt.identify import fit, sequence
 
+    try:  # before any mill time is spent
+        fit.need_scipy()
+    except fit.FitError as err:
+        _fail(str(err), EXIT_STARTUP)
     w_lo, w_hi = _length(window[0], "--window"), _length(window[1], "--window")
     overrides = list(sets) + ([f"loop.clock={clock}"] if clock else [])
     names = [n.strip() for n in experiments.split(",") if n.strip()]
