@@ -23,6 +23,7 @@ import contextlib
 import copy
 import dataclasses
 import math
+import re
 import struct
 import time
 from array import array
@@ -38,7 +39,8 @@ from agc_rt.config.files import with_controller
 from agc_rt.cycle.loop import ControlLoop
 from agc_rt.cycle.metrics import MetricsAccumulator
 from agc_rt.datalog.logfile import CYCLE_TOPIC
-from agc_rt.cycle.lifecycle import Refused
+from agc_rt.cycle.lifecycle import Refused, Transition
+from agc_rt.cycle.setpoint import Move, SetpointReference
 from agc_rt.daemon.params import EVENT as PARAM_EVENT, RuntimeParams
 from agc_rt.datalog.logfile import EVENT_TOPIC
 from agc_rt.datalog.logtools import damage_note
@@ -238,6 +240,10 @@ class ReplayHardware:
         self.writes += 1
         self.last = cmd
 
+    def request_fault_reset(self) -> None:
+        """A logged ``reset`` of a drive in FAULT asked the drive for its fault reset; the
+        logged measurements show what the drive did next (:class:`FaultResettable`)."""
+
     def deactivate(self) -> None:
         pass
 
@@ -254,6 +260,18 @@ class ReplayReference:
     def __call__(self, t: float) -> Reference:
         assert self.feed.ref is not None
         return self.feed.ref
+
+
+class LoggedSetpoint(SetpointReference):
+    """The loop's set-point in a replay: always the logged reference. An operator ``start``
+    (hold the measured position), ``hold`` or move made again changes nothing the loop reads:
+    the log holds the set-point they produced; only the move's timing is kept (``moving``)."""
+
+    def start(self, move: Move) -> None:
+        self.move = move
+
+    def hold(self, x: float) -> None:
+        self.move = None
 
 
 @dataclasses.dataclass
@@ -415,6 +433,26 @@ class ReplayResult:
     elapsed_s: float  #: wall time of the replay
     damage: list[str]
     series: dict[str, array]  # type: ignore[type-arg]
+    #: the lifecycle transitions and trips, ``(t, message)``, of the log and of the replay
+    lifecycle_logged: list[tuple[float, str]] = dataclasses.field(default_factory=list)
+    lifecycle_replayed: list[tuple[float, str]] = dataclasses.field(default_factory=list)
+
+    @property
+    def lifecycle_equal(self) -> bool:
+        """The replay went through the logged transitions and trips at the same cycles."""
+        return self.lifecycle_logged == self.lifecycle_replayed
+
+    def lifecycle_difference(self) -> str:
+        """The first transition or trip where the replay parts from the log ('' if none)."""
+        a, b = self.lifecycle_logged, self.lifecycle_replayed
+        for i, (x, y) in enumerate(zip(a, b)):
+            if x != y:
+                return f"logged {x[1]!r} at t={x[0]:.6f} s, replayed {y[1]!r} at t={y[0]:.6f} s"
+        if len(a) != len(b):
+            longer, who = (a, "logged") if len(a) > len(b) else (b, "replayed")
+            t, msg = longer[min(len(a), len(b))]
+            return f"only {who}: {msg!r} at t={t:.6f} s"
+        return ""
 
     @property
     def speed(self) -> float:
@@ -436,6 +474,8 @@ class ReplayResult:
             "replay_elapsed_s": self.elapsed_s,
             "replay_speed_x_realtime": self.speed,
             "log_metrics": self.log_metrics,
+            "lifecycle_equal": self.lifecycle_equal,
+            "lifecycle_difference": self.lifecycle_difference(),
             "damage": self.damage,
         }
 
@@ -453,6 +493,10 @@ class ReplayResult:
                        f"rms {c.rms_applied_diff:.4g} rad/s; raw max |diff| "
                        f"{c.max_abs_raw_diff:.4g} rad/s; identical cycles {c.applied_equal}/{c.cycles}")
         lines = [head, "  " + verdict]
+        if self.same_controller:
+            lines.append("  the logged lifecycle (transitions and trips) followed at the same cycles"
+                         if self.lifecycle_equal else
+                         f"  LIFECYCLE MISMATCH: {self.lifecycle_difference()}")
         if self.trip:
             lines.append(f"  the replay tripped: {self.trip}")
         lines += [f"  warning: {d}" for d in self.damage]
@@ -487,65 +531,153 @@ def _replay(run: LoggedRun, cycles: Iterator[Cycle], notes: list[str],
     metrics = _logged_metrics(run) if log_metrics else None
     feed = _Feed(cycles, run.codec)
     sink = ReplayComparison(feed, run.codec, keep_series, metrics)
+    # the logged controller follows the logged lifecycle to the end of the log, through trips
+    # and resets; another one ends at its first trip (its commands drive nothing)
     loop = ControlLoop(ReplayHardware(feed), ctrl, ReplayReference(feed), sink,
                        ReplayPacer(feed, cfg.loop.dt), cfg.limits, cfg.safety,
                        should_stop=lambda: feed.at_end, controller_kind=cfg.kind("controller"),
-                       controller_factory=bringup.controller_factory(cfg))
+                       controller_factory=bringup.controller_factory(cfg),
+                       stay_tripped=same, autostart=cfg.control.autostart)
+    loop.setpoint = LoggedSetpoint(loop.reference)
+    events = logged_events(run.paths)
     changes = runtime_changes(run.paths)
-    if changes and same:
-        loop.on_tick = _apply_changes(loop, RuntimeParams(loop, cfg), changes, notes)
-    elif changes:
+    actions = lifecycle_actions(events, cfg.control.autostart)
+    if changes and not same:
         notes.append(f"{sum(map(len, changes.values()))} run-time change(s) in the log not "
                      f"applied: they were made to the logged controller and config")
+    if changes or actions:
+        loop.on_tick = _apply_changes(loop, RuntimeParams(loop, cfg) if same else None,
+                                      changes, actions, notes)
     t0 = time.perf_counter()
     result = loop.run(None)  # closes the sink: the last block is compared
     elapsed = time.perf_counter() - t0
     last = feed.tick
     duration = (last.t + last.dt) if last is not None else 0.0
-    stopped = "end of log" if feed.at_end and result.trip is None else result.stopped_by
+    stopped = "end of log" if feed.at_end and (same or result.trip is None) \
+        else result.stopped_by
     logged = sink.cmp.cycles + (0 if feed.at_end else _count(cycles) + 1)
     return ReplayResult(run, cfg.kind("controller"), same, sink.cmp, logged, stopped,
                         result.trip, metrics.summary() if metrics else {}, duration, elapsed,
-                        notes, sink.series)
+                        notes, sink.series,
+                        lifecycle_record([(e.t, e.kind, e.message) for e in events]),
+                        lifecycle_record(sink.events))
 
 
-RUNTIME_EVENTS = (PARAM_EVENT, "controller")  #: the events a replay re-applies
+RUNTIME_EVENTS = (PARAM_EVENT, "controller")  #: the events a replay re-applies by seq
 
 
-def runtime_changes(paths: Sequence[Path]) -> dict[int, list[Event]]:
-    """The parameter changes and controller switches of a log, by the ``seq`` of the cycle
-    after which the loop made them (a pass over the events of every part)."""
-    out: dict[int, list[Event]] = {}
+def logged_events(paths: Sequence[Path]) -> list[Event]:
+    """Every readable event of a log, part after part (a pass over the events only)."""
+    out: list[Event] = []
     for path in paths:
         with LogScan(path) as scan:
             for m in scan.messages():
                 if scan.topic(m.channel_id) != EVENT_TOPIC:
                     continue
                 try:
-                    ev = decode_event(m.data)
+                    out.append(decode_event(m.data))
                 except LogFormatError:
                     continue  # a damaged event: doctor reports it
-                seq = ev.fields.get("seq")
-                if ev.kind in RUNTIME_EVENTS and isinstance(seq, int):
-                    out.setdefault(seq, []).append(ev)
     return out
 
 
-def _apply_changes(loop: ControlLoop, params: RuntimeParams, changes: dict[int, list[Event]],
+def runtime_changes(paths: Sequence[Path]) -> dict[int, list[Event]]:
+    """The parameter changes and controller switches of a log, by the ``seq`` of the cycle
+    after which the loop made them."""
+    return changes_of(logged_events(paths))
+
+
+def changes_of(events: Sequence[Event]) -> dict[int, list[Event]]:
+    """:func:`runtime_changes` of events already read."""
+    out: dict[int, list[Event]] = {}
+    for ev in events:
+        seq = ev.fields.get("seq")
+        if ev.kind in RUNTIME_EVENTS and isinstance(seq, int):
+            out.setdefault(seq, []).append(ev)
+    return out
+
+
+#: a lifecycle event: "<old state> -> <new state> (<transition>)"
+_TRANSITION = re.compile(r"^(\w+) -> (\w+) \((\w+)\)$")
+#: the loop's events for a stop request from a signal (or the latch): the first, the second
+_STOP_REQUEST = re.compile(r"^stop requested \((.+)\)$")
+_SECOND_STOP = re.compile(r"^second stop request \((.+)\): quick stop$")
+#: the transitions an operator (or the daemon's bring-up) makes between cycles; the others
+#: (trip, stopped, finish) the loop makes itself and the replay must make again on its own
+_OPERATOR_TRANSITIONS = {Transition.START.value, Transition.STOP.value, Transition.RESET.value}
+
+Action = tuple[str, str]  #: ("start" | "stop" | "reset" | "signal" | "signal2", why)
+
+
+def lifecycle_actions(events: Sequence[Event], autostart: bool) -> dict[float, list[Action]]:
+    """What moved the logged run through its lifecycle between cycles, by the loop time ``t``
+    of the cycle after which it happened (ticks are ``seq * dt``: one cycle per ``t``; events
+    carry ``t`` in every log, old ones too): operator start/stop/reset, and stop requests of
+    signals (Ctrl-C, SIGTERM), which the loop then handles itself (ramp, disable, exit).
+
+    The first start of an ``autostart`` run is the bring-up's, made again by the replay loop;
+    a stop transition that follows a signal's stop request is the loop's reaction to it."""
+    out: dict[float, list[Action]] = {}
+    signalled: set[float] = set()
+    skip_start = autostart
+    for ev in events:
+        if ev.kind != "lifecycle":
+            continue
+        t = ev.t
+        m = _TRANSITION.match(ev.message)
+        if m is not None and m.group(3) in _OPERATOR_TRANSITIONS:
+            name = m.group(3)
+            if name == Transition.START.value and skip_start:
+                skip_start = False
+            elif not (name == Transition.STOP.value and t in signalled):
+                out.setdefault(t, []).append((name, ""))
+            continue
+        for pattern, action in ((_STOP_REQUEST, "signal"), (_SECOND_STOP, "signal2")):
+            m = pattern.match(ev.message)
+            if m is not None:
+                signalled.add(t)
+                out.setdefault(t, []).append((action, m.group(1)))
+    return out
+
+
+def lifecycle_record(events: Sequence[tuple[float, str, str]]) -> list[tuple[float, str]]:
+    """The lifecycle transitions and trips of a run, ``(t, message)``: what a replay of the
+    logged controller must go through again, at the same cycles."""
+    return [(t, message) for t, kind, message in events
+            if kind == "trip" or (kind == "lifecycle" and _TRANSITION.match(message))]
+
+
+def _apply_changes(loop: ControlLoop, params: RuntimeParams | None,
+                   changes: dict[int, list[Event]], actions: dict[float, list[Action]],
                    notes: list[str]) -> Any:
-    """The replay loop's ``on_tick``: after cycle ``seq``, make that cycle's logged changes."""
+    """The replay loop's ``on_tick``: after cycle ``seq``, make that cycle's logged changes,
+    then its lifecycle actions (signals go to the loop's latch: the loop handles them after
+    ``on_tick``, as it did in the logged run)."""
 
     def on_tick(rec: CycleRecord) -> None:
-        for ev in changes.get(rec.tick.seq, ()):
+        if params is not None:
+            for ev in changes.get(rec.tick.seq, ()):
+                try:
+                    if ev.kind == PARAM_EVENT:
+                        params.set(str(ev.fields["name"]), ev.fields["value"],
+                                   by=f"replay of {ev.fields.get('by', '')}")
+                    else:
+                        loop.set_controller(str(ev.fields["controller"]))
+                except (Refused, KeyError) as err:
+                    notes.append(f"seq {rec.tick.seq}: the logged change {ev.message!r} could "
+                                 f"not be made again: {err}")
+        for action, why in actions.get(rec.tick.t, ()):
             try:
-                if ev.kind == PARAM_EVENT:
-                    params.set(str(ev.fields["name"]), ev.fields["value"],
-                               by=f"replay of {ev.fields.get('by', '')}")
+                if action == "signal":
+                    loop.latch.request(why)
+                elif action == "signal2":
+                    while loop.latch.count < 2:
+                        loop.latch.request(why)
                 else:
-                    loop.set_controller(str(ev.fields["controller"]))
-            except (Refused, KeyError) as err:
-                notes.append(f"seq {rec.tick.seq}: the logged change {ev.message!r} could not "
-                             f"be made again: {err}")
+                    getattr(loop, action)()  # start, stop or reset
+            except Refused as err:
+                notes.append(f"seq {rec.tick.seq}: the logged {action} could not be made "
+                             f"again: {err}")
 
     return on_tick
 
