@@ -260,7 +260,7 @@ def agc_replay(logs: tuple[str, ...], controller: str | None, sets: tuple[str, .
         _tool_fail("agc-replay", f"{err.filename or ''}: {err.strerror or err}".lstrip(": "))
     if not quiet:
         console.echo(result.text())
-    if result.same_controller and not result.comparison.bit_exact:
+    if result.same_controller and not (result.comparison.bit_exact and result.lifecycle_equal):
         sys.exit(EXIT_MISMATCH)
 
 

@@ -434,18 +434,21 @@ class ReplayResult:
     damage: list[str]
     series: dict[str, array]  # type: ignore[type-arg]
     #: the lifecycle transitions and trips, ``(t, message)``, of the log and of the replay
-    lifecycle_logged: list[tuple[float, str]] = dataclasses.field(default_factory=list)
+    #: (None: the log is older than the loop's transition events; not compared)
+    lifecycle_logged: list[tuple[float, str]] | None = None
     lifecycle_replayed: list[tuple[float, str]] = dataclasses.field(default_factory=list)
 
     @property
     def lifecycle_equal(self) -> bool:
         """The replay went through the logged transitions and trips at the same cycles."""
-        return self.lifecycle_logged == self.lifecycle_replayed
+        return self.lifecycle_logged is None or self.lifecycle_logged == self.lifecycle_replayed
 
     def lifecycle_difference(self) -> str:
         """The first transition or trip where the replay parts from the log ('' if none)."""
         a, b = self.lifecycle_logged, self.lifecycle_replayed
-        for i, (x, y) in enumerate(zip(a, b)):
+        if a is None:
+            return ""
+        for x, y in zip(a, b):
             if x != y:
                 return f"logged {x[1]!r} at t={x[0]:.6f} s, replayed {y[1]!r} at t={y[0]:.6f} s"
         if len(a) != len(b):
@@ -493,7 +496,9 @@ class ReplayResult:
                        f"rms {c.rms_applied_diff:.4g} rad/s; raw max |diff| "
                        f"{c.max_abs_raw_diff:.4g} rad/s; identical cycles {c.applied_equal}/{c.cycles}")
         lines = [head, "  " + verdict]
-        if self.same_controller:
+        if self.same_controller and self.lifecycle_logged is None:
+            lines.append("  the log is older than its lifecycle events: lifecycle not compared")
+        elif self.same_controller:
             lines.append("  the logged lifecycle (transitions and trips) followed at the same cycles"
                          if self.lifecycle_equal else
                          f"  LIFECYCLE MISMATCH: {self.lifecycle_difference()}")
@@ -559,8 +564,7 @@ def _replay(run: LoggedRun, cycles: Iterator[Cycle], notes: list[str],
     return ReplayResult(run, cfg.kind("controller"), same, sink.cmp, logged, stopped,
                         result.trip, metrics.summary() if metrics else {}, duration, elapsed,
                         notes, sink.series,
-                        lifecycle_record([(e.t, e.kind, e.message) for e in events]),
-                        lifecycle_record(sink.events))
+                        *_lifecycles(events, sink.events))
 
 
 RUNTIME_EVENTS = (PARAM_EVENT, "controller")  #: the events a replay re-applies by seq
@@ -645,6 +649,20 @@ def lifecycle_record(events: Sequence[tuple[float, str, str]]) -> list[tuple[flo
     logged controller must go through again, at the same cycles."""
     return [(t, message) for t, kind, message in events
             if kind == "trip" or (kind == "lifecycle" and _TRANSITION.match(message))]
+
+
+def _lifecycles(logged: Sequence[Event], replayed: Sequence[tuple[float, str, str]]
+                ) -> tuple[list[tuple[float, str]] | None, list[tuple[float, str]]]:
+    """The logged and the replayed :func:`lifecycle_record`; logs written before the loop
+    logged its ``configure`` transition are compared without it, logs written before it logged
+    transitions at all (``lifecycle active``) not (None)."""
+    old = lifecycle_record([(e.t, e.kind, e.message) for e in logged])
+    new = lifecycle_record(replayed)
+    if not any(_TRANSITION.match(m) for _, m in old):
+        return None, new
+    if not any(m.endswith(f"({Transition.CONFIGURE.value})") for _, m in old):
+        new = [(t, m) for t, m in new if not m.endswith(f"({Transition.CONFIGURE.value})")]
+    return old, new
 
 
 def _apply_changes(loop: ControlLoop, params: RuntimeParams | None,

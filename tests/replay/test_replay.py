@@ -39,6 +39,7 @@ def test_the_golden_log_replays_bit_for_bit() -> None:
     assert c.bit_exact, REGENERATE
     assert c.diag_equal == c.verdict_equal == c.cycles
     assert r.stopped_by == "end of log" and r.trip is None
+    assert r.lifecycle_equal, r.lifecycle_difference()
 
 
 def test_the_golden_arc_log_replays_bit_for_bit() -> None:
@@ -49,6 +50,7 @@ def test_the_golden_arc_log_replays_bit_for_bit() -> None:
     assert c.bit_exact, REGENERATE
     assert c.diag_equal == c.verdict_equal == c.cycles
     assert r.stopped_by == "end of log" and r.trip is None
+    assert r.lifecycle_equal, r.lifecycle_difference()
 
 
 @pytest.fixture(scope="module")
