@@ -96,6 +96,7 @@ def format_status(s: dict[str, Any]) -> str:
         lines.append(f"timing    {timing['rate_hz']:g} Hz   this window: lateness max "
                      f"{timing['window_lateness_max_us']:.0f} us, compute max "
                      f"{timing['window_compute_max_us']:.0f} us, missed {timing['window_missed']}")
+    lines.append(f"log       {s.get('log') or '(none)'}")
     return "\n".join(lines)
 
 

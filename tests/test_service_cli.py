@@ -314,3 +314,16 @@ def test_bad_values_in_a_real_run_are_exit_3(sets: tuple[str, ...], needle: str,
     assert code == 3 and needle in one_line(err, "agc-run")
     code, _, err = call(agc_run, "agc-run", "--check", *args, capsys=capsys)
     assert code == 3 and needle in one_line(err, "agc-run")  # --check refuses it too
+
+
+def test_the_log_path_is_in_the_operator_status(tmp_path: Path, cfg_factory) -> None:
+    from agc_rt.ctl import format_status
+    from agc_rt.daemon import service
+
+    cfg = cfg_factory(None, "loop.duration=0.05", "log.writer=thread")
+    seen: list[dict] = []
+    outcome = service.serve(cfg, log_path=tmp_path / "r.mcap", out=None,
+                            on_assembled=lambda parts, op: seen.append(op.status()))
+    assert outcome.summary["log"] == str(tmp_path / "r.mcap")
+    assert seen[0]["log"] == str(tmp_path / "r.mcap")
+    assert f"log       {tmp_path / 'r.mcap'}" in format_status(seen[0]).splitlines()

@@ -69,6 +69,7 @@ class Operator:
         self.timing = timing
         self.params = params
         self._by = ""
+        self.log_path: str | None = None  #: the run's log file (first part), in the status
 
     @property
     def x_lo(self) -> float:
@@ -250,6 +251,7 @@ class Operator:
                 "trips": st.trips,
                 "stale": st.stale,
             },
+            "log": self.log_path,
         }
         if self.timing is not None:
             out["timing"] = self.timing()

@@ -293,6 +293,7 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
         if server is not None:
             server.handler = _logging_refusals(operator.handle, out)
         house.log_path = None if parts.log_path is None else str(parts.log_path)
+        operator.log_path = house.log_path  # agc-ctl status shows it too
         loop.on_tick = house.on_tick
         loop.on_ready = functools.partial(_ready, cfg, loop, server, opcua, house, notifier, out,
                                           reports)
