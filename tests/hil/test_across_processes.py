@@ -218,7 +218,9 @@ def wire(path: Path) -> list[tuple[float, int, str]]:
 
 # real time on a shared 2-core CI host: 250 Hz with a 3.5 ms SYNC window, and watchdog timeouts
 # of 100 ms, so that host stalls do not trip the run; what is tested is the enabling path
-SLOW_RT = ["--clock", "realtime", "--controller", "pid", "--set", "loop.rate_hz=250",
+#: --untuned: the textbook PID these runs were written for; the tuned overlay (wc = 200 rad/s)
+#: is tuned for 1 kHz and oscillates at 250 Hz until the following-error rule trips it
+SLOW_RT = ["--clock", "realtime", "--controller", "pid", "--untuned", "--set", "loop.rate_hz=250",
            "--set", "hardware.master.sync_window_us=3500",
            "--set", "hardware.drive.master_heartbeat_timeout_ms=100",
            "--set", "hardware.nodes.drive.heartbeat_timeout_ms=100",
