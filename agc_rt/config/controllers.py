@@ -29,14 +29,29 @@ def controller_class(kind: str) -> Any:
     return registry.load("controller", kind)
 
 
-def diag_fields(kind: str) -> tuple[str, ...]:
-    """The keys of the kind's ``Step.diag``, in their fixed order (:class:`Controller`)."""
-    return tuple(controller_class(kind).diag_fields)
+def diag_fields(kind: str, options: Mapping[str, Any] | None = None) -> tuple[str, ...]:
+    """The keys of the kind's ``Step.diag``, in their fixed order (:class:`Controller`), with
+    the rejection add-on's when ``options`` switch it on."""
+    own = tuple(controller_class(kind).diag_fields)
+    rejection = _rejection(options or {})
+    return own + tuple(rejection[0].diag_fields_added) if rejection else own
+
+
+def _rejection(options: Mapping[str, Any]) -> tuple[Any, Any] | None:
+    """(wrapper class, its Config) when ``controller.rejection`` switches a feature on."""
+    section = options.get("rejection")
+    if section is None:
+        return None
+    wrapper = registry.load("addon", "rejection")
+    rcfg = build(wrapper.Config, section, "controller.rejection")
+    return (wrapper, rcfg) if rcfg.active else None
 
 
 def config_for(kind: str, options: Mapping[str, Any]) -> Any:
-    """The ``Config`` record a ``kind`` controller is built from. :raises ConfigError:"""
-    return build(controller_class(kind).Config, dict(options), "controller")
+    """The ``Config`` record a ``kind`` controller is built from (the ``rejection`` add-on's
+    section is not the controller's). :raises ConfigError:"""
+    own = {k: v for k, v in options.items() if k != "rejection"}
+    return build(controller_class(kind).Config, own, "controller")
 
 
 def build_controller(cfg: AppConfig, kind: str | None = None,
@@ -49,8 +64,14 @@ def build_controller(cfg: AppConfig, kind: str | None = None,
     if kind is not None:
         cfg = dataclasses.replace(cfg, controller={"kind": kind, kind: dict(options or {})})
     kind = cfg.kind("controller")
-    config = config_for(kind, cfg.options("controller"))
-    return controller_class(kind)(config, cfg.nominal_model, cfg.loop.dt)  # type: ignore[no-any-return]
+    options = dict(cfg.options("controller"))
+    rejection = _rejection(options)
+    config = config_for(kind, options)
+    ctrl = controller_class(kind)(config, cfg.nominal_model, cfg.loop.dt)
+    if rejection is not None:  # wrapped in the disturbance rejection (agc_rt.control.rejection)
+        wrapper, rcfg = rejection
+        return wrapper(ctrl, rcfg, cfg.nominal_model, cfg.loop.dt)  # type: ignore[no-any-return]
+    return ctrl  # type: ignore[no-any-return]
 
 
 def overlay(kind: str) -> dict[str, Any]:
