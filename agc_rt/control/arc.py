@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Literal, NamedTuple
 
 from agc_rt.control import lugre
+from agc_rt.control import estimator
 from agc_rt.control.adaptation import clip, projected_step
 from agc_rt.control.filters import eso_gains
 from agc_rt.errors import ConfigError
@@ -129,8 +130,18 @@ class ArcConfig:
     gamma_h: float = 1.0e7
     h_max: float = 2.0e4  #: [N] projection disk of each harmonic phasor
     roll_speed_min: float = 0.1  #: [rad/s] a smaller or non-finite roll speed: harmonics off
+    #: on-line estimation beside the gradient law (agc_rt.control.estimator): none (as
+    #: published), rls (RLS on the force balance moves sigma0, sigma1, sigma1 + sigma2) or
+    #: composite (both); forgetting factor, filter time [s], initial and largest covariance
+    estimator: Literal["none", "rls", "composite"] = "none"
+    rls_lambda: float = 0.9995
+    rls_tau: float = 0.02
+    rls_p0: float = 1.0
+    rls_pmax: float = 10.0
 
     def __post_init__(self) -> None:
+        _check(0.9 <= self.rls_lambda <= 1.0 and self.rls_tau > 0.0 and 0.0 < self.rls_p0
+               <= self.rls_pmax, "rls_lambda", "rls options out of range", self.rls_lambda)
         for name in ("k1", "eso_omega", "v_eps", "u_max", "eps2", "eps3"):
             v = getattr(self, name)
             _check(_finite(v) and v > 0.0, name, "must be a finite number > 0", v)
@@ -285,6 +296,7 @@ class _ArcLaw:
         self.update = self._make_update()  # type: ignore[method-assign]
         if c.harmonics:  # only then does the loop ask for events (interfaces.ReportsEvents)
             self.events = self._events
+        estimator.attach(self)  # wraps reset/update unless estimator: none
 
     @property
     def bounds(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
