@@ -295,7 +295,10 @@ def request(path: Path | str, message: Mapping[str, Any], timeout: float = 5.0) 
         except OSError as err:
             why = "no agc-run listening" if err.errno == errno.ECONNREFUSED else err.strerror
             raise ControlClientError(f"cannot connect to {path}: {why}") from err
-        sock.sendall(encode(message))
+        try:
+            sock.sendall(encode(message))
+        except (BrokenPipeError, ConnectionResetError):
+            pass  # a refused client is answered and closed before it sends: read the reason
         buf = bytearray()
         while not buf.endswith(b"\n"):
             try:

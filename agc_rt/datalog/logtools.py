@@ -428,6 +428,7 @@ def _recover(scan: LogScan, src: Path, dst: Path, chunk_size: int) -> RecoverRep
             for a in scan.attachments:
                 w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
             w.finish()
+        _check_cycles_decode(tmp, src)
         tmp.replace(dst)
     except OSError as err:
         tmp.unlink(missing_ok=True)
@@ -436,6 +437,22 @@ def _recover(scan: LogScan, src: Path, dst: Path, chunk_size: int) -> RecoverRep
         tmp.unlink(missing_ok=True)
         raise
     return RecoverReport(src, dst, kept, lost, damage_note(scan))
+
+
+def _check_cycles_decode(copy: Path, src: Path) -> None:
+    """Refuse a copy whose cycles this agc_rt cannot decode.
+
+    Metadata records carry no CRC, so a damaged ``run`` record (its schema version, its diag
+    keys) is copied as read; the copy would then be a finished file that no tool can decode,
+    and ``recover`` must not call that a success.
+    """
+    with LogScan(copy) as scan:
+        try:
+            next(cycle_dicts(scan), None)  # the scan reads metadata and channels as it goes
+        except LogFormatError as err:
+            detail = str(err).removeprefix(f"{copy}: ")
+            raise LogFormatError(f"{src}: its records are readable but its cycles are "
+                                 f"not ({detail}); nothing written") from None
 
 
 # ---- export -------------------------------------------------------------------------------------

@@ -12,6 +12,7 @@ from click.testing import CliRunner
 
 from agc_rt.cli import agc_run
 from agc_rt.config import load_tree
+from agc_rt.datalog.reader import LogScan
 from agc_rt.identify.cli import main
 from agc_rt.identify.sequence import IdentifyAborted, Window, run_sequence
 from tests.identify.conftest import NOMINAL_SENSORS, SIM
@@ -112,8 +113,13 @@ def test_fit_rejects_damaged_short_missing_and_foreign_files(default_logs: list[
     damaged = tmp_path / "sweep.mcap"
     shutil.copy(sweep, damaged)
     data = bytearray(damaged.read_bytes())
-    mid = len(data) // 2
-    data[mid:mid + 64] = b"\xff" * 64
+    with LogScan(sweep) as scan:  # inside a chunk's compressed bytes, whatever the log's size
+        list(scan.messages())
+        chunk = scan.chunks[len(scan.chunks) // 2]
+    # opcode, length, start, end, uncompressed size, CRC, compression name, records length
+    records = chunk.offset + 1 + 8 + 8 + 8 + 8 + 4 + 4 + len(chunk.compression) + 8
+    mid = records + chunk.compressed // 2
+    data[mid:mid + min(64, chunk.compressed // 4)] = b"\xff" * min(64, chunk.compressed // 4)
     damaged.write_bytes(bytes(data))
     truncated = tmp_path / "cut.mcap"
     truncated.write_bytes(sweep.read_bytes()[: len(data) // 3])

@@ -19,7 +19,10 @@ from agc_rt.datalog.logtools import cat, doctor, export, info, recover
 from agc_rt.datalog.mcap_sink import McapSink
 from agc_rt.datalog.options import LogConfig
 from agc_rt.datalog.reader import LogScan
+from agc_rt.datalog.schema import LogFormatError
 from tests.replay.logkit import DIAG, record, rewrite
+
+GOLDEN_PID = Path(__file__).resolve().parents[2] / "replay" / "golden" / "step-10um-pid.mcap"
 
 N = 1200
 #: the logged cycle numbers: the loop skipped seq 600 and 601 (an overrun of 2 periods)
@@ -120,6 +123,24 @@ def test_recover_of_a_truncated_log_keeps_every_whole_chunk(log: Path, tmp_path:
     assert {"run", "config"} <= meta and rep.kept["/agc/cycle"] == len(seqs)
     assert "truncated" in (rep.damage or "")
     assert doctor(tmp_path / "r.mcap").ok
+
+
+def test_recover_refuses_a_copy_whose_cycles_cannot_be_decoded(tmp_path: Path) -> None:
+    """A damaged length inside the ``run`` metadata (no CRC guards it) garbles the schema
+    version: recover once copied it and exited 0 with a file no tool could decode (found by
+    tests/fuzz/test_log_damage_fuzz.py)."""
+    data = bytearray(GOLDEN_PID.read_bytes())
+    at = data.find(b"schema_version") + len(b"schema_version") + 1  # the value length's 2nd byte
+    data[at] ^= 4
+    damaged = tmp_path / "d.mcap"
+    damaged.write_bytes(bytes(data))
+    out = tmp_path / "r.mcap"
+    with pytest.raises(LogFormatError, match="records are readable but its cycles are not"):
+        recover(damaged, out)
+    assert not out.exists() and not list(tmp_path.glob("r.mcap*"))
+    res = CliRunner().invoke(agc_log, ["recover", str(damaged), "-o", str(out)])
+    assert res.exit_code == 3 and res.stderr.count("agc-log: error: ") == 1, res.stderr
+    assert recover(GOLDEN_PID, tmp_path / "ok.mcap").kept["/agc/cycle"] == 1000  # whole log: kept
 
 
 def test_a_damaged_chunk_in_the_middle_is_skipped_and_reported(log: Path, tmp_path: Path) -> None:
