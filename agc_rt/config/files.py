@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from agc_rt.config import locations
+import agc_rt.config.locations as locations
 from agc_rt.errors import ConfigError
 
 #: the shipped configuration tree (base.yaml, scenarios/, controller/, site/, bus/): package data

@@ -33,13 +33,13 @@ from drivers.canopen.cia402 import (CW_DISABLE_VOLTAGE, CW_ENABLE_OPERATION, SW_
 from drivers.canopen.emcy import EmcyEvent
 from drivers.canopen.pdo import PdoCodec, int_range
 from drivers.canopen.setup import SdoSession
-from drivers.cia402 import bringup
+import drivers.cia402.bringup as bringup
 from drivers.cia402.link import CyclicLink, FrameTap, LinkStats
 from drivers.layout import READ_SIGNALS, Layout, load_od, pdo_codec
 from drivers.scaling import Scale
 
 if TYPE_CHECKING:
-    from drivers.cia402.plugin import Cia402HardwareConfig
+    from drivers.cia402.options import Cia402HardwareConfig
 
 _NAN = math.nan
 

@@ -8,16 +8,15 @@ simulated device that plays it, shared with ``agc-sim``.
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 import itertools
-from dataclasses import dataclass
 from typing import Any, Callable, Final, Mapping
 
 from agc_rt.config import build
 from agc_rt.errors import ConfigError
-from drivers.canbus import BusConfig, open_bus
+from drivers.canbus import open_bus
 from drivers.cia402.hardware import Cia402Hardware
+from drivers.cia402.options import Cia402HardwareConfig
 from drivers.cia402.link import FrameTap
 from drivers.layout import Layout, load_layout
 
@@ -29,31 +28,6 @@ SIMULATOR: Final = "sim_backend.mill:serve_virtual_bus"
 ROLES_BY_PROFILE: Final = {402: "drive", 406: "encoder", 404: "pressure"}
 
 _sim_channels = itertools.count(1)
-
-
-@dataclass(frozen=True, slots=True)
-class Cia402HardwareConfig:
-    """The ``hardware`` section for ``kind: cia402``. Layout keys override the layout file."""
-
-    bus: BusConfig = BusConfig()
-    layout: str = "mill"  #: configs/bus/NAME.yaml or a path
-    simulate: bool = False  #: run a SimulatedMill behind a virtual bus in this process
-    substeps: int | None = None  #: with simulate: plant integrator sub-steps (as kind sim)
-    fault_reset_on_start: bool = False  #: reset a drive found in FAULT at activate()
-    deactivate_cycles: int = 500  #: SYNC cycles deactivate() may take to stop and disable
-    lockstep_timeout_ms: int = 1000  #: lockstep on a real bus (agc-sim on vcan0): TPDO wait
-    first_sync_timeout_ms: int = 100  #: TPDO wait until each TPDO has come once (first SYNCs)
-    master: dict[str, Any] = dataclasses.field(default_factory=dict)
-    nodes: dict[str, Any] = dataclasses.field(default_factory=dict)
-    drive: dict[str, Any] = dataclasses.field(default_factory=dict)
-    signals: dict[str, Any] = dataclasses.field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        if self.simulate and self.bus.interface != "virtual":
-            raise ConfigError(f"hardware.simulate: the simulated mill needs bus.interface virtual, "
-                              f"got {self.bus.interface!r}")
-        if self.deactivate_cycles < 1:
-            raise ConfigError(f"hardware.deactivate_cycles: must be >= 1, got {self.deactivate_cycles}")
 
 
 def parse(options: Mapping[str, Any]) -> tuple[Cia402HardwareConfig, Layout]:

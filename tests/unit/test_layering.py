@@ -66,9 +66,7 @@ LAW_FORBIDDEN = ("time", "datetime", "os", "io", "sys", "socket", "select", "sel
                  "tempfile", "logging", "random", "can", "canopen", "mcap", "yaml")
 
 #: import circles that exist today and are to be removed (issue 13 item 5); no new ones
-KNOWN_CIRCLES = {
-    frozenset({"drivers.cia402.hardware", "drivers.cia402.plugin"}),  # a TYPE_CHECKING import
-}
+KNOWN_CIRCLES: set[frozenset[str]] = set()
 
 
 @cache
