@@ -65,6 +65,27 @@ def test_version_on_every_command(capsys: pytest.CaptureFixture[str]) -> None:
         assert out.startswith(f"{name} 0.1.0 (")  # version, then git describe or "not a checkout"
 
 
+def test_every_console_script_runs_under_the_exit_code_wrapper(
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each script pyproject.toml installs answers --version the same way (a script outside
+    agc_rt.console.main would have no --version and no exit code 4)."""
+    import importlib
+    import tomllib
+
+    scripts = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml")
+                            .read_text())["project"]["scripts"]
+    assert {"agc-run", "agc-ctl", "agc-opcua", "agc-identify"} <= set(scripts)
+    for name, target in scripts.items():
+        module, _, attr = target.partition(":")
+        script = getattr(importlib.import_module(module), attr)
+        assert not isinstance(script, click.Command), f"{name}: a bare click command, no wrapper"
+        monkeypatch.setattr("sys.argv", [name, "--version"])
+        with pytest.raises(SystemExit) as ex:
+            script()
+        assert ex.value.code == 0, name
+        assert capsys.readouterr().out.startswith(f"{name} 0.1.0 ("), name
+
+
 def test_undocumented_environment_variables_change_nothing(capsys: pytest.CaptureFixture[str],
                                                            monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("AGC_CHECK", "1")  # click's auto_envvar_prefix made this a --check

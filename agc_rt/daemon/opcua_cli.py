@@ -5,7 +5,8 @@
     agc-opcua passwd                                      # prompts; prints the hash for
                                                           # opcua.users.<name>.password
 
-Exit codes: 0 done, 2 usage, 3 the files cannot be written or asyncua is not installed.
+Exit codes: 0 done, 2 usage, 3 the files cannot be written or asyncua is not installed,
+4 internal error (a bug: one line, the traceback at --log-level debug).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from pathlib import Path
 
 import click
 
+from agc_rt import console
 from agc_rt.daemon.opcua_link import hash_password
 
 EXIT_FAILED = 3
@@ -39,8 +41,14 @@ async def make_certs(folder: Path, host: str, app_uri: str) -> list[Path]:
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@console.version_option("agc-opcua")
 def main() -> None:
     """Certificates and password hashes for agc-run's OPC UA server (docs/opcua.md)."""
+
+
+def console_main() -> None:
+    """The ``agc-opcua`` console script: the project's exit codes (an internal error is 4)."""
+    console.main(main, "agc-opcua")
 
 
 @main.command()
