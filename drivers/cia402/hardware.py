@@ -333,12 +333,8 @@ class Cia402Hardware:
     # ---- requests (operator) -----------------------------------------------------------------------
     def request_fault_reset(self) -> None:
         """Reset a drive in FAULT over the next cycles (the 0 -> 1 edge of controlword bit 7).
-        The drive then stays disabled until :meth:`request_enable` (never re-enabled by itself)."""
+        The drive then stays disabled until :meth:`activate` (never re-enabled by itself)."""
         self._reset_request = True
-
-    def request_enable(self) -> None:
-        """Walk the drive to OPERATION ENABLED over the next cycles (non-blocking)."""
-        self._want_enabled = True
 
     # ---- cycle ---------------------------------------------------------------------------------------
     def write(self, cmd: Command, tick: Tick) -> None:
