@@ -20,6 +20,7 @@ from agc_rt.interfaces import (
     FrameSink,
     FrameTap,
     Hardware,
+    LinkReporter,
     Pacer,
     ReferenceSource,
     SyncSource,
@@ -171,6 +172,8 @@ class Assembly:
             "trip_reason": result.trip,
             "log": None if self.log_path is None else str(self.log_path),
             **self.metrics.summary(),
+            **({"link": self.loop.hw.link_report()} if isinstance(self.loop.hw, LinkReporter)
+               else {}),
         }
 
 

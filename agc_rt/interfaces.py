@@ -114,6 +114,14 @@ class EventSource(Protocol):
 
 
 @runtime_checkable
+class LinkReporter(Protocol):
+    """Hardware that counts and measures its link (frames, SYNC period and latency)."""
+
+    def link_report(self) -> dict[str, Any]:
+        """JSON-ready figures of the run so far (the run summary's ``link``)."""
+
+
+@runtime_checkable
 class InstantBus(Protocol):
     """A bus handle whose peer answers every frame before ``send()`` returns (the simulated mill
     in lockstep): with ``never_waits`` an empty receive queue means no frame is coming."""

@@ -40,6 +40,7 @@ class Health(enum.IntFlag):
     BUS_ERROR = 1 << 6  #: the CAN controller reported an error (passive, overrun, send failure)
     BUS_OFF = 1 << 7  #: the CAN controller is bus-off
     SENSOR_FAULT = 1 << 8  #: a sensor flagged its own value invalid (out of range, open circuit)
+    SYNC_LOST = 1 << 9  #: paced by SYNC: none came from its producer for too long
 
 
 STALE_ANY = Health.STALE_POSITION | Health.STALE_PRESSURE | Health.STALE_DRIVE

@@ -12,7 +12,9 @@ The bus is the one the options name, else the config's ``hardware.bus``, so one 
 both sides (``--bus-option key=value`` adds interface arguments). On ``udp_multicast`` the mill
 never hears its own frames back (:class:`drivers.canbus.NoEcho`). ``--record FILE`` writes what
 the mill did at every SYNC (drive state, output, speed, position) when it stops. SIGUSR1 makes
-the drive fault (EMCY 0x2310, FAULT) at once, for fault and reset drills.
+the drive fault (EMCY 0x2310, FAULT) at once, for fault and reset drills. A node the master made
+SYNC producer (0x1005 bit 30, ``hardware.sync.producer: node``) sends the SYNC on the wall clock;
+SIGUSR2 silences that producer while the nodes live on.
 Exit codes: 0 stopped, 2 usage, 3 the bus, config or record file could not be opened,
 4 internal error.
 """
@@ -133,6 +135,8 @@ def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None,
         sys.exit(3)
     # SIGUSR1: the drive faults now (EMCY 0x2310, then FAULT), for fault/reset drills
     signal.signal(signal.SIGUSR1, lambda *_: mill.drive_fault(0x2310))
+    # SIGUSR2: the SYNC producer fails, the nodes live on (a master's lost-SYNC drill)
+    signal.signal(signal.SIGUSR2, lambda *_: mill.silence_sync())
     with mill:
         mill.start()
         ids = ", ".join(f"{n} {i}" for n, i in nodes.items())
@@ -145,7 +149,8 @@ def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None,
         except OSError as err:
             click.echo(f"agc-sim: error: cannot write the record {record}: {err}", err=True)
             sys.exit(3)
-    click.echo(f"agc-sim: stopped after {mill.sync_count} SYNCs", err=True)
+    produced = f" ({mill.syncs_produced} produced here)" if mill.syncs_produced else ""
+    click.echo(f"agc-sim: stopped after {mill.sync_count} SYNCs{produced}", err=True)
 
 
 def console_main() -> None:

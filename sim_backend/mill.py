@@ -24,6 +24,12 @@ Two ways to run it (docs/can.md 5):
 * **Threaded** (:meth:`start`; ``agc-sim`` on vcan0, any master that is not ours): a thread
   blocks on the bus and serves frames as they arrive.
 
+**SYNC producer** (threaded mode): a node whose 0x1005 has bit 30 set (the master writes it at
+bring-up when it wants the node to produce the SYNC) sends SYNC every 0x1006 on the monotonic
+clock, in PRE-OPERATIONAL and OPERATIONAL, and acts on its own SYNC as on any other (a sender
+never receives its own frame back). :meth:`SimulatedMill.silence_sync` stops it, as a
+producer that fails while the node lives on.
+
 ``clock="sync"`` (default) runs the simulation clock on the SYNC: t_k = k x period, and
 heartbeats and faults follow it, so a run is the same however fast it goes. ``clock="wall"``
 takes heartbeat and fault times from the monotonic clock (a master that stalls is noticed even
@@ -50,6 +56,7 @@ from sim_backend.plant import PumpCylinderPlant
 from sim_backend.sensors import SensorParams, Sensors
 
 SYNC_COB = 0x080
+SYNC_PRODUCER_BIT = 1 << 30  #: 0x1005 bit 30 (CiA 301): this node produces the SYNC
 #: socketcan error-frame classes (linux/can/error.h) the mill can report
 CAN_ERR_BUSOFF, CAN_ERR_RESTARTED = 0x040, 0x100
 
@@ -178,6 +185,9 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
         self._stop = threading.Event()
         self._t0_wall = time.monotonic()
         self._extra_buses: list[can.BusABC] = []
+        self._next_sync: float | None = None  #: monotonic deadline of the SYNC we produce
+        self.sync_silenced = False  #: the SYNC producer has failed (silence_sync)
+        self.syncs_produced = 0
         if self.drive is not None:
             # The drive was holding the cylinder before the master connected: its target is the
             # holding speed (in-process SimHardware starts the same way).
@@ -250,7 +260,11 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            msg = self.bus.recv(0.005 if self.clock == "wall" else 0.05)
+            timeout = 0.005 if self.clock == "wall" else 0.05
+            wait = self._produce_sync_if_due()
+            if wait is not None:
+                timeout = min(timeout, wait)
+            msg = self.bus.recv(timeout)
             with self._lock:
                 if msg is not None:
                     self.on_frame(msg)
@@ -258,6 +272,44 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
                     self._wall_tick()
                     if self.free_run:
                         self._free_steps()
+
+    def sync_period(self) -> float | None:
+        """[s] the period of the SYNC this mill produces: a node's 0x1005 has bit 30 (CiA 301)
+        and it may send (pre-operational or operational); None: it produces none."""
+        if self.sync_silenced:
+            return None
+        for node in self.nodes:
+            if node.nmt in (Nmt.PRE_OPERATIONAL, Nmt.OPERATIONAL) and node.has(0x1005) \
+                    and int(node.param(0x1005)) & SYNC_PRODUCER_BIT:
+                us = node.param(0x1006)
+                return us * 1e-6 if us > 0 else None
+        return None
+
+    def _produce_sync_if_due(self) -> float | None:
+        """Produce the SYNC when it is due (absolute deadlines on the monotonic clock; periods
+        already gone are skipped, the phase kept). Returns [s] until the next one, or None."""
+        period = self.sync_period()
+        if period is None:
+            self._next_sync = None
+            return None
+        now = time.monotonic()
+        if self._next_sync is None:
+            self._next_sync = now + period
+        if now < self._next_sync:
+            return self._next_sync - now
+        with self._lock:
+            blocked = self._check_bus_off()
+            if not blocked:
+                self._send(SYNC_COB, b"")
+            self.syncs_produced += 1
+            self._on_sync(blocked=blocked)  # a node acts on the SYNC it sends, too
+        late = time.monotonic() - self._next_sync
+        self._next_sync += period * (1 + int(late // period))
+        return max(0.0, self._next_sync - time.monotonic())
+
+    def silence_sync(self) -> None:
+        """The SYNC producer fails (the node itself lives on): no more SYNC from this mill."""
+        self.sync_silenced = True
 
     def _wall_tick(self) -> None:
         t = self.now()

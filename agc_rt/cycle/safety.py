@@ -44,6 +44,7 @@ class Rule(enum.Enum):
 
     BUS_OFF = "bus_off"
     HEARTBEAT_LOST = "heartbeat_lost"
+    SYNC_LOST = "sync_lost"
     EMCY = "emcy"
     DRIVE_FAULT = "drive_fault"
     DRIVE_NOT_ENABLED = "drive_not_enabled"
@@ -73,6 +74,7 @@ class Rule(enum.Enum):
 REACTIONS: dict[Rule, Reaction] = {
     Rule.BUS_OFF: Reaction.DISABLE,
     Rule.HEARTBEAT_LOST: Reaction.DISABLE,
+    Rule.SYNC_LOST: Reaction.DISABLE,
     Rule.EMCY: Reaction.DISABLE,
     Rule.DRIVE_FAULT: Reaction.DISABLE,
     Rule.DRIVE_NOT_ENABLED: Reaction.DISABLE,
@@ -124,7 +126,9 @@ _BAD_FRAME = int(Health.BAD_FRAME)
 #: health facts that are findings by themselves (anything else is only counted)
 _BUS_OFF, _HEARTBEAT_LOST = int(Health.BUS_OFF), int(Health.HEARTBEAT_LOST)
 _EMCY, _SENSOR_FAULT = int(Health.EMCY), int(Health.SENSOR_FAULT)
-_ALARM_MASK = int(Health.BUS_OFF | Health.HEARTBEAT_LOST | Health.EMCY | Health.SENSOR_FAULT)
+_SYNC_LOST = int(Health.SYNC_LOST)
+_ALARM_MASK = int(Health.BUS_OFF | Health.HEARTBEAT_LOST | Health.SYNC_LOST | Health.EMCY
+                  | Health.SENSOR_FAULT)
 
 
 @dataclass(frozen=True, slots=True)
@@ -186,6 +190,9 @@ class Supervisor:
                 return Finding(Rule.BUS_OFF, "bus-off")
             if health & _HEARTBEAT_LOST:
                 return Finding(Rule.HEARTBEAT_LOST, "heartbeat lost")
+            if health & _SYNC_LOST:
+                return Finding(Rule.SYNC_LOST, "SYNC lost: none from its producer for "
+                               "hardware.sync.lost_periods periods")
             if health & _EMCY:
                 return Finding(Rule.EMCY, f"emergency message (EMCY 0x{meas.emcy_code:04X})")
         drive = meas.drive

@@ -2,7 +2,8 @@
 
 NMT reset communication per node and wait for each boot-up; NMT pre-operational; then, through
 the canopen library (:class:`drivers.canopen.setup.SdoSession`), per node: device type, 0x1006,
-0x1007, 0x1017, the layout's extra objects and every PDO's COB-ID, transmission type and map;
+0x1007, 0x1017, the layout's extra objects and every PDO's COB-ID, transmission type and map
+(paced by SYNC also 0x1005, the SYNC producer);
 for the drive also its consumer heartbeat on the master (0x1016), mode of operation (CSV, PV as
 fallback), interpolation period, abort-connection, quick-stop and fault-reaction options, speed
 and ramp limits. Every write is read back; a node that answers wrongly is a HardwareError that
@@ -138,6 +139,19 @@ def configure_drive(s: SdoSession, layout: Layout, dt: float, velocity_unit: flo
     return mode
 
 
+#: 0x1005 bit 30: the node produces the SYNC (CiA 301 7.5.2.6); the low bits are its COB-ID
+SYNC_PRODUCER_BIT = 1 << 30
+
+
+def assign_sync_producer(s: SdoSession, layout: Layout, producer: str | None) -> None:
+    """Paced by SYNC: 0x1005 on every node, so that exactly ``producer`` produces the SYNC
+    (at its 0x1006 period, written before), or none does (None: the master produces it). The
+    producer starts at once, in PRE-OPERATIONAL already, as CiA 301 has it."""
+    for name in layout.nodes:
+        value = od.SYNC_COB | (SYNC_PRODUCER_BIT if name == producer else 0)
+        s.write(name, od.COB_ID_SYNC, 0, value)
+
+
 def enable_by_sdo(s: SdoSession, layout: Layout, fault_reset: bool) -> tuple[int, DriveState, int]:
     """Walk the drive to OPERATION ENABLED by SDO, one transition per round trip (bounded by
     ``enable_timeout_ms``). Returns (statusword, state, the drive's own target velocity).
@@ -192,4 +206,4 @@ def _never_waits(bus: can.BusABC) -> bool:
 
 
 __all__ = ["reset_nodes", "start_nodes", "configure_node", "configure_drive", "enable_by_sdo",
-           "interpolation_period"]
+           "assign_sync_producer", "interpolation_period"]

@@ -12,6 +12,14 @@ heartbeat when due, sends SYNC(k) and collects the synchronous TPDOs of SYNC(k) 
 or the window (0x1007) closes, then turns them into a :class:`Measurement` in SI units. A missing
 or malformed frame is stale data and a health flag, never an exception; the supervisor
 (agc_rt.cycle.safety) judges the facts.
+
+Paced by SYNC (``loop.pacer: hardware`` in real time, docs/can.md 8): the master sends no SYNC
+in ``read``. The SYNC comes from a producer (``hardware.sync.producer``): the master's own
+``send_periodic`` task, or a node the master made producer by 0x1005 bit 30 at bring-up.
+:meth:`Cia402Hardware.wait_sync` (the loop's pacer) blocks until it arrives and opens its window;
+``read`` collects the TPDOs until the window after that SYNC closes. No SYNC for
+``hardware.sync.lost_periods`` periods is ``Health.SYNC_LOST`` (a trip); the shutdown after it
+sends its own SYNCs when the producer stays silent.
 """
 
 from __future__ import annotations
@@ -25,8 +33,8 @@ import can
 import canopen
 
 from agc_rt.errors import CommTimeout, ConfigError, DriveFault, HardwareError
-from agc_rt.types import Command, DriveState, Health, Measurement, Tick
-from drivers.canbus import open_bus
+from agc_rt.types import Command, DriveState, Health, Measurement, SyncEvent, Tick
+from drivers.canbus import BusConfig, open_bus
 from drivers.canopen import od
 from drivers.canopen.cia402 import (CW_DISABLE_VOLTAGE, CW_ENABLE_OPERATION, SW_CSV_FOLLOWS, Goal,
                                     OpMode, next_controlword, decode_statusword)
@@ -55,14 +63,28 @@ class Cia402Hardware:
         configured interface; the simulator supplies its lockstep handles).
     :param simulator: a factory for the simulated mill, started in :meth:`configure`.
     :param frame_tap: called for every frame of the cycle path.
+    :param sync_paced: real time paced by the SYNC of ``config.sync.producer`` (the loop's
+        pacer calls :meth:`wait_sync`); False: ``read`` sends each SYNC itself.
     """
 
     def __init__(self, layout: Layout, config: Cia402HardwareConfig, dt: float, *,
                  paced: bool = True,
                  bus_factory: Callable[[bool], can.BusABC] | None = None,
                  simulator: Callable[[], Any] | None = None,
-                 frame_tap: FrameTap | None = None) -> None:
+                 frame_tap: FrameTap | None = None, sync_paced: bool = False) -> None:
         self.layout, self.config, self.dt, self.paced = layout, config, dt, paced
+        self.sync_paced = sync_paced and paced
+        sync = config.sync
+        #: the node made SYNC producer at bring-up (None: the master produces, or sends each SYNC)
+        self.sync_node: str | None = None
+        if self.sync_paced and sync.producer == "node":
+            self.sync_node = sync.node or layout.drive.node
+            if self.sync_node not in layout.nodes:
+                raise ConfigError(f"hardware.sync.node: no node {self.sync_node!r} in the layout "
+                                  f"(nodes: {', '.join(layout.nodes)})")
+        self._sync_lost_after = sync.lost_periods * dt
+        self._t_sync = 0.0  #: monotonic time of the last SYNC the cycle woke on
+        self._fallback_sync = False  #: the producer is silent: the shutdown sends its own SYNCs
         self._bus_factory = bus_factory
         self._simulator_factory = simulator
         self.simulator: Any = None
@@ -82,7 +104,7 @@ class Cia402Hardware:
         # in lockstep on a real bus (another process simulates) it waits generously instead
         window = layout.master.sync_window_us * 1e-6 if paced else config.lockstep_timeout_ms * 1e-3
         self.link = CyclicLink(layout, self._codecs, window, config.first_sync_timeout_ms * 1e-3,
-                               frame_tap)
+                               frame_tap, sync_paced=self.sync_paced)
         self._rpdo: PdoCodec | None = None
         for (name, kind, num), codec in self._codecs.items():
             if kind == "rpdo" and "controlword" in codec.signals:
@@ -155,6 +177,8 @@ class Cia402Hardware:
         self._reset_request = False
         self._t = 0.0
         self._seq = -1
+        self._t_sync = time.monotonic()
+        self._fallback_sync = False
 
     # ---- lifecycle ----------------------------------------------------------------------------------
     def _open(self, wait: bool, can_ids: list[int] | None) -> can.BusABC:
@@ -169,15 +193,13 @@ class Cia402Hardware:
         """
         self._close_session()
         link = self.link
-        if link.bus is not None:  # configured before: start over on fresh handles
-            link.stop_heartbeat()
-            link.bus.shutdown()
-            link.bus = None
+        link.close_buses()  # configured before: start over on fresh handles
         self.configured = False
         try:
             if self._simulator_factory is not None and self.simulator is None:
                 self.simulator = self._simulator_factory()
-                self._bus_factory = self.simulator.lockstep_bus
+                self._bus_factory = (self._threaded_simulator() if self.sync_paced
+                                     else self.simulator.lockstep_bus)
                 # ground truth for the run's metrics only (Measurement.x_true), never for control
                 self._truth = self.simulator.true_position
             link.bus = self._open(False, link.cycle_ids())
@@ -189,15 +211,32 @@ class Cia402Hardware:
                                               self.dt, velocity_unit, link.events)
                 if mode is not None:
                     self.mode = mode
+            if self.sync_paced:
+                bringup.assign_sync_producer(self._session, self.layout, self.sync_node)
             bringup.start_nodes(link, self.layout)
-            if self.paced and self.simulator is None:
-                link.start_heartbeat()  # a real bus in real time: independent of the cycle
+            if self.paced and (self.simulator is None or self.sync_paced):
+                # a bus with a peer of its own timing, in real time: what is scheduled goes out
+                # independent of the cycle, from a handle of its own
+                link.scheduler_bus = self._open(False, [])
+                link.start_heartbeat()
+                if self.sync_paced and self.sync_node is None:
+                    link.start_sync(self.dt, kernel_timer=self.config.bus.interface == "socketcan")
             link.flush()
         except BaseException:
             self.close()
             raise
         self._reset_cycle_state()
         self.configured = True
+
+    def _threaded_simulator(self) -> Callable[[bool], can.BusABC]:
+        """Paced by SYNC in process: the simulated mill serves its virtual channel from its own
+        thread, as agc-sim does on a real bus, and the master opens plain handles on it (the
+        lockstep handle answers inside send(): there would be no SYNC to wait for)."""
+        sim = self.simulator
+        assert sim is not None
+        sim.start()
+        bus = BusConfig("virtual", sim.bus.channel_id)
+        return lambda wait: open_bus(bus)
 
     def _open_session(self) -> SdoSession:
         nodes = {name: (spec.node_id, self.dictionaries[name])
@@ -265,7 +304,12 @@ class Cia402Hardware:
         state = self._drive_state
         for _ in range(cycles):
             tick = Tick(self._seq + 1, self._t + dt, dt)
-            if self.paced:
+            if self.sync_paced:
+                if not self.wait_sync(self._sync_lost_after):
+                    self._want_enabled = False
+                    raise CommTimeout(f"no SYNC from its producer for {self._sync_lost_after * 1e3:.0f} ms "
+                                      f"while enabling node {nid} ({name})")
+            elif self.paced:
                 self.link.wait_until(t_next, self._t)
                 t_next += dt
             self._send_rpdo(self._controlword(Goal.ENABLED), 0, tick.t)
@@ -294,12 +338,26 @@ class Cia402Hardware:
         if self.link.bus is None:
             return
         dt = self.dt
-        t_next = time.monotonic() + dt
+        try:
+            self._stop_cycles(dt, time.monotonic() + dt)
+        finally:
+            self._fallback_sync = False
+
+    def _stop_cycles(self, dt: float, t_next: float) -> None:
+        """deactivate()'s SYNC cycles: paced by the producer's SYNC while it comes; once it is
+        silent for ``hardware.sync.lost_periods``, by the master's own deadlines and SYNCs (a
+        quick stop needs the cycle)."""
         meas = None
         for _ in range(self.config.deactivate_cycles):
             seq = self._seq + 1
             tick = Tick(seq, self._t + dt if self._seq >= 0 else 0.0, dt)
-            if self.paced:
+            if self.sync_paced and not self._fallback_sync:
+                if not self.wait_sync(self._sync_lost_after):
+                    self._fallback_sync = True
+                    t_next = time.monotonic() + dt
+                    self.link.event(self._t, "no SYNC from its producer: the master sends the "
+                                    "SYNCs of the drive's shutdown itself")
+            elif self.paced:
                 self.link.wait_until(t_next, self._t)
                 t_next += dt
             stopped = abs(self._value("omega")) <= self._threshold
@@ -318,11 +376,7 @@ class Cia402Hardware:
 
     def close(self) -> None:
         self._close_session()
-        link = self.link
-        if link.bus is not None:
-            link.stop_heartbeat()
-            link.bus.shutdown()
-            link.bus = None
+        self.link.close_buses()
         if self.simulator is not None:
             self.simulator.close()
             self.simulator = None
@@ -331,6 +385,31 @@ class Cia402Hardware:
         self.configured = False
 
     # ---- requests (operator) -----------------------------------------------------------------------
+    # ---- paced by SYNC (agc_rt.interfaces.SyncSource) ----------------------------------------------
+    def wait_sync(self, timeout: float) -> SyncEvent | None:
+        """Block until the producer's next SYNC (handling every other frame meanwhile) and open
+        its window; None if none came within ``timeout`` [s]. The event's time is the
+        interface's receive timestamp of the SYNC."""
+        link = self.link
+        if link.bus is None:
+            time.sleep(timeout)
+            return None
+        link.drain_scheduler()
+        if not link.wait_sync(timeout, self._t):
+            return None
+        self._t_sync = time.monotonic()
+        stamp = link.sync_stamp
+        return SyncEvent(stamp, max(0.0, time.time() - stamp))
+
+    def link_report(self) -> dict[str, Any]:
+        """What the link counted and measured (:class:`agc_rt.interfaces.LinkReporter`)."""
+        st = self.link.stats
+        producer = f"node {self.sync_node}" if self.sync_node else self.link.sync_producer
+        return {"sync_producer": producer, "sync_window_us": self.layout.master.sync_window_us,
+                "cycles": st.cycles, "frames_tx": st.tx, "frames_rx": st.rx,
+                "tpdo_missing": st.missing, "tpdo_late": st.late, "bad_frames": st.bad,
+                "error_frames": st.error_frames, **self.link.timing.summary()}
+
     def request_fault_reset(self) -> None:
         """Reset a drive in FAULT over the next cycles (the 0 -> 1 edge of controlword bit 7).
         The drive then stays disabled until :meth:`activate` (never re-enabled by itself)."""
@@ -386,6 +465,14 @@ class Cia402Hardware:
         if not link.armed:
             link.monitor.arm(t)
             link.armed = True
+            link.timing.restart()
+        if self.sync_paced and not self._fallback_sync:
+            # the pacer's wait_sync() received the SYNC and opened its window (or none came)
+            if link.window_open:
+                link.collect(bus, t, link.window_deadline())
+            self._rpdo_sent = False
+            link.stats.cycles += 1
+            return self._measurement(t)
         link.drain(t)
         link.heartbeat_if_due(t)
         if not self._rpdo_sent:
@@ -428,6 +515,8 @@ class Cia402Hardware:
             health |= Health.SENSOR_FAULT
         if link.monitor.lost(t):
             health |= Health.HEARTBEAT_LOST
+        if self.sync_paced and time.monotonic() - self._t_sync > self._sync_lost_after:
+            health |= Health.SYNC_LOST
         truth = self._truth
         return Measurement(t, x, p_a, p_b, omega, self._drive_state, age, health, link.emcy_code,
                            truth() if truth is not None else _NAN)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import enum
 import math
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -41,13 +42,15 @@ class FrameKind(enum.Enum):
     TPDO = enum.auto()  #: an expected synchronous TPDO (the object is its :class:`TpdoSlot`)
     EMCY = enum.auto()  #: a node's emergency message (the object is the node id)
     HEARTBEAT = enum.auto()  #: a node's heartbeat or boot-up (the object is the node id)
+    SYNC = enum.auto()  #: the SYNC of the next cycle (paced by SYNC: from its producer)
+    OWN = enum.auto()  #: the master's own scheduled frame, back from the scheduler's handle
 
 
 class TpdoSlot:
     """One expected synchronous TPDO: its codec, where its values go, and its freshness."""
 
     __slots__ = ("name", "node_id", "codec", "index", "flags", "fresh", "values", "t_fresh",
-                 "missing", "bad", "late", "duplicate")
+                 "stamp", "missing", "bad", "late", "duplicate")
 
     def __init__(self, name: str, node_id: int, codec: PdoCodec, index: dict[str, int]) -> None:
         self.name, self.node_id, self.codec = name, node_id, codec
@@ -59,6 +62,7 @@ class TpdoSlot:
         self.fresh = False
         self.values: tuple[Any, ...] | None = None
         self.t_fresh = -math.inf
+        self.stamp = math.nan  #: [s] the interface's receive time of the fresh value
         self.missing = self.bad = self.late = self.duplicate = 0
 
 
@@ -82,6 +86,84 @@ class LinkStats:
     saturated: int = 0  #: commands clipped to the target velocity's integer range
 
 
+class SyncProducer:
+    """The master's SYNC on a bus without a kernel timer: a thread on absolute deadlines that
+    skips periods already gone (keeping the phase) instead of bursting to catch up, as
+    python-can's thread-based ``send_periodic`` does after a stall. Same ``stop()`` as a
+    send_periodic task."""
+
+    def __init__(self, bus: can.BusABC, msg: can.Message, period: float) -> None:
+        self.bus, self.msg, self.period = bus, msg, period
+        self.skipped = 0  #: periods not sent because the thread woke too late
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="SYNC producer", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        period, due = self.period, time.monotonic()
+        while not self._stop.is_set():
+            try:
+                self.bus.send(self.msg)
+            except (can.CanError, OSError):
+                pass  # the cycle sees the missing SYNC; a send error is the bus's to report
+            due += period
+            late = time.monotonic() - due
+            if late > 0.0:
+                missed = int(late // period) + 1
+                self.skipped += missed
+                due += missed * period
+            self._stop.wait(max(0.0, due - time.monotonic()))
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(1.0)
+
+
+_TIMING_KEEP: Final = 1 << 16  #: samples kept per timing series (the newest)
+
+
+def percentiles_us(samples: deque[float] | list[float]) -> dict[str, float | int]:
+    """n, p50, p99 and max of ``samples`` [s], in microseconds (NaN when there are none)."""
+    s = sorted(samples)
+    n = len(s)
+    if not n:
+        return {"n": 0, "p50": math.nan, "p99": math.nan, "max": math.nan}
+    return {"n": n, "p50": s[n // 2] * 1e6, "p99": s[min(n - 1, int(0.99 * n))] * 1e6,
+            "max": s[-1] * 1e6}
+
+
+class SyncTiming:
+    """What the SYNCs and their answers took, on the interface's own frame timestamps (kernel
+    receive times on socketcan and udp_multicast): the SYNC period and the latency from a SYNC
+    to the last TPDO that answered it (cycles where every TPDO came). The newest
+    ``_TIMING_KEEP`` of each are kept."""
+
+    def __init__(self) -> None:
+        self.period: deque[float] = deque(maxlen=_TIMING_KEEP)
+        self.latency: deque[float] = deque(maxlen=_TIMING_KEEP)
+        self.syncs = 0  #: SYNCs seen (received, or sent by the master's cycle)
+        self.superseded = 0  #: SYNCs whose cycle was skipped: a newer one was already queued
+        self.timeouts = 0  #: waits for a SYNC that ended with none
+        self.t_last = math.nan
+
+    def restart(self) -> None:
+        """Forget what bring-up saw (the cycle starts now); the last SYNC's time stays."""
+        self.period.clear()
+        self.latency.clear()
+        self.syncs = self.superseded = self.timeouts = 0
+
+    def sync(self, stamp: float) -> None:
+        if stamp - self.t_last > 0.0:  # NaN before the first
+            self.period.append(stamp - self.t_last)
+        self.t_last = stamp
+        self.syncs += 1
+
+    def summary(self) -> dict[str, object]:
+        return {"syncs": self.syncs, "superseded": self.superseded, "timeouts": self.timeouts,
+                "period_us": percentiles_us(self.period),
+                "sync_to_last_tpdo_us": percentiles_us(self.latency)}
+
+
 class CyclicLink:
     """The cycle path of the layout's bus.
 
@@ -90,14 +172,20 @@ class CyclicLink:
     :param window: [s] how long :meth:`collect` waits for the TPDOs of one SYNC.
     :param first_window: [s] the wait until every TPDO has been received once.
     :param frame_tap: called for every frame of the cycle path.
+    :param sync_paced: the SYNC comes from a producer (``loop.pacer: hardware``): received
+        SYNCs open the cycle's window (:meth:`wait_sync`).
     """
 
     def __init__(self, layout: Layout, codecs: Mapping[tuple[str, str, int], PdoCodec],
                  window: float, first_window: float = 0.0,
-                 frame_tap: FrameTap | None = None) -> None:
+                 frame_tap: FrameTap | None = None, sync_paced: bool = False) -> None:
         self.window, self.first_window = window, first_window
         self.frame_tap = frame_tap
         self.bus: can.BusABC | None = None
+        #: a second handle that only sends what is scheduled (master heartbeat, the master's
+        #: SYNC): its frames reach :attr:`bus` as any node's do, with the interface's timestamp
+        self.scheduler_bus: can.BusABC | None = None
+        self.timing = SyncTiming()
         self.stats = LinkStats()
         self.events: deque[tuple[float, str]] = deque(maxlen=256)  #: (t, text), newest last
         self.tpdos: list[TpdoSlot] = []
@@ -119,11 +207,17 @@ class CyclicLink:
         self.n_expected = len(self.tpdos)
         m = layout.master
         self._hb_cob = od.HEARTBEAT_BASE + m.node_id
+        self.dispatch[self._hb_cob] = (FrameKind.OWN, None)
+        if sync_paced:
+            self.dispatch[od.SYNC_COB] = (FrameKind.SYNC, None)
+        self.own_sync = False  #: the SYNCs received are the master's (its scheduler sends them)
+        self.sync_producer = "master (each read)" if not sync_paced else "none"  #: for reports
         self._hb_data = heartbeat_frame(NmtState.OPERATIONAL)
         self.monitor = HeartbeatMonitor({spec.node_id: spec.heartbeat_timeout_ms * 1e-3
                                          for spec in layout.nodes.values()})
         self._producer = HeartbeatProducer(m.heartbeat_ms * 1e-3)
         self._hb_task: can.broadcastmanager.CyclicSendTaskABC | None = None
+        self._sync_task: can.broadcastmanager.CyclicSendTaskABC | SyncProducer | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -137,12 +231,16 @@ class CyclicLink:
         self.t_frame = -math.inf  #: [s] log time of the last frame tapped
         self.collecting = 0
         self.primed = False  #: every expected TPDO has been received once
+        self.sync_stamp = math.nan  #: [s] interface time of the SYNC of the open window
+        self.window_open = False  #: a SYNC opened a window that no read has closed yet
+        self._window_mono = 0.0  #: monotonic time that SYNC corresponds to
+        self.pending_sync: can.Message | None = None  #: a SYNC that came during another wait
         for slot in self.tpdos:
             slot.fresh, slot.values, slot.t_fresh = False, None, -math.inf
 
     def cycle_ids(self) -> list[int]:
         """The COB-IDs the cycle path consumes (SYNC first), for the bus's receive filters."""
-        return [od.SYNC_COB] + list(self.dispatch)
+        return [od.SYNC_COB] + [i for i in self.dispatch if i != od.SYNC_COB]
 
     # ---- one cycle ----------------------------------------------------------------------------------
     def heartbeat_if_due(self, t: float) -> None:
@@ -153,34 +251,109 @@ class CyclicLink:
     def start_heartbeat(self) -> None:
         """Produce the master heartbeat with ``send_periodic`` from now on, whatever the cycle
         does (kernel-timed by the broadcast manager on socketcan, a python-can thread
-        elsewhere). In lockstep the cycle produces it on virtual time instead."""
-        bus = self.bus
+        elsewhere), on :attr:`scheduler_bus`. In lockstep the cycle produces it on virtual time
+        instead."""
+        bus = self.scheduler_bus
         assert bus is not None
         if self._hb_task is None and self._producer.period > 0.0:
             msg = can.Message(arbitration_id=self._hb_cob, data=self._hb_data, is_extended_id=False)
             self._hb_task = bus.send_periodic(msg, self._producer.period)
 
-    def stop_heartbeat(self) -> None:
-        if self._hb_task is not None:
-            self._hb_task.stop()
-            self._hb_task = None
+    def start_sync(self, period: float, kernel_timer: bool) -> None:
+        """The master is the SYNC producer: SYNC every ``period`` [s] from
+        :attr:`scheduler_bus`, by ``send_periodic`` where that is a kernel timer (CAN_BCM on
+        socketcan), else by a :class:`SyncProducer` thread. The cycle wakes on these SYNCs as
+        it would on any other producer's."""
+        bus = self.scheduler_bus
+        assert bus is not None
+        if self._sync_task is None:
+            msg = can.Message(arbitration_id=od.SYNC_COB, data=b"", is_extended_id=False)
+            self._sync_task = (bus.send_periodic(msg, period) if kernel_timer
+                               else SyncProducer(bus, msg, period))
+            self.own_sync = True
+            self.sync_producer = "master (kernel CAN_BCM timer)" if kernel_timer else "master (thread)"
 
-    def open_window(self) -> None:
-        """Every expected TPDO is outstanding again (just before SYNC goes out)."""
+    def stop_heartbeat(self) -> None:
+        """Stop everything scheduled (the heartbeat and the master's SYNC)."""
+        for task in (self._hb_task, self._sync_task):
+            if task is not None:
+                task.stop()
+        self._hb_task = self._sync_task = None
+
+    def close_buses(self) -> None:
+        """Stop the scheduled frames and shut both handles."""
+        self.stop_heartbeat()
+        for bus in (self.scheduler_bus, self.bus):
+            if bus is not None:
+                bus.shutdown()
+        self.bus = self.scheduler_bus = None
+
+    def drain_scheduler(self) -> None:
+        """Discard what the scheduler's handle received (it only sends; its queue must not grow)."""
+        bus = self.scheduler_bus
+        if bus is not None:
+            while bus.recv(0.0) is not None:
+                pass
+
+    def open_window(self, stamp: float | None = None) -> None:
+        """Every expected TPDO is outstanding again: just before the master sends SYNC, or
+        when a producer's SYNC (interface time ``stamp``) has been received."""
         for slot in self.tpdos:
             slot.fresh = False
         self.collecting = self.n_expected
+        now = time.time()
+        self.sync_stamp = now if stamp is None or not stamp > 0.0 else stamp
+        self._window_mono = time.monotonic() - max(0.0, now - self.sync_stamp)
+        self.window_open = True
+        self.timing.sync(self.sync_stamp)
 
-    def collect(self, bus: can.BusABC, t: float) -> None:
-        """Receive until every expected TPDO is in or the window closes. Until every TPDO has
-        been heard from once, the window is :attr:`first_window` (a device's first answer
-        after NMT start may be slow; without any value the loop could only trip)."""
-        window = self.window
+    def wait_sync(self, timeout: float, t: float) -> bool:
+        """Paced by SYNC: handle frames (at log time ``t``) until a SYNC comes or ``timeout``
+        [s] passes, then what is queued already. The newest queued SYNC opens the window (an
+        older one's cycle is lost: counted as superseded). False: no SYNC came."""
+        bus = self.bus
+        assert bus is not None
+        deadline = time.monotonic() + timeout
+        synced = False
+        recv = bus.recv
+        while True:
+            sync = self.pending_sync
+            if sync is not None:
+                self.pending_sync = None
+                if synced and self.armed:
+                    self.timing.superseded += 1
+                self.open_window(sync.timestamp)
+                synced = True
+            remaining = 0.0 if synced else deadline - time.monotonic()
+            msg = recv(remaining if remaining > 0.0 else 0.0)
+            if msg is None:
+                if synced:
+                    return True
+                if time.monotonic() >= deadline:
+                    self.timing.timeouts += 1
+                    return False
+                continue
+            self.on_frame(msg, t, synced)
+
+    def window_deadline(self) -> float:
+        """[perf_counter s] when the open window closes: the SYNC window after its SYNC."""
+        return time.perf_counter() + (self._window_mono + self._window() - time.monotonic())
+
+    def _window(self) -> float:
+        """[s] this cycle's window: until every TPDO has been heard from once it is
+        :attr:`first_window` (a device's first answer after NMT start may be slow; without
+        any value the loop could only trip)."""
         if not self.primed:
             self.primed = all(slot.values is not None for slot in self.tpdos)
             if not self.primed:
-                window = max(window, self.first_window)
-        deadline = time.perf_counter() + window
+                return max(self.window, self.first_window)
+        return self.window
+
+    def collect(self, bus: can.BusABC, t: float, deadline: float | None = None) -> None:
+        """Receive until every expected TPDO is in, the window closes (at ``deadline``,
+        perf_counter; default the window from now) or the next SYNC comes."""
+        if deadline is None:
+            deadline = time.perf_counter() + self._window()
         recv = bus.recv
         while self.collecting > 0:
             remaining = deadline - time.perf_counter()
@@ -188,6 +361,8 @@ class CyclicLink:
             if msg is None:
                 break
             self.on_frame(msg, t, True)
+            if self.pending_sync is not None:
+                break  # the next cycle's SYNC: this window is over
         self.collecting = 0
 
     def drain(self, t: float) -> None:
@@ -225,6 +400,7 @@ class CyclicLink:
         if self.bus_off:
             health |= Health.BUS_OFF
         age = 0.0
+        last = -math.inf
         for slot in self.tpdos:
             if not slot.fresh:
                 slot.missing += 1
@@ -233,6 +409,11 @@ class CyclicLink:
                 a = t - slot.t_fresh
                 if a > age:
                     age = a
+            elif slot.stamp > last:
+                last = slot.stamp
+        if self.window_open and age == 0.0 and last > -math.inf:
+            self.timing.latency.append(last - self.sync_stamp)
+        self.window_open = False
         return health, age
 
     # ---- sending ------------------------------------------------------------------------------------
@@ -297,18 +478,22 @@ class CyclicLink:
         data = bytes(msg.data)
         st.rx += 1
         st.rx_bytes += len(data)
+        kind, obj = entry
         tap = self.frame_tap
         if tap is not None:
-            tap(self.stamp(t), cob, data, False)
-        kind, obj = entry
+            own = kind is FrameKind.OWN or (kind is FrameKind.SYNC and self.own_sync)
+            tap(self.stamp(t), cob, data, own)
         if kind is FrameKind.TPDO:
-            self._on_tpdo(obj, data, t, in_window)
+            self._on_tpdo(obj, data, t, in_window, msg.timestamp)
         elif kind is FrameKind.EMCY:
             self._on_emcy(obj, data, t)
-        else:
+        elif kind is FrameKind.HEARTBEAT:
             self._on_heartbeat(obj, data, t)
+        elif kind is FrameKind.SYNC:
+            self.pending_sync = msg
 
-    def _on_tpdo(self, slot: TpdoSlot, data: bytes, t: float, in_window: bool) -> None:
+    def _on_tpdo(self, slot: TpdoSlot, data: bytes, t: float, in_window: bool,
+                 stamp: float = math.nan) -> None:
         st = self.stats
         values = slot.codec.decode(data)
         if values is None:
@@ -325,7 +510,7 @@ class CyclicLink:
             st.duplicate += 1
         else:
             self.collecting -= 1
-        slot.fresh, slot.values, slot.t_fresh = True, values, t
+        slot.fresh, slot.values, slot.t_fresh, slot.stamp = True, values, t, stamp
 
     def _on_emcy(self, node_id: int, data: bytes, t: float) -> None:
         event = decode_emcy(node_id, data)

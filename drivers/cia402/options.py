@@ -5,10 +5,30 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from agc_rt.errors import ConfigError
 from drivers.canbus import BusConfig
+
+
+@dataclass(frozen=True, slots=True)
+class SyncConfig:
+    """``hardware.sync``: who produces the SYNC when the loop is paced by it
+    (``loop.pacer: hardware``, real time). The window the master waits for the TPDOs after
+    each SYNC is the layout's ``master.sync_window_us`` (0x1007 on every node)."""
+
+    #: master: the driver's own ``send_periodic`` task (a kernel CAN_BCM timer on socketcan);
+    #: node: a node of the layout (0x1005 bit 30, CiA 301), e.g. the drive
+    producer: Literal["master", "node"] = "master"
+    node: str = ""  #: with producer node: the producing node's name (default: the drive)
+    #: no SYNC for more than this many periods: the SYNC is lost (a trip, rule sync_lost)
+    lost_periods: int = 10
+
+    def __post_init__(self) -> None:
+        if self.lost_periods < 2:
+            raise ConfigError(f"hardware.sync.lost_periods: must be >= 2, got {self.lost_periods}")
+        if self.node and self.producer != "node":
+            raise ConfigError("hardware.sync.node: only with hardware.sync.producer: node")
 
 
 @dataclass(frozen=True, slots=True)
@@ -16,6 +36,7 @@ class Cia402HardwareConfig:
     """The ``hardware`` section for ``kind: cia402``. Layout keys override the layout file."""
 
     bus: BusConfig = BusConfig()
+    sync: SyncConfig = SyncConfig()
     layout: str = "mill"  #: configs/bus/NAME.yaml or a path
     simulate: bool = False  #: run a SimulatedMill behind a virtual bus in this process
     substeps: int | None = None  #: with simulate: plant integrator sub-steps (as kind sim)

@@ -55,8 +55,12 @@ def build_hardware(cfg: Any, frame_tap: FrameTap | None = None) -> Cia402Hardwar
             return serve(cfg, channel, nodes)
     elif config.substeps is not None:
         raise ConfigError("hardware.substeps: only with hardware.simulate: true")
+    by_sync = cfg.loop.pacer == "hardware"
+    if config.sync.producer == "node" and not by_sync:
+        raise ConfigError("hardware.sync.producer: node needs loop.pacer: hardware (the loop "
+                          "then wakes on the node's SYNC)")
     return Cia402Hardware(layout, config, cfg.loop.dt, paced=cfg.loop.clock == "realtime",
-                          simulator=simulator, frame_tap=frame_tap)
+                          simulator=simulator, frame_tap=frame_tap, sync_paced=by_sync)
 
 
 def roles(layout: Layout) -> dict[str, str]:

@@ -9,7 +9,7 @@ import pytest
 
 from agc_rt.cycle.timing import PeriodicPacer, SteppedPacer
 from agc_rt.datalog.memory_sink import MemorySink
-from agc_rt.interfaces import EventSource, FaultResettable, FrameSink, SyncSource
+from agc_rt.interfaces import EventSource, FaultResettable, FrameSink, LinkReporter, SyncSource
 from drivers.cia402.hardware import Cia402Hardware
 from sim_backend.inprocess import SimHardware
 
@@ -51,11 +51,11 @@ def test_the_checker_sees_a_probe(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(("cls", "capabilities"), [
-    (Cia402Hardware, {FaultResettable, EventSource}),
+    (Cia402Hardware, {SyncSource, FaultResettable, EventSource, LinkReporter}),
     (SimHardware, set()),
 ])
 def test_hardware_declares_its_capabilities(cls: type, capabilities: set[type]) -> None:
-    for cap in (SyncSource, FaultResettable, EventSource):
+    for cap in (SyncSource, FaultResettable, EventSource, LinkReporter):
         has = all(callable(getattr(cls, m, None)) for m in _methods(cap))
         assert has == (cap in capabilities), f"{cls.__name__} and {cap.__name__}"
 
