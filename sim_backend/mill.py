@@ -551,8 +551,10 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
         return self.faults.misreported(node, index, subindex, self.now())
 
 
-def serve_virtual_bus(cfg: Any, channel: str, nodes: Mapping[str, int]) -> SimulatedMill:
-    """The mill behind ``hardware.simulate: true`` (loaded by the driver from a plugin string).
+def serve_virtual_bus(cfg: Any, channel: str, nodes: Mapping[str, int],
+                      clock: Literal["sync", "wall"] = "sync") -> SimulatedMill:
+    """The mill behind ``hardware.simulate: true`` (loaded by the driver from a plugin string);
+    ``clock`` as for :class:`SimulatedMill`.
 
     Same plant, sensors, seed, initial position and sub-steps as the in-process simulation of
     ``cfg`` (an :class:`agc_rt.config.AppConfig`), so both trace the same trajectory.
@@ -563,7 +565,7 @@ def serve_virtual_bus(cfg: Any, channel: str, nodes: Mapping[str, int]) -> Simul
     ids = MillNodes(drive=nodes.get("drive"), encoder=nodes.get("encoder"),
                     pressure=nodes.get("pressure"))
     return SimulatedMill.virtual(cfg.plant, channel, sensors=sensor_params, x0=cfg.run.x0,
-                                 nodes=ids, period=cfg.loop.dt,
+                                 nodes=ids, period=cfg.loop.dt, clock=clock,
                                  substeps=cfg.options("hardware").get("substeps"))
 
 

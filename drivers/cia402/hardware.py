@@ -280,6 +280,11 @@ class Cia402Hardware:
             # an RPDO written before this (re)activation (a disabled loop's "stay off") would be
             # applied at the next SYNC and switch the drive off again: replace it
             self._send_rpdo(CW_ENABLE_OPERATION, self._target_raw, self._t)
+        if self.sync_paced:
+            # the producer's SYNCs went on during the walk: the first cycle must wake on one
+            # whose TPDOs were sampled after the drive reported OPERATION ENABLED
+            self.link.drain(self._t)
+            self.link.pending_sync = None
 
     def _enable_cyclic(self) -> None:
         """Enable again after a stop or reset: SYNC cycles (paced by ``dt`` in real time) whose

@@ -45,17 +45,21 @@ def build_hardware(cfg: Any, frame_tap: FrameTap | None = None) -> Cia402Hardwar
     """
     config, layout = parse(cfg.options("hardware"))
     simulator = None
+    by_sync = cfg.loop.pacer == "hardware"
     if config.simulate:
         serve = _load_simulator()
         channel = f"{config.bus.channel}#{next(_sim_channels)}"  # private to this instance
         ids = {name: spec.node_id for name, spec in layout.nodes.items()}
         nodes = {role: ids[name] for name, role in roles(layout).items()}
 
+        # paced by SYNC the mill runs in its own thread: heartbeats on the wall clock, as a
+        # device's own timers (a silent SYNC producer then stops the SYNC and nothing else)
+        clock = "wall" if by_sync and cfg.loop.clock == "realtime" else "sync"
+
         def simulator() -> Any:
-            return serve(cfg, channel, nodes)
+            return serve(cfg, channel, nodes, clock)
     elif config.substeps is not None:
         raise ConfigError("hardware.substeps: only with hardware.simulate: true")
-    by_sync = cfg.loop.pacer == "hardware"
     if config.sync.producer == "node" and not by_sync:
         raise ConfigError("hardware.sync.producer: node needs loop.pacer: hardware (the loop "
                           "then wakes on the node's SYNC)")

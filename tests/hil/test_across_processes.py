@@ -319,12 +319,54 @@ def wait_active(run: Peer, t_min: float) -> None:
             return
 
 
-def test_killed_sim_trips_the_master_to_a_safe_state(ns: Netns, peers: list[Peer], group: str,
-                                                      tmp_path: Path) -> None:
+#: paced by the SYNC of a producer (docs/can.md 8); lost after 15 periods (60 ms), before the
+#: heartbeat consumers (100 ms) and the stale-data limit notice a dead producer
+PACED_BY = {"periodic": [],
+            "master": ["--set", "loop.pacer=hardware", "--set", "hardware.sync.producer=master",
+                       "--set", "hardware.sync.lost_periods=15"],
+            "node": ["--set", "loop.pacer=hardware", "--set", "hardware.sync.producer=node",
+                     "--set", "hardware.sync.lost_periods=15"]}
+
+
+@pytest.mark.parametrize("producer", ["master", "node"])
+def test_cycles_paced_by_the_sync_across_processes(ns: Netns, peers: list[Peer], group: str,
+                                                   tmp_path: Path, producer: str) -> None:
     from agc_rt.types import Health
 
     sim = start_sim(ns, peers, group, tmp_path, "--clock", "wall")
-    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, *NO_SOCKET, "--duration", "3",
+    code, _, err = start_run(ns, peers, group, tmp_path, *SLOW_RT, *NO_SOCKET, *PACED_BY[producer],
+                             "--duration", "2", "-q").finish()
+    _, _, sim_err = stop(sim)
+    assert code == 0, err
+    summary = json.loads((tmp_path / "run.json").read_text())
+    assert summary["stopped_by"] == "duration" and summary["trips"] == [], summary["trips"]
+    link = summary["link"]
+    cycles, _ = cycles_and_events(tmp_path / "run.mcap")
+    assert {c["meas_drive"] for c in cycles} == {int(OE)}
+    assert not any(c["meas_health"] & int(Health.SYNC_LOST) for c in cycles)
+    rec = [r for r in sim_record(tmp_path) if r["synced"]]
+    assert [r["k"] for r in rec] == list(range(len(rec)))  # every SYNC reached the mill once
+    if producer == "node":
+        # the drive produced every SYNC the mill acted on; the master sent none
+        assert link["sync_producer"] == "node drive"
+        assert f"stopped after {len(rec)} SYNCs ({len(rec)} produced here)" in sim_err, sim_err
+    else:
+        assert link["sync_producer"] == "master (thread)" and "produced here" not in sim_err
+    # each cycle of the master woke on one SYNC, or on none within the pacer's timeout
+    assert link["cycles"] == link["syncs"] - link["superseded"] + link["timeouts"] + 1, link
+    print(f"SYNC from {link['sync_producer']}: {len(cycles)} cycles, missed "
+          f"{summary['missed_cycles']}; SYNC period {link['period_us']}; SYNC -> last TPDO "
+          f"{link['sync_to_last_tpdo_us']} (us)")
+
+
+@pytest.mark.parametrize("pacer", ["periodic", "node"])
+def test_killed_sim_trips_the_master_to_a_safe_state(ns: Netns, peers: list[Peer], group: str,
+                                                      tmp_path: Path, pacer: str) -> None:
+    from agc_rt.types import Health
+
+    sim = start_sim(ns, peers, group, tmp_path, "--clock", "wall")
+    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, *NO_SOCKET, *PACED_BY[pacer],
+                    "--duration", "3",
                     "--set", "loop.status_every=0.2",  # a dead drive: deactivate() gives up soon
                     "--set", "hardware.deactivate_cycles=25",
                     "--set", "loop.on_trip=wait")  # keep cycling (and logging) after the trip
@@ -334,6 +376,8 @@ def test_killed_sim_trips_the_master_to_a_safe_state(ns: Netns, peers: list[Peer
     code, _, err = run.finish()
     summary = json.loads((tmp_path / "run.json").read_text())
     assert summary["trips"] and code != 0, (code, summary["trips"])
+    if pacer == "node":  # the SYNC producer died with it: the first thing the master notices
+        assert summary["trips"][0]["reason"].startswith("SYNC lost"), summary["trips"]
     cycles, events = cycles_and_events(tmp_path / "run.mcap")
     t_trip = next(e.t for e in events if e.kind == "trip")
     first = next(c for c in cycles if c["tick_t"] >= t_trip)
