@@ -122,12 +122,12 @@ class SyncProducer:
 _TIMING_KEEP: Final = 1 << 16  #: samples kept per timing series (the newest)
 
 
-def percentiles_us(samples: deque[float] | list[float]) -> dict[str, float | int]:
-    """n, p50, p99 and max of ``samples`` [s], in microseconds (NaN when there are none)."""
+def percentiles_us(samples: deque[float] | list[float]) -> dict[str, float | int | None]:
+    """n, p50, p99 and max of ``samples`` [s], in microseconds (None when there are none)."""
     s = sorted(samples)
     n = len(s)
     if not n:
-        return {"n": 0, "p50": math.nan, "p99": math.nan, "max": math.nan}
+        return {"n": 0, "p50": None, "p99": None, "max": None}
     return {"n": n, "p50": s[n // 2] * 1e6, "p99": s[min(n - 1, int(0.99 * n))] * 1e6,
             "max": s[-1] * 1e6}
 
