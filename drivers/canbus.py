@@ -6,17 +6,24 @@ caller consumes, and turns ``can.CanError`` into :class:`HardwareError` naming t
 
 Error frames follow ``linux/can/error.h`` (socketcan delivers them as ``is_error_frame``
 messages with the class bits in the arbitration id and details in the data).
+
+:class:`ZeroCopyVirtualBus` is python-can's in-process ``virtual`` channel without its deep copy
+of every frame (what the simulated mill and lockstep runs use; docs/can.md 5).
 """
 
 from __future__ import annotations
 
 import itertools
 import os
+import queue
+import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Any, Final, Sequence
 
 import can
+from can.interfaces.virtual import VirtualBus
 
 from agc_rt.errors import ConfigError, HardwareError
 
@@ -133,6 +140,140 @@ class NoEcho(can.BusABC):
     def shutdown(self) -> None:
         super().shutdown()
         self.inner.shutdown()
+
+
+class FrameQueue:
+    """A handle's receive queue on a virtual channel: a deque, and a condition only for a reader
+    that waits. The ``put``/``get`` of ``queue.Queue`` that python-can's ``VirtualBus.send`` uses
+    (so plain virtual handles on the same channel deliver to it), without a lock per frame."""
+
+    __slots__ = ("items", "maxsize", "_cond", "_waiting")
+
+    def __init__(self, maxsize: int = 0) -> None:
+        self.items: deque[can.Message] = deque()
+        self.maxsize = maxsize
+        self._cond = threading.Condition(threading.Lock())
+        self._waiting = 0  #: readers blocked in get()
+
+    def put(self, msg: can.Message, block: bool = True, timeout: float | None = None) -> None:
+        """Queue ``msg``. A full bounded queue raises ``queue.Full`` at once (the frame is lost
+        for this reader, as a real controller's overflow)."""
+        if self.maxsize and len(self.items) >= self.maxsize:
+            raise queue.Full
+        self.items.append(msg)
+        if self._waiting:  # read after the append: a reader that checks later sees the frame
+            with self._cond:
+                self._cond.notify()
+
+    def get(self, block: bool = True, timeout: float | None = None) -> can.Message:
+        """The oldest frame; waits up to ``timeout`` (forever if None) when ``block``.
+        :raises queue.Empty:"""
+        items = self.items
+        if items:
+            return items.popleft()
+        if not block or (timeout is not None and timeout <= 0.0):
+            raise queue.Empty
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self._cond:
+            self._waiting += 1
+            try:
+                while not items:
+                    remaining = None if deadline is None else deadline - time.monotonic()
+                    if remaining is not None and remaining <= 0.0:
+                        raise queue.Empty
+                    self._cond.wait(remaining)
+                return items.popleft()
+            finally:
+                self._waiting -= 1
+
+    def qsize(self) -> int:
+        return len(self.items)
+
+    def empty(self) -> bool:
+        return not self.items
+
+
+_new_message = object.__new__
+
+
+class ZeroCopyVirtualBus(VirtualBus):
+    """A handle on python-can's in-process virtual channel ``channel`` that does not deep-copy.
+
+    ``VirtualBus.send`` deep-copies every frame for every receiver (about 7 us each), which made
+    a lockstep cycle over CAN several times slower than the plant behind it. This handle makes
+    one shallow copy per frame sent (the receive timestamp, channel and ``is_rx`` are the
+    receivers', not the sender's) and hands that same object to every receiver, including the
+    frame's ``data`` bytearray. **Frames are immutable by contract:** nobody changes a
+    ``Message`` after sending it or after receiving it (the driver and the simulated mill copy
+    ``data`` into ``bytes`` before they use it; tests hold them to that).
+
+    It joins the same channels as ``can.Bus(interface="virtual")``: plain virtual handles on the
+    channel (a test's listener, a canopen Network) send to it and hear it as before. ``recv``
+    takes the frame straight from the queue (python-can's generic ``BusABC.recv`` loop only when
+    software filters are set); frame order and contents are the virtual bus's.
+    """
+
+    def __init__(self, channel: Any = "channel-0", receive_own_messages: bool = False,
+                 rx_queue_size: int = 0, preserve_timestamps: bool = False,
+                 **kwargs: Any) -> None:
+        super().__init__(channel=channel, receive_own_messages=receive_own_messages,
+                         rx_queue_size=rx_queue_size, preserve_timestamps=preserve_timestamps,
+                         **kwargs)
+        with can.interfaces.virtual.channels_lock:  # swap the queue python-can made for ours
+            fast = FrameQueue(rx_queue_size)
+            self.channel[self.channel.index(self.queue)] = fast
+            self.queue = fast  # type: ignore[assignment]
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if not self._open:
+            raise can.CanOperationError("Cannot operate on a closed bus")
+        copy = _new_message(can.Message)  # every slot set below: cheaper than Message(...)
+        copy.timestamp = msg.timestamp if self.preserve_timestamps else time.time()
+        copy.arbitration_id = msg.arbitration_id
+        copy.is_extended_id = msg.is_extended_id
+        copy.is_remote_frame = msg.is_remote_frame
+        copy.is_error_frame = msg.is_error_frame
+        copy.channel = self.channel_id
+        copy.dlc = msg.dlc
+        copy.data = msg.data
+        copy.is_fd = msg.is_fd
+        copy.is_rx = True
+        copy.bitrate_switch = msg.bitrate_switch
+        copy.error_state_indicator = msg.error_state_indicator
+        own = self.queue
+        lost = False
+        for bus_queue in self.channel:
+            try:
+                if bus_queue is not own:
+                    bus_queue.put(copy, True, timeout)
+                elif self.receive_own_messages:
+                    echo = can.Message(timestamp=copy.timestamp, arbitration_id=copy.arbitration_id,
+                                       is_extended_id=copy.is_extended_id,
+                                       is_remote_frame=copy.is_remote_frame,
+                                       is_error_frame=copy.is_error_frame, channel=copy.channel,
+                                       dlc=copy.dlc, data=copy.data, is_fd=copy.is_fd,
+                                       is_rx=False, bitrate_switch=copy.bitrate_switch,
+                                       error_state_indicator=copy.error_state_indicator)
+                    bus_queue.put(echo, True, timeout)
+            except queue.Full:
+                lost = True
+        if lost:
+            raise can.CanOperationError("Could not send message to one or more recipients")
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        if not self._open:
+            raise can.CanOperationError("Cannot operate on a closed bus")
+        if self._filters is not None:
+            return super().recv(timeout)
+        items = self.queue.items  # type: ignore[attr-defined]
+        if items:
+            return items.popleft()  # type: ignore[no-any-return]
+        if timeout is not None and timeout <= 0.0:
+            return None
+        try:
+            return self.queue.get(True, timeout)
+        except queue.Empty:
+            return None
 
 
 @dataclass(frozen=True, slots=True)

@@ -82,9 +82,13 @@ class FaultPlan:
                 yield f
 
     def first(self, kind: str, node: str, t: float) -> Fault | None:
+        if not self.faults:  # the common case, asked several times per SYNC
+            return None
         return next(self.active(kind, node, t), None)
 
     def drops(self, node: str, frame: str, t: float) -> bool:
+        if not self.faults:
+            return False
         for f in self.active("drop", node, t):
             kinds = f.get("kinds", ("all",))
             if "all" in kinds or frame in kinds:

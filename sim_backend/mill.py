@@ -44,6 +44,7 @@ import canopen
 from can.interfaces.virtual import VirtualBus
 
 from agc_rt.model import CylinderParams
+from drivers.canbus import ZeroCopyVirtualBus
 from sim_backend.faults import Fault, FaultPlan
 from sim_backend.nodes import DriveNode, DriveState, EncoderNode, Nmt, PressureNode, SimNode
 from sim_backend.plant import PumpCylinderPlant
@@ -92,27 +93,39 @@ class _MillNetwork(canopen.Network):
         self._mill.transmit(node, "sdo", can_id, bytes(data))
 
 
-class LockstepBus(VirtualBus):
-    """A virtual-bus handle whose frames the mill serves before ``send()`` returns.
-
-    :param wait: False (for a control loop): ``recv`` never blocks, because in lockstep nothing
-        can arrive later than the send that caused it. True (for a canopen Network's Notifier
-        thread): ``recv`` blocks with its timeout as usual.
-    """
+class _ServedBySend:
+    """The lockstep behaviour (see :class:`LockstepBus`), on top of a virtual-bus handle class."""
 
     def __init__(self, mill: SimulatedMill, channel: Any, wait: bool = False, **kwargs: Any) -> None:
-        super().__init__(channel=channel, **kwargs)
+        super().__init__(channel=channel, **kwargs)  # type: ignore[call-arg]
         self._mill = mill
         self._wait = wait
         #: agc_rt.interfaces.InstantBus: an empty queue here means no frame is coming
         self.never_waits = not wait
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        super().send(msg, timeout)
+        super().send(msg, timeout)  # type: ignore[misc]
         self._mill.service()
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
-        return super().recv(timeout if self._wait else 0.0)
+        return super().recv(timeout if self._wait else 0.0)  # type: ignore[misc,no-any-return]
+
+
+class LockstepBus(_ServedBySend, ZeroCopyVirtualBus):
+    """A virtual-bus handle whose frames the mill serves before ``send()`` returns.
+
+    :param wait: False (for a control loop): ``recv`` never blocks, because in lockstep nothing
+        can arrive later than the send that caused it. True (for a canopen Network's Notifier
+        thread): ``recv`` blocks with its timeout as usual.
+
+    Frames are not deep-copied (:class:`drivers.canbus.ZeroCopyVirtualBus`);
+    :class:`CopyingLockstepBus` is the same on python-can's own ``VirtualBus``.
+    """
+
+
+class CopyingLockstepBus(_ServedBySend, VirtualBus):
+    """:class:`LockstepBus` on python-can's ``VirtualBus`` as it is (a deep copy per frame and
+    receiver): the reference a zero-copy run is held against (``zero_copy=False``)."""
 
 
 class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
@@ -188,23 +201,28 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
 
     # ---- construction helpers ---------------------------------------------------------------------
     @classmethod
-    def virtual(cls, params: CylinderParams, channel: str, **kwargs: Any) -> SimulatedMill:
-        """A mill on its own handle of the in-process virtual bus ``channel`` (owned, closed with it)."""
-        bus = can.Bus(interface="virtual", channel=channel, ignore_config=True)
+    def virtual(cls, params: CylinderParams, channel: str, zero_copy: bool = True,
+                **kwargs: Any) -> SimulatedMill:
+        """A mill on its own handle of the in-process virtual bus ``channel`` (owned, closed with
+        it). ``zero_copy``: its handle and its :meth:`lockstep_bus` handles do not deep-copy
+        frames (:class:`~drivers.canbus.ZeroCopyVirtualBus`); False: python-can's ``VirtualBus``."""
+        bus = ZeroCopyVirtualBus(channel=channel) if zero_copy else VirtualBus(channel=channel)
         try:
             return cls(params, bus, own_bus=True, **kwargs)
         except BaseException:
             bus.shutdown()
             raise
 
-    def lockstep_bus(self, wait: bool = False, **kwargs: Any) -> LockstepBus:
+    def lockstep_bus(self, wait: bool = False, **kwargs: Any) -> LockstepBus | CopyingLockstepBus:
         """A new master-side handle on the mill's virtual channel whose sends the mill serves at
-        once (see :class:`LockstepBus`). Closed by :meth:`close` if still open."""
+        once (see :class:`LockstepBus`; zero-copy if the mill's own handle is). Closed by
+        :meth:`close` if still open."""
         if not isinstance(self.bus, VirtualBus):
             raise TypeError("lockstep_bus needs the mill on a virtual bus")
         if self._thread is not None:
             raise RuntimeError("lockstep_bus: the mill is running in its own thread; use a plain bus")
-        bus = LockstepBus(self, self.bus.channel_id, wait=wait, **kwargs)
+        kind = LockstepBus if isinstance(self.bus, ZeroCopyVirtualBus) else CopyingLockstepBus
+        bus = kind(self, self.bus.channel_id, wait=wait, **kwargs)
         self._extra_buses.append(bus)
         return bus
 
@@ -512,8 +530,9 @@ def serve_virtual_bus(cfg: Any, channel: str, nodes: Mapping[str, int]) -> Simul
                     pressure=nodes.get("pressure"))
     return SimulatedMill.virtual(cfg.plant, channel, sensors=sensor_params, x0=cfg.run.x0,
                                  nodes=ids, period=cfg.loop.dt,
-                                 substeps=cfg.options("hardware").get("substeps"))
+                                 substeps=cfg.options("hardware").get("substeps"),
+                                 zero_copy=cfg.options("hardware").get("zero_copy", True))
 
 
-__all__ = ["SimulatedMill", "MillNodes", "LockstepBus", "SyncRecord", "serve_virtual_bus", "Fault",
+__all__ = ["SimulatedMill", "MillNodes", "LockstepBus", "CopyingLockstepBus", "SyncRecord", "serve_virtual_bus", "Fault",
            "FaultPlan"]

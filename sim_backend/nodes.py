@@ -56,6 +56,9 @@ class NodeHost(Protocol):
 _FMT = {0x1: "?", 0x2: "b", 0x3: "h", 0x4: "i", 0x5: "B", 0x6: "H", 0x7: "I", 0x8: "f",
         0x11: "d", 0x15: "q", 0x1B: "Q"}
 _INT_LIMITS = {"b": 7, "h": 15, "i": 31, "q": 63, "B": 8, "H": 16, "I": 32, "Q": 64}
+#: struct format -> (lowest, highest) value of the integer type
+_INT_RANGE = {fmt: ((-(1 << bits), (1 << bits) - 1) if fmt.islower() else (0, (1 << bits) - 1))
+              for fmt, bits in _INT_LIMITS.items()}
 
 # SDO abort codes (CiA 301 table 22)
 ABORT_VALUE_RANGE = 0x06090030
@@ -64,11 +67,7 @@ ABORT_NOT_IN_STATE = 0x08000022  #: data cannot be transferred because of the de
 
 def clamp_int(value: float, fmt: str) -> int:
     """Round and saturate to the integer type of struct format ``fmt``."""
-    bits = _INT_LIMITS[fmt]
-    if fmt.islower():
-        lo, hi = -(1 << bits), (1 << bits) - 1
-    else:
-        lo, hi = 0, (1 << bits) - 1
+    lo, hi = _INT_RANGE[fmt]
     if value != value:
         return 0
     r = math.floor(value + 0.5) if math.isfinite(value) else (hi if value > 0 else lo)
@@ -127,6 +126,8 @@ class SimNode:
         self.nmt = Nmt.INITIALISING
         self._cache: dict[tuple[int, int], Any] = {}
         self.tpdos: list[_Tpdo] = []
+        self._sync_tpdos: list[_Tpdo] = []  #: transmission types 0-240
+        self._event_tpdos: list[_Tpdo] = []  #: 254, 255
         self.rpdos: dict[int, _Rpdo] = {}
         self._pdo_stale = True
         self.hb_next = -math.inf
@@ -261,6 +262,8 @@ class SimNode:
             if mapped is not None:
                 self.rpdos[cob & 0x7FF] = _Rpdo(num, cob & 0x7FF, self.param(0x1400 + num - 1, 2),
                                                 *mapped)
+        self._sync_tpdos = [tpdo for tpdo in self.tpdos if tpdo.trans_type <= 240]
+        self._event_tpdos = [tpdo for tpdo in self.tpdos if tpdo.trans_type >= 254]
         self._pdo_stale = False
 
     def on_rpdo(self, rpdo: _Rpdo, data: bytes) -> None:
@@ -299,10 +302,8 @@ class SimNode:
             return
         if self._pdo_stale:
             self._compile_pdos()
-        for tpdo in self.tpdos:
+        for tpdo in self._sync_tpdos:
             tt = tpdo.trans_type
-            if tt > 240:
-                continue
             tpdo.count += 1
             if tt == 0:  # acyclic synchronous: at the SYNC, if the data changed
                 data = self._tpdo_data(tpdo)
@@ -319,9 +320,7 @@ class SimNode:
             return
         if self._pdo_stale:
             self._compile_pdos()
-        for tpdo in self.tpdos:
-            if tpdo.trans_type < 254:
-                continue
+        for tpdo in self._event_tpdos:
             data = self._tpdo_data(tpdo)
             timer = tpdo.event_ms > 0 and t - tpdo.t_last >= tpdo.event_ms * 1e-3 - 1e-12
             if data != tpdo.last or timer:
@@ -433,6 +432,8 @@ class DriveNode(SimNode):
         self.master_hb_lost = False
         self.n = 0.0  #: [rad/s] true motor speed at the last SYNC
         self._fired: set[int] = set()
+        self._vf_code: int | None = None  #: the 0x60A9 that :attr:`_vf` was computed from
+        self._vf = 1.0
 
     def reset_application(self) -> None:
         self.state = DriveState.SWITCH_ON_DISABLED
@@ -444,10 +445,10 @@ class DriveNode(SimNode):
     def velocity_factor(self) -> float:
         """[rad/s] per velocity unit, from 0x60A9 (prefix, unit, denominator)."""
         code = self.param(0x60A9, 0)
-        prefix = struct.unpack("b", bytes((code >> 24,)))[0]
-        per_rev = _TWO_PI if (code >> 16) & 0xFF == 0xB4 else 1.0  # 0xB4: revolution
-        per_time = 60.0 if (code >> 8) & 0xFF == 0x47 else 1.0  # 0x47: minute
-        return 10.0 ** prefix * per_rev / per_time
+        if code == self._vf_code:  # asked several times per SYNC; 0x60A9 rarely changes
+            return self._vf
+        self._vf_code, self._vf = code, _velocity_factor(code)
+        return self._vf
 
     def speed_limit(self) -> float:
         """[rad/s] from 0x6080 (rpm) and 0x607F (velocity units)."""
@@ -651,6 +652,14 @@ class DriveNode(SimNode):
         self.ext_p_raw = (clamp_int(p1, "i"), clamp_int(p2, "i"))
 
 
+def _velocity_factor(code: int) -> float:
+    """[rad/s] per velocity unit of a 0x60A9 code (prefix, unit, denominator)."""
+    prefix = struct.unpack("b", bytes((code >> 24,)))[0]
+    per_rev = _TWO_PI if (code >> 16) & 0xFF == 0xB4 else 1.0  # 0xB4: revolution
+    per_time = 60.0 if (code >> 8) & 0xFF == 0x47 else 1.0  # 0x47: minute
+    return 10.0 ** prefix * per_rev / per_time
+
+
 def _ramp(u: float, target: float, step: float) -> float:
     if step <= 0.0:
         return u
@@ -729,15 +738,20 @@ class PressureNode(SimNode):
     def __init__(self, name: str, node_id: int, host: NodeHost, eds: Path | None = None) -> None:
         super().__init__(name, node_id, host, eds)
         self.pv = [0.0, 0.0]  #: in the physical unit (with decimal digits applied)
+        self._units: dict[tuple[int, int], float] = {}  #: (0x6131, 0x6132) -> Pa per count
         self.status = [0, 0]
         self._reported = [False, False]
 
     def _unit(self, ch: int) -> float:
         """[Pa] per count of the integer PV of channel ``ch`` (1 or 2)."""
-        code = self.param(0x6131, ch)
-        prefix = struct.unpack("b", bytes((code >> 24,)))[0]
-        per_unit = _PRESSURE_UNITS.get((code >> 16) & 0xFF, 1.0)
-        return per_unit * 10.0 ** prefix / 10.0 ** self.param(0x6132, ch)
+        key = (self.param(0x6131, ch), self.param(0x6132, ch))
+        unit = self._units.get(key)  # asked per channel per SYNC; the unit objects rarely change
+        if unit is None:
+            code, digits = key
+            prefix = struct.unpack("b", bytes((code >> 24,)))[0]
+            per_unit = _PRESSURE_UNITS.get((code >> 16) & 0xFF, 1.0)
+            unit = self._units[key] = per_unit * 10.0 ** prefix / 10.0 ** digits
+        return unit
 
     def value(self, index: int, subindex: int) -> int | float | None:
         if subindex in (1, 2):

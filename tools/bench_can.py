@@ -10,7 +10,13 @@
 3. Alternatives, as ratios in the same run: the precompiled struct codec against canopen's PdoMap
    decoding of the same TPDO; the whole lockstep cycle (driver + mill + plant + virtual bus)
    against real time.
-4. With ``--hil S``: S seconds of the real-time loop (1 kHz, PID, the master produces SYNC)
+4. Lockstep speed of the whole loop (``agc-run --clock lockstep``'s loop: controller, supervisor,
+   metrics, driver, mill, plant; no log) on step-10um, per controller: in process without CAN
+   (``hardware.kind: sim``, the ceiling), over CAN on python-can's ``VirtualBus``
+   (``hardware.zero_copy=false``, before) and on the zero-copy channel (after). CPU time of this
+   process per cycle (one core; other load on the machine does not count), best of
+   ``--repeats`` interleaved runs.
+5. With ``--hil S``: S seconds of the real-time loop (1 kHz, PID, the master produces SYNC)
    across processes (agc-sim and agc-run on udp_multicast in a private network namespace with
    only loopback): SYNC period and SYNC -> last TPDO latency (p50/p99/max) seen by a third
    handle, and agc-run's missed periods. (In process the lockstep handle answers a SYNC inside
@@ -145,6 +151,32 @@ def codec_ratio(n: int = 20000) -> tuple[float, float]:
     return t_struct, t_canopen
 
 
+#: (label, config files, --set) of the lockstep speed comparison
+SPEED_VARIANTS = (("in process, no CAN (ceiling)", [], ["hardware.kind=sim"]),
+                  ("over CAN, python-can VirtualBus (before)", ["configs/site/simulated-can.yaml"],
+                   ["hardware.zero_copy=false"]),
+                  ("over CAN, zero-copy channel (after)", ["configs/site/simulated-can.yaml"], []))
+
+
+def lockstep_speed(controller: str, seconds: float, repeats: int) -> list[float]:
+    """[us] CPU per cycle of each of :data:`SPEED_VARIANTS` (best of ``repeats``, interleaved)."""
+    from agc_rt import bringup
+
+    best = [float("inf")] * len(SPEED_VARIANTS)
+    for _ in range(repeats):
+        for i, (_, files, sets) in enumerate(SPEED_VARIANTS):
+            cfg = load(files, ["loop.clock=lockstep", "log.enabled=false", f"loop.duration={seconds}",
+                               f"controller.kind={controller}", *sets], "step-10um")
+            parts = bringup.assemble(cfg, sinks=[])
+            t0 = time.process_time()
+            result = parts.loop.run(cfg.loop.duration)
+            cpu = time.process_time() - t0
+            for sink in parts.sinks:
+                sink.close()
+            best[i] = min(best[i], cpu / max(1, result.cycles) * 1e6)
+    return best
+
+
 # ---- the link across processes --------------------------------------------------------------------
 def sync_timing(bus: can.BusABC, seconds: float) -> dict[str, list[float]]:
     """Watch ``bus`` for ``seconds``: SYNC periods and SYNC -> last TPDO latencies [us], from
@@ -237,6 +269,11 @@ def run_line(summary: dict[str, Any]) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycles", type=int, default=5000)
+    ap.add_argument("--seconds", type=float, default=3.0,
+                    help="simulated seconds per lockstep speed run (default 3)")
+    ap.add_argument("--repeats", type=int, default=3, help="lockstep speed runs per variant")
+    ap.add_argument("--controllers", default="arc_lugre,pid",
+                    help="controllers of the lockstep speed comparison (comma-separated)")
     ap.add_argument("--hil", type=float, default=0.0, metavar="S",
                     help="also run S seconds in real time in process and across processes "
                          "(udp_multicast in a private network namespace; needs root)")
@@ -260,9 +297,17 @@ def main() -> int:
     print("alternatives (same run):")
     print(f"  TPDO decode: struct {t_struct:.2f} us vs canopen PdoMap {t_canopen:.2f} us "
           f"= {t_canopen / t_struct:.0f}x")
-    print(f"  lockstep cycle over CAN (driver + SimulatedMill + plant + virtual bus): "
+    print(f"  driver + SimulatedMill + plant on the zero-copy channel, no loop: "
           f"{tr['cycle_us']:.0f} us = real-time factor {tr['rtf']:.1f}; driver share "
           f"{100 * cost['total_p50'] / tr['cycle_us']:.0f} %")
+    print(f"lockstep speed, whole loop, step-10um, CPU per cycle (best of {args.repeats} x "
+          f"{args.seconds:g} s; real-time factor = 1000 us / CPU per cycle):")
+    for controller in filter(None, args.controllers.split(",")):
+        us = lockstep_speed(controller, args.seconds, args.repeats)
+        for (label, _, _), u in zip(SPEED_VARIANTS, us):
+            print(f"  {controller:9s} {label:42s} {u:6.1f} us  = {1000.0 / u:5.1f}x real time")
+        print(f"  {controller:9s} zero-copy vs VirtualBus: {us[1] / us[2]:.2f}x faster; "
+              f"over CAN at {100.0 * us[0] / us[2]:.0f} % of the in-process speed")
     if args.hil > 0:
         import subprocess
 

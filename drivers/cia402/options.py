@@ -19,6 +19,8 @@ class Cia402HardwareConfig:
     layout: str = "mill"  #: configs/bus/NAME.yaml or a path
     simulate: bool = False  #: run a SimulatedMill behind a virtual bus in this process
     substeps: int | None = None  #: with simulate: plant integrator sub-steps (as kind sim)
+    #: with simulate: the virtual channel without deep copies (False: python-can's VirtualBus)
+    zero_copy: bool = True
     fault_reset_on_start: bool = False  #: reset a drive found in FAULT at activate()
     deactivate_cycles: int = 500  #: SYNC cycles deactivate() may take to stop and disable
     lockstep_timeout_ms: int = 1000  #: lockstep on a real bus (agc-sim on vcan0): TPDO wait

@@ -58,6 +58,8 @@ EXCEPTIONS: dict[str, set[str]] = {
     "sim_backend.plant": {"agc_rt.control.lugre"},  # the plant's friction is the same LuGre model
     # agc-sim shares the driver's node-role map and its bus opening (udp_multicast: NoEcho)
     "sim_backend.cli": {"drivers.cia402.plugin", "drivers.canbus"},
+    # the mill's in-process transport: python-can's virtual channel without deep copies
+    "sim_backend.mill": {"drivers.canbus"},
 }
 
 #: the control laws are pure: no clock, no I/O, no randomness (bit-exact replay depends on it)
