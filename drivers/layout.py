@@ -20,6 +20,7 @@ import canopen
 from agc_rt.config import build, deep_merge, named_file, read_yaml
 from agc_rt.errors import ConfigError
 from drivers.canopen import od
+from drivers.canopen.eds_cache import import_od
 from drivers.canopen.pdo import DATA_TYPES, PdoCodec, PdoField
 
 #: the shipped EDS files
@@ -159,7 +160,7 @@ def load_od(name: str, spec: NodeSpec) -> canopen.ObjectDictionary:
     if not path.exists():
         raise ConfigError(f"hardware.nodes.{name}.eds: no such EDS file {str(path)!r}")
     try:
-        return canopen.import_od(str(path), spec.node_id)
+        return import_od(str(path), spec.node_id)
     except Exception as err:  # canopen raises assorted errors on a malformed file
         raise ConfigError(f"hardware.nodes.{name}.eds: cannot read {path.name}: {err}") from err
 

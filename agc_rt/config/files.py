@@ -7,6 +7,7 @@ overrides one value (the value is parsed as YAML); every error names the file or
 from __future__ import annotations
 
 import copy
+import functools
 import re
 import typing
 from pathlib import Path
@@ -67,6 +68,13 @@ def yaml_load(text: str) -> Any:
     :raises yaml.YAMLError: not YAML (a scalar the resolvers take for a number but no
         constructor can build is reported the same way).
     """
+    # a copy: callers merge into what they get; the parse is kept because every run, check and
+    # test reads the same files again (PyYAML's pure-Python parser: ~50 ms for a bus layout)
+    return copy.deepcopy(_parsed(text))
+
+
+@functools.lru_cache(maxsize=64)
+def _parsed(text: str) -> Any:
     try:
         return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
     except ValueError as err:

@@ -34,6 +34,9 @@ trees = st.dictionaries(st.sampled_from(SECTIONS),
 @given(tree=trees)
 def test_random_trees_give_a_config_error_or_a_config(tree: dict) -> None:
     base = load_tree()
+    # a finite run: an open-ended one checks its reference over a 120 s horizon (0.5 s a
+    # config); a drawn `loop` section replaces this one, so open runs are still drawn
+    base["loop"] = {**base["loop"], "duration": 1.0}
     merged = {**base, **tree}
     try:
         cfg = resolve(merged)

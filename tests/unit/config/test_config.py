@@ -100,3 +100,13 @@ def test_plugin_options_per_kind_side_by_side() -> None:
     assert cfg.options("hardware")["simulate"] is True
     cfg = resolve(deep_merge(deep_merge(load_tree(), tree), {"hardware": {"kind": "sim"}}))
     assert cfg.options("hardware") == {"substeps": 8}
+
+
+def test_a_parsed_yaml_text_is_each_callers_own() -> None:
+    from agc_rt.config.files import yaml_load
+
+    text = "loop:\n  rate_hz: 1000\n  limits: [1, 2]\n"
+    first = yaml_load(text)
+    first["loop"]["rate_hz"] = 5
+    first["loop"]["limits"].append(3)
+    assert yaml_load(text) == {"loop": {"rate_hz": 1000, "limits": [1, 2]}}

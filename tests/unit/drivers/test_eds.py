@@ -6,11 +6,13 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
+import os
 from pathlib import Path
 
 import canopen
 import pytest
 
+from drivers.canopen.eds_cache import import_od
 from drivers.layout import EDS_DIR, load_layout, load_od, pdo_codec
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -61,3 +63,19 @@ def test_every_mapped_object_of_the_layout_is_in_the_eds() -> None:
             for num, pdo in pdos.items():
                 codec = pdo_codec(name, kind, num, spec, pdo, od)
                 assert codec.size <= 8
+
+
+def test_a_parsed_eds_is_each_callers_own_and_an_edited_file_is_parsed_again(tmp_path: Path) -> None:
+    path = tmp_path / "drive.eds"
+    text = (EDS_DIR / "agc_drive.eds").read_text()
+    path.write_text(text)
+    first, second = import_od(str(path), 5), import_od(str(path), 5)
+    assert first[0x1017] is not second[0x1017]
+    first[0x1017].default = 12345  # a node writing into its dictionary
+    assert second[0x1017].default != 12345
+    edited = text.replace("ParameterName=Producer heartbeat time", "ParameterName=Edited")
+    assert edited != text, "the EDS names 0x1017 as the test expects"
+    path.write_text(edited)
+    st = os.stat(path)  # same size class, a later modification time
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))
+    assert import_od(str(path), 5)[0x1017].name == "Edited"
