@@ -67,8 +67,8 @@ def test_version_on_every_command(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_every_console_script_runs_under_the_exit_code_wrapper(
         capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
-    """Each script pyproject.toml installs answers --version the same way (a script outside
-    agc_rt.console.main would have no --version and no exit code 4)."""
+    """Each script pyproject.toml installs answers --version the same way and has --log-level
+    (a script outside agc_rt.console.main would have no --version and no exit code 4)."""
     import importlib
     import tomllib
 
@@ -84,6 +84,10 @@ def test_every_console_script_runs_under_the_exit_code_wrapper(
             script()
         assert ex.value.code == 0, name
         assert capsys.readouterr().out.startswith(f"{name} 0.1.0 ("), name
+        monkeypatch.setattr("sys.argv", [name, "--help"])
+        with pytest.raises(SystemExit) as ex:
+            script()
+        assert ex.value.code == 0 and "--log-level" in capsys.readouterr().out, name
 
 
 def test_undocumented_environment_variables_change_nothing(capsys: pytest.CaptureFixture[str],

@@ -52,8 +52,9 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Installed:
     wheel = next(dist.glob("agc_rt-*.whl"))
     venv = base / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
+    # --no-compile: byte-compiling every dependency (numpy, scipy...) costs more than the test
     pip = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "-q",
-                          "--disable-pip-version-check", str(wheel)],
+                          "--no-compile", "--disable-pip-version-check", str(wheel)],
                          capture_output=True, text=True, timeout=600)
     if pip.returncode != 0:
         if "Could not find a version" in pip.stderr or "No matching distribution" in pip.stderr:

@@ -42,6 +42,7 @@ async def make_certs(folder: Path, host: str, app_uri: str) -> list[Path]:
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @console.version_option("agc-opcua")
+@console.log_level_option("agc-opcua")
 def main() -> None:
     """Certificates and password hashes for agc-run's OPC UA server (docs/opcua.md)."""
 

@@ -48,6 +48,7 @@ def _length(text: str, what: str) -> float:
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @console.version_option("agc-identify")
+@console.log_level_option("agc-identify")
 def main() -> None:
     """Identify the cylinder's model on the mill (docs/commissioning.md)."""
 
