@@ -269,6 +269,29 @@ def test_check_says_where_each_file_came_from_and_what_it_checked(
     assert "# checked: log folder out/logs" in head and "seed: 5" in out
 
 
+
+def test_a_shipped_site_file_is_found_from_any_directory_and_a_site_copy_wins(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from agc_rt.config import CONFIG_DIR
+
+    site = tmp_path / "etc"
+    (site / "site").mkdir(parents=True)
+    monkeypatch.setenv("AGC_CONFIG_DIR", str(site))
+    monkeypatch.chdir(tmp_path)  # no configs/ here: what a wheel install sees
+    shipped = CONFIG_DIR / "site" / "simulated-can.yaml"
+    for name in ("configs/site/simulated-can.yaml", "site/simulated-can.yaml"):
+        code, out, err = call(agc_run, "agc-run", "--check", "-c", name, capsys=capsys)
+        assert code == 0, err
+        assert f"# -c: {shipped} (shipped)" in out.splitlines()
+    (site / "site" / "simulated-can.yaml").write_text("run: {seed: 7}\n")
+    code, out, err = call(agc_run, "agc-run", "--check", "-c", "site/simulated-can.yaml",
+                          capsys=capsys)
+    assert code == 0 and f"# -c: {site / 'site' / 'simulated-can.yaml'} (site)" in out
+    code, _, err = call(agc_run, "agc-run", "--check", "-c", "configs/site/nope.yaml",
+                        capsys=capsys)
+    assert code == 3 and "among the shipped ones" in one_line(err, "agc-run")
+
 def test_controller_kind_means_its_tuned_overlay(capsys: pytest.CaptureFixture[str]) -> None:
     from agc_rt.config import load_tree, read_yaml, resolve, tuned_overlay
 

@@ -15,7 +15,8 @@ looked up, first match wins, in
 3. the shipped tree.
 
 A ``-c FILE`` that is not found as given is looked for in the site directory
-(``-c agc.yaml`` is ``/etc/agc/agc.yaml``). ``base.yaml`` is always the shipped one; a site
+(``-c agc.yaml`` is ``/etc/agc/agc.yaml``), then in the shipped tree (``-c
+configs/site/stand1.yaml`` works from any directory). ``base.yaml`` is always the shipped one; a site
 changes it with ``-c`` overlays. ``agc-run --check`` prints where each file came from.
 """
 
@@ -79,9 +80,11 @@ def find(folder: str, name: str, key: str, env: Mapping[str, str] | None = None)
 
 
 def config_file(name: Path | str, env: Mapping[str, str] | None = None) -> Path:
-    """A ``-c`` file: as given, else (a relative name) in the site directory.
+    """A ``-c`` file: as given, else (a relative name) in the site directory, else in the
+    shipped tree (``-c configs/site/stand1.yaml`` or ``-c site/stand1.yaml`` from any directory
+    of a wheel install: the README's and docs' commands work outside the source tree too).
 
-    :raises ConfigError: found in neither.
+    :raises ConfigError: found in none of them.
     """
     p = Path(name)
     if p.exists() or p.is_absolute():
@@ -89,4 +92,9 @@ def config_file(name: Path | str, env: Mapping[str, str] | None = None) -> Path:
     in_site = site_dir(env) / p
     if in_site.exists():
         return in_site
-    raise ConfigError(f"{p}: cannot read config file (no such file here or in {site_dir(env)})")
+    parts = p.parts[1:] if p.parts[:1] == ("configs",) else p.parts
+    shipped = shipped_dir().joinpath(*parts) if parts else None
+    if shipped is not None and shipped.is_file():
+        return shipped
+    raise ConfigError(f"{p}: cannot read config file (no such file here, in {site_dir(env)} "
+                      f"or among the shipped ones)")
