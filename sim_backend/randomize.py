@@ -36,3 +36,12 @@ def random_plant(seed: int, preset_name: str = "S", base: CylinderParams | None 
 def plant_overrides(p: CylinderParams) -> dict[str, float]:
     """The drawn numbers as a ``plant:`` config mapping."""
     return {name: float(getattr(p, name)) for name in DRAWN}
+
+
+def random_load(seed: int, preset_name: str = "S", Ks: float = 1.5e9, F_L0: float = 600e3,
+                low: float = 0.5, high: float = 2.0) -> dict[str, float]:
+    """The loaded gap of draw ``seed`` for a loading test: mill stiffness and preload each
+    log-uniform in [low, high] x the paper's rolling condition (1.5e9 N/m, 600 kN)."""
+    rng = random.Random(f"agc-load-{seed}-{preset_name}")
+    return {name: base * math.exp(rng.uniform(math.log(low), math.log(high)))
+            for name, base in (("Ks", Ks), ("F_L0", F_L0))}

@@ -14,11 +14,19 @@ controller's nominal model in turn
 
 expressed as model.mismatch factors against the truth. Prints max / rms steady-state error [um]
 per plant, scenario and model, and the ratio identified/true. Not part of the tests.
+
+With ``--seeds N`` every run is repeated with N sensor-noise seeds (the plant's seed, then
+101, 102, ...) and the table gives the median of the max and the mean of the rms: the max of
+one run is a single sample a few position quanta high, and with the *true* model alone it
+spreads by +-20 % from one noise seed to the next (measured: 0.128-0.179 um on S3 step-100um),
+more than the 10 % the acid test resolves. The last column gives that spread of the true
+model's max (min-max over the seeds).
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import tempfile
 from pathlib import Path
@@ -55,13 +63,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--plants", type=int, default=5)
     ap.add_argument("--first", type=int, default=1)
+    ap.add_argument("--seeds", type=int, default=1, help="sensor-noise seeds per run (median)")
     ap.add_argument("--markdown", type=Path, default=None)
     ap.add_argument("--from", dest="source", type=Path, default=None,
                     help="take the overlays from a study's --keep folder (S<seed>/overlay.yaml)")
     args = ap.parse_args()
     default = CylinderParams()
     lines = ["| plant | scenario | true model max / rms | identified max / rms | "
-             "default max / rms | identified/true (max, rms) |", "|---|---|---|---|---|---|"]
+             "default max / rms | identified/true (max, rms) | true max over the seeds |",
+             "|---|---|---|---|---|---|---|"]
     print(lines[0])
     print(lines[1])
     with tempfile.TemporaryDirectory() as tmp:
@@ -74,13 +84,17 @@ def main() -> int:
             identified = {k: float(ident.get(k, getattr(default, k))) for k in MODEL_KEYS}
             models = {"true": {}, "identified": mismatch(identified, truth),
                       "default": mismatch({k: getattr(default, k) for k in MODEL_KEYS}, truth)}
+            noise_seeds = [seed] + [100 + i for i in range(1, args.seeds)]
             for scenario in SCENARIOS:
-                s = {name: run(scenario, truth, f, seed) for name, f in models.items()}
-                cells = [f"{s[n]['max_abs_error_um']:.3g} / {s[n]['rms_error_um']:.3g}"
-                         for n in ("true", "identified", "default")]
-                ratio = (f"{s['identified']['max_abs_error_um'] / s['true']['max_abs_error_um']:.2f}"
-                         f", {s['identified']['rms_error_um'] / s['true']['rms_error_um']:.2f}")
-                line = f"| S{seed} | {scenario} | " + " | ".join(cells) + f" | {ratio} |"
+                s = {name: [run(scenario, truth, f, ns) for ns in noise_seeds]
+                     for name, f in models.items()}
+                mx = {n: statistics.median(r["max_abs_error_um"] for r in s[n]) for n in s}
+                rms = {n: statistics.fmean(r["rms_error_um"] for r in s[n]) for n in s}
+                cells = [f"{mx[n]:.3g} / {rms[n]:.3g}" for n in ("true", "identified", "default")]
+                ratio = f"{mx['identified'] / mx['true']:.2f}, {rms['identified'] / rms['true']:.2f}"
+                spread = [r["max_abs_error_um"] for r in s["true"]]
+                line = (f"| S{seed} | {scenario} | " + " | ".join(cells) + f" | {ratio} | "
+                        f"{min(spread):.3g}-{max(spread):.3g} |")
                 lines.append(line)
                 print(line, flush=True)
     if args.markdown:

@@ -3,6 +3,8 @@
     python tools/identify_study.py --draws 20                  # both presets, in-process mill
     python tools/identify_study.py --draws 3 --presets S --can # over CAN through SimulatedMill
     python tools/identify_study.py --draws 20 --json out/identify/study.json --keep out/identify
+    python tools/identify_study.py --draws 20 --keep out/identify --refit   # the kept logs again
+    python tools/identify_study.py --draws 10 --keep out/identify --refit --loaded  # + loading
 
 Each draw: a plant with every identified number 0.5x-2x its default (sim_backend.randomize,
 seeded), nominal sensors, the default agc-identify sequence through the daemon in lockstep, the
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import tempfile
 import time
@@ -25,10 +28,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agc_rt.config import load_tree  # noqa: E402
 from agc_rt.identify import overlay, solve  # noqa: E402
-from agc_rt.identify.sequence import Window, run_sequence  # noqa: E402
-from sim_backend.randomize import plant_overrides, random_plant  # noqa: E402
+from agc_rt.identify.sequence import SEQUENCE, Window, run_sequence  # noqa: E402
+from sim_backend.randomize import plant_overrides, random_load, random_plant  # noqa: E402
 
-PARAMS = ("tau_m", "Fc", "Fs", "vs", "sigma2", "beta_e", "C_t", "m", "sigma0", "sigma1")
+PARAMS = ("tau_m", "Fc", "Fs", "vs", "sigma2", "beta_e", "C_t", "m", "sigma0", "sigma1", "Ks",
+          "F_L0")
+#: reported, not written to the overlay (fit.StribeckFit.at_top); "trusted" here: a 95 %
+#: half-width under COMBO_TRUST
+COMBOS = ("F_ss(v_top)", "Fc+sigma2*v_top")
+COMBO_TRUST = 0.05
 SENSORS = ["sensors.position_quantum=1.0e-7", "sensors.position_noise=5.0e-8",
            "sensors.pressure_noise=1.0e4"]
 #: [m/s] top speed per preset: preset R retracts on its load alone (the cap side cannot be
@@ -48,28 +56,60 @@ def draw_sets(seed: int, preset: str, can: bool) -> tuple[list[str], list[str]]:
     return files, sets + [f"plant.{k}={v!r}" for k, v in plant_overrides(p).items()]
 
 
-def one(seed: int, preset: str, can: bool, out: Path) -> dict:
+def one(seed: int, preset: str, can: bool, out: Path, refit: bool = False,
+        loaded: bool = False) -> dict:
+    """One draw; with ``refit`` the logs kept in ``out`` by an earlier run are fitted again;
+    with ``loaded`` a loading test on the loaded gap (sim_backend.randomize.random_load) too."""
     truth = random_plant(seed, preset)
     files, sets = draw_sets(seed, preset, can)
     t0 = time.perf_counter()
-    results = run_sequence(load_tree(files, sets), Window(0.065, 0.098, V_MAX[preset]), out)
+    if refit:
+        paths = [out / f"{name}.mcap" for name in SEQUENCE]
+    else:
+        paths = [r.log for r in run_sequence(load_tree(files, sets),
+                                             Window(0.065, 0.098, V_MAX[preset]), out)]
+    load = random_load(seed, preset)
+    if loaded:  # the loading test on the same cylinder with the gap closed (its own run)
+        log = out / "loaded" / "loading.mcap"
+        if not (refit and log.exists()):
+            loaded_sets = [*sets, "run.x0=0.08206", "plant.x_ref=0.08206",
+                           *(f"plant.{k}={v!r}" for k, v in load.items())]
+            run_sequence(load_tree(files, loaded_sets), Window(0.080, 0.090, V_MAX[preset]),
+                         log.parent, experiments=("loading",))
+        paths.append(log)
     t1 = time.perf_counter()
-    ident = solve.identify(solve.load_logs([r.log for r in results]))
+    logs = solve.load_logs(paths)
+    ident = solve.identify(logs)
     t2 = time.perf_counter()
     text, _ = overlay.render(ident)
     (out / "overlay.yaml").write_text(text)
-    row = {"seed": seed, "preset": preset, "mill_s": sum(r.mill_s for r in results),
-           "stroke_mm": 1e3 * (max(r.stroke[1] for r in results)
-                               - min(r.stroke[0] for r in results)),
+    row = {"seed": seed, "preset": preset, "mill_s": sum(float(lg.t[-1] - lg.t[0]) + lg.dt
+                                                         for lg in logs),
+           "stroke_mm": 1e3 * (max(float(lg.x.max()) for lg in logs)
+                               - min(float(lg.x.min()) for lg in logs)),
            "run_wall_s": t1 - t0, "fit_wall_s": t2 - t1, "params": {}}
-    for name in PARAMS:
-        e = ident.estimates.get(name)
-        true = truth.C_t if name == "C_t" else getattr(truth, name)
+    combos = {}
+    if ident.stribeck is not None:  # the well-conditioned combinations at the top speed
+        sf = ident.stribeck
+        v = sf.v_top
+        e = math.exp(-(v / truth.vs) ** truth.stribeck_exp)
+        top, line = sf.at_top()
+        combos = {"F_ss(v_top)": (top, truth.Fc + (truth.Fs - truth.Fc) * e + truth.sigma2 * v),
+                  "Fc+sigma2*v_top": (line, truth.Fc + truth.sigma2 * v)}
+    for name in PARAMS + COMBOS:
+        if name in COMBOS:
+            e, true = combos.get(name, (None, math.nan))
+        else:
+            e = ident.estimates.get(name)
+            true = truth.C_t if name == "C_t" else load[name] if name in load \
+                else getattr(truth, name)
         if e is None:
             row["params"][name] = None
             continue
         row["params"][name] = {"err": float(e.value / true - 1.0), "ci": float(e.rel_ci),
-                               "trusted": bool(ident.trusted(name)), "true": float(true),
+                               "trusted": bool(ident.trusted(name) if name in PARAMS
+                                               else e.rel_ci < COMBO_TRUST),
+                               "true": float(true),
                                "value": float(e.value)}
     return row
 
@@ -82,16 +122,21 @@ def main() -> int:
     ap.add_argument("--can", action="store_true", help="over CAN (SimulatedMill, virtual bus)")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--keep", type=Path, default=None, help="keep logs and overlays here")
+    ap.add_argument("--loaded", action="store_true",
+                    help="also a loading test on the loaded gap (Ks, preload, leakage at loads)")
+    ap.add_argument("--refit", action="store_true",
+                    help="fit the logs an earlier run kept in --keep again (no mill time)")
     args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         base = args.keep or Path(tmp)
         for preset in args.presets.split(","):
             for seed in range(args.first, args.first + args.draws):
-                row = one(seed, preset, args.can, base / f"{preset}{seed}")
+                row = one(seed, preset, args.can, base / f"{preset}{seed}", args.refit,
+                          args.loaded)
                 rows.append(row)
                 cells = []
-                for name in PARAMS:
+                for name in PARAMS + COMBOS:
                     p = row["params"][name]
                     cells.append(f"{name}=NA" if p is None else
                                  f"{name} {100 * p['err']:+.1f}%({100 * p['ci']:.0f}"
@@ -101,7 +146,7 @@ def main() -> int:
                       + " ".join(cells), flush=True)
     print("\n| parameter | preset | trusted | worst error where trusted | worst error overall |")
     print("|---|---|---|---|---|")
-    for name in PARAMS:
+    for name in PARAMS + COMBOS:
         for preset in args.presets.split(","):
             ps = [r["params"][name] for r in rows if r["preset"] == preset and r["params"][name]]
             tr = [abs(p["err"]) for p in ps if p["trusted"]]

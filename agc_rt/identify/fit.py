@@ -83,13 +83,21 @@ def _n_eff_factor(res: np.ndarray) -> float:
 
 
 def _ls(A: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Linear LS: (theta, covariance from the residuals, residuals)."""
-    theta, *_ = np.linalg.lstsq(A, y, rcond=None)
+    """Linear LS: (theta, covariance from the residuals, residuals).
+
+    The columns are scaled to unit norm first: regressors of very different units (a flow
+    volume ~1e-7 m^3 beside a pressure integral ~1e5 Pa s) would otherwise fall under lstsq's
+    singular-value cut-off and be dropped (measured: beta_e = 0 on a long sweep)."""
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0.0] = 1.0
+    As = A / scale
+    theta_s, *_ = np.linalg.lstsq(As, y, rcond=None)
+    theta = theta_s / scale
     res = y - A @ theta
     dof = max(len(y) - A.shape[1], 1)
     s2 = float(res @ res) / dof * _n_eff_factor(res)
     try:
-        cov = s2 * np.linalg.inv(A.T @ A)
+        cov = s2 * np.linalg.inv(As.T @ As) / np.outer(scale, scale)
     except np.linalg.LinAlgError:
         cov = np.full((A.shape[1], A.shape[1]), np.inf)
     return theta, cov, res
@@ -162,11 +170,36 @@ class StribeckFit:
     exponent: float
     points: np.ndarray  #: rows (v [m/s], F [N], se [N]) of the levels used
     dropped: int
+    #: covariance of (F0, Fc, Fs - Fc, ln vs, sigma2) from the residuals (inf: not bounded)
+    cov: np.ndarray = dataclasses.field(default_factory=lambda: np.full((5, 5), np.inf))
 
     def curve(self, v: np.ndarray) -> np.ndarray:
         """[N] the fitted steady friction force at velocity ``v`` (without F0)."""
         return stribeck(v, self.Fc.value, self.Fs.value, self.vs.value, self.sigma2.value,
                         self.exponent)
+
+    @property
+    def v_top(self) -> float:
+        """[m/s] the fastest level measured."""
+        return float(np.abs(self.points[:, 0]).max())
+
+    def at_top(self) -> tuple[Estimate, Estimate]:
+        """The well-conditioned combinations at the top speed v_top: the steady friction
+        F_ss(v_top) = Fc + (Fs - Fc) e^-(v_top/vs)^d + sigma2 v_top, and the plateau line
+        Fc + sigma2 v_top. Below about twice vs, Fc and sigma2 are nearly collinear (both
+        raise the curve's top end) while these stay tight (docs/commissioning.md sec. 5.1)."""
+        v = self.v_top
+        dF, vs, d = self.Fs.value - self.Fc.value, self.vs.value, self.exponent
+        e = math.exp(-(v / vs) ** d)
+        g_curve = np.array([0.0, 1.0, e, dF * e * d * (v / vs) ** d, v])
+        g_line = np.array([0.0, 1.0, 0.0, 0.0, v])
+        out = []
+        for name, g, value in (("F_ss(v_top)", g_curve, self.Fc.value + dF * e + self.sigma2.value * v),
+                               ("Fc+sigma2*v_top", g_line, self.Fc.value + self.sigma2.value * v)):
+            var = float(g @ self.cov @ g) if np.all(np.isfinite(self.cov)) else math.inf
+            out.append(Estimate(name, value, math.sqrt(max(var, 0.0)), "N",
+                                f"sweep: at v_top = {v * 1e3:.2f} mm/s", len(self.points)))
+        return out[0], out[1]
 
 
 def stribeck(v: np.ndarray, Fc: float, Fs: float, vs: float, s2: float, delta: float) -> np.ndarray:
@@ -274,7 +307,8 @@ def fit_stribeck(logs: Sequence[ExperimentLog]) -> StribeckFit:
     return StribeckFit(Estimate("F0", F0, sd[0], "N", src, n), Estimate("Fc", Fc, sd[1], "N", src, n),
                        Estimate("Fs", Fc + dF, se_fs, "N", src, n),
                        Estimate("vs", vs, vs * sd[3], "m/s", src, n),
-                       Estimate("sigma2", s2, sd[4], "N s/m", src, n), delta, P, dropped)
+                       Estimate("sigma2", s2, sd[4], "N s/m", src, n), delta, P, dropped,
+                       cov)
 
 
 # ---- continuity: bulk modulus and leakage --------------------------------------------------------
@@ -497,3 +531,63 @@ def fit_presliding(logs: Sequence[ExperimentLog], fric: StribeckFit
     return (Estimate("sigma0", sig0, se0, "N/m", src, n),
             Estimate("sigma1", float(th1[1]), math.sqrt(max(cov1[1, 1], 0.0)), "N s/m",
                      "presliding: linear in z' given sigma0", n))
+
+
+# ---- loaded gap: mill stiffness, preload, leakage at several loads ------------------------------
+@dataclasses.dataclass(frozen=True)
+class LoadingFit:
+    Ks: Estimate
+    F_L0: Estimate  #: the load at x_ref
+    C_t: Estimate  #: total leakage from the holds' steady pump flow
+    friction: Estimate  #: the friction force holding each level (half the up/down difference)
+    points: np.ndarray  #: rows (x [m], F [N], dp [Pa], leak flow [m^3/s], approach sign)
+
+
+def hold_points(log: ExperimentLog) -> np.ndarray:
+    """Per loading hold (after its settling time): mean position, force A1 pa - A2 pb, leakage
+    pressure difference (pa - pb; preset R: pa - p_acc), the leakage flow Dp w - A1 dx/dt (the
+    pump's mean flow less what the piston's creep takes) and the sign of the move before it.
+    A hold with a cycle not under control is dropped."""
+    k = log.known
+    dp_leak = log.pa - (k["p_acc"] if k["preset"] == "R" else log.pb)
+    F = log.force
+    rows, approach = [], 0.0
+    for seg in log.program.segments:
+        if seg.tag == "move":
+            approach = math.copysign(1.0, seg.v0)
+            continue
+        if seg.tag != "hold" or approach == 0.0:
+            continue
+        i = int(np.searchsorted(log.t, seg.t0 + seg.skip - 1e-9))
+        j = int(np.searchsorted(log.t, seg.t0 + seg.T - 1e-9))
+        if j - i < 100 or not log.ok[i:j].all():
+            continue
+        creep = (log.x[j - 20:j].mean() - log.x[i:i + 20].mean()) / (log.t[j - 10] - log.t[i + 10])
+        rows.append((log.x[i:j].mean(), F[i:j].mean(), dp_leak[i:j].mean(),
+                     k["Dp"] * log.w[i:j].mean() - k["A1"] * creep, approach))
+    return np.array(rows).reshape(-1, 5)
+
+
+def fit_loading(logs: Sequence[ExperimentLog]) -> LoadingFit:
+    """Ks and the preload from F = a + Ks x + f s over the holds (s the approach direction: the
+    friction holding a level flips with it, so the up and down branches' mean cancels it, E7),
+    the load at x_ref = a + Ks x_ref; the total leakage C_t from q = C_t dp + c (E2; c takes a
+    speed-sensor offset). Needs at least 3 levels met from both sides."""
+    P = np.concatenate([hold_points(log) for log in logs])
+    if len(P) < 6 or len({round(x * 1e7) for x in P[:, 0]}) < 4:
+        raise FitError(f"loaded gap: {len(P)} usable holds; need 6 at 4 or more positions")
+    x, F, dp, q, s = P.T
+    x_ref = float(logs[0].configured.x_ref)
+    th, cov, _ = _ls(np.column_stack([np.ones_like(x), x - x_ref, s]), F)
+    src = "loading: holds, F = F_L0 + Ks (x - x_ref) + f s (LS)"
+    n = len(P)
+    ks = Estimate("Ks", float(th[1]), math.sqrt(max(cov[1, 1], 0.0)), "N/m", src, n)
+    fl = Estimate("F_L0", float(th[0]), math.sqrt(max(cov[0, 0], 0.0)), "N", src, n)
+    fr = Estimate("F_hold", float(th[2]), math.sqrt(max(cov[2, 2], 0.0)), "N", src, n)
+    if np.ptp(dp) < 1e5:
+        ct = Estimate("C_t", math.nan, math.inf, "m^3/(s Pa)", "loading holds", n)
+    else:
+        thl, covl, _ = _ls(np.column_stack([dp, np.ones_like(dp)]), q)
+        ct = Estimate("C_t", float(thl[0]), math.sqrt(max(covl[0, 0], 0.0)), "m^3/(s Pa)",
+                      "loading: holds, Dp w - A1 dx/dt = C_t dp + c (LS)", n)
+    return LoadingFit(ks, fl, ct, fr, P)

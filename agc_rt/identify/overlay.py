@@ -92,6 +92,7 @@ def render(ident: Identification, trust: dict[str, float] | None = None,
         lines += [f"#   {line}" for line in left]
     for note in ident.notes:
         lines.append(f"#   not identified: {note}")
+    lines += _curve_lines(ident) + _loaded_lines(ident)
     lines.append("plant:")
     for name in ORDER:
         keys = ("C_ip", "C_ic") if name == "C_t" else (name,)
@@ -107,6 +108,33 @@ def render(ident: Identification, trust: dict[str, float] | None = None,
     text = "\n".join(lines) + "\n"
     check(ident, text)
     return text, values
+
+
+def _curve_lines(ident: Identification) -> list[str]:
+    """What the sweep pins down even where Fc, vs, sigma2 are not separable (a comment: the
+    controllers take the separate numbers, so these are for the engineer)."""
+    sf = ident.stribeck
+    if sf is None:
+        return []
+    out = ["# Steady friction at the top speed measured (well conditioned, docs/commissioning.md "
+           "5.1):"]
+    for e in sf.at_top():
+        width = "unbounded" if not math.isfinite(e.rel_ci) else f"+-{100 * e.rel_ci:.1f} %"
+        out.append(f"#   {e.name} = {_num(e.value)} N (95 % {width}; {e.source})")
+    return out
+
+
+def _loaded_lines(ident: Identification) -> list[str]:
+    """Ks and the preload describe the loaded mill, not the cylinder: an overlay taken by every
+    run would override an open-gap scenario's Ks = 0, so they are comments for the site's
+    loaded configuration."""
+    if ident.loading is None:
+        return []
+    out = ["# Loaded gap (for the site's loaded-mill file; not written to plant:):"]
+    for e in (ident.loading.Ks, ident.loading.F_L0):
+        width = "unbounded" if not math.isfinite(e.rel_ci) else f"+-{100 * e.rel_ci:.2f} %"
+        out.append(f"#   {e.name}: {_num(e.value)}  # [{e.unit}] 95 % {width}; {e.source}")
+    return out
 
 
 def check(ident: Identification, text: str) -> None:

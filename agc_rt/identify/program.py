@@ -17,10 +17,16 @@ Programs (docs/commissioning.md):
 
 ``motor``       velocity steps of +-30 % and +-60 % of ``v_max`` with holds in between
 ``sweep``       a pre-roll, then constant velocities on a log grid from ``v_min`` to ``v_max``
-                ascending in one direction and descending in the other (the Stribeck curve)
+                ascending in one direction and descending in the other (the Stribeck curve),
+                then ``passes`` out-and-back traverses of ``traverse`` at each fraction
+                ``plateaus`` of ``v_max`` (the curve's plateau and slope: Fc, vs, sigma2 need
+                most of their information at the top speeds, docs/commissioning.md sec. 5.1)
 ``mass``        a velocity swing v_c +- dv at ``w_mass`` in each direction, never reversing
 ``presliding``  a slow triangle of +-``a_pre`` around the start (presliding and break-away)
 ``hold``        hold the start position (leakage at the present load; a loaded gap)
+``loading``     with the gap loaded (rolls kissed): a staircase of ``load_levels`` holds
+                ``load_step`` apart toward +x (closing the gap) and back down, each level held
+                ``t_load`` (mill stiffness Ks, preload, leakage at several loads)
 
 Every program starts and ends at rest at its start position; :meth:`IdentifyProgram.extent`
 gives the stroke it uses, which the runner checks against the user's window before starting.
@@ -35,7 +41,7 @@ from typing import NamedTuple
 from agc_rt.errors import ConfigError
 from agc_rt.types import Reference
 
-EXPERIMENTS = ("motor", "sweep", "mass", "presliding", "hold")
+EXPERIMENTS = ("motor", "sweep", "mass", "presliding", "hold", "loading")
 
 
 class Segment(NamedTuple):
@@ -81,6 +87,9 @@ class IdentifyProgram:
     v_min: float = 5.0e-5  #: [m/s] slowest level of the sweep
     levels: int = 10  #: sweep levels (log-spaced)
     t_level: float = 0.4  #: [s] steady time at each sweep level (after settling)
+    plateaus: tuple[float, ...] = (0.5, 0.7, 0.85, 1.0)  #: sweep traverse speeds / v_max
+    passes: int = 2  #: out-and-back traverses per plateau speed (0: none)
+    traverse: float = 10e-3  #: [m] length of each traverse (the runner fills the window)
     t_hold: float = 0.3  #: [s] rest before, between (motor) and after the moves
     t_step: float = 0.15  #: [s] duration of each motor velocity step
     repeats: int = 2  #: repetitions of the motor program's steps
@@ -90,6 +99,10 @@ class IdentifyProgram:
     v_pre: float = 60e-6  #: [m/s] presliding triangle speed
     cycles_pre: int = 2  #: presliding triangle periods
     duration_hold: float = 3.0  #: [s] the hold program's length
+    load_step: float = 50e-6  #: [m] loading staircase step
+    load_levels: int = 4  #: loading staircase levels above the start
+    t_load: float = 1.2  #: [s] each loading level's hold (the first 0.4 s settles)
+    v_load: float = 0.5e-3  #: [m/s] speed between the loading levels
     a_ramp: float = 0.4  #: [m/s^2] acceleration of the ramps between velocities
     direction: int = 1
     segments: tuple[Segment, ...] = field(init=False, repr=False, compare=False)
@@ -99,7 +112,8 @@ class IdentifyProgram:
             raise ConfigError(f"reference.experiment: must be one of {list(EXPERIMENTS)}, "
                               f"got {self.experiment!r}")
         for name in ("x0", "v_max", "v_min", "t_level", "t_hold", "t_step", "w_mass", "a_pre",
-                     "v_pre", "duration_hold", "a_ramp"):
+                     "v_pre", "duration_hold", "a_ramp", "traverse", "load_step", "t_load",
+                     "v_load"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value):
@@ -109,10 +123,18 @@ class IdentifyProgram:
         if not self.v_min < self.v_max:
             raise ConfigError(f"reference.v_min: must be below v_max ({self.v_max}), "
                               f"got {self.v_min}")
-        for name in ("levels", "cycles_mass", "cycles_pre", "repeats"):
+        for name in ("levels", "cycles_mass", "cycles_pre", "repeats", "passes", "load_levels"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"reference.{name}: must be an integer >= 1, got {value!r}")
+            least = 0 if name == "passes" else 1
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise ConfigError(f"reference.{name}: must be an integer >= {least}, "
+                                  f"got {value!r}")
+        object.__setattr__(self, "plateaus", tuple(self.plateaus))
+        for value in self.plateaus:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not 0.0 < value <= 1.0:
+                raise ConfigError(f"reference.plateaus: fractions of v_max in (0, 1], "
+                                  f"got {value!r}")
         if self.direction not in (1, -1):
             raise ConfigError(f"reference.direction: must be 1 or -1, got {self.direction!r}")
         object.__setattr__(self, "segments", tuple(_build(self)))
@@ -205,6 +227,12 @@ def _build(p: IdentifyProgram) -> list[Segment]:
             T, _, _, tag, settle = level_time(p, v, i == 0)
             add(T, -d * v, tag=tag, skip=settle)
         add(0.3e-3 / v_roll, -d * v_roll, tag="preroll")  # back to the start
+        for _ in range(p.passes):  # out and back at each plateau speed: same time each way
+            for f in p.plateaus:
+                v = f * p.v_max
+                for sign in (d, -d):
+                    settle = 0.2 + 40e-6 / v  # after a reversal (0.1 s + 0.1 s, as above)
+                    add(p.traverse / v, sign * v, tag="level", skip=settle)
     elif p.experiment == "mass":
         vc, dv = 0.55 * p.v_max, 0.4 * p.v_max
         T = p.cycles_mass * 2.0 * math.pi / p.w_mass
@@ -218,6 +246,14 @@ def _build(p: IdentifyProgram) -> list[Segment]:
             add(2 * T, -p.v_pre, tag="tri")
             add(2 * T, p.v_pre, tag="tri")
         add(T, -p.v_pre, tag="tri")
+    elif p.experiment == "loading":  # up the staircase and down: each load from both sides
+        steps = [1] * p.load_levels + [-1] * p.load_levels
+        for k, up in enumerate(steps):
+            add(p.load_step / p.v_load, up * p.v_load, tag="move")
+            if k < len(steps) - 1:  # the last hold is the program's final rest
+                add(p.t_load, 0.0, tag="hold", skip=min(0.4, 0.5 * p.t_load))
+        add(p.t_load, 0.0, tag="hold", skip=min(0.4, 0.5 * p.t_load))
+        return segs
     elif p.experiment == "hold":
         add(p.duration_hold, 0.0, tag="rest")
         return segs

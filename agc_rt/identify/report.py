@@ -51,7 +51,11 @@ def write(ident: Identification, path: Path, wall_s: float | None = None) -> tup
     if sf is not None:
         lines += ["", "## Steady friction (sweep levels)", "",
                   f"F0 (load at rest) {sf.F0.value:.1f} N; {len(sf.points)} levels used, "
-                  f"{sf.dropped} dropped.", "", "| v [mm/s] | F - F0 [N] | se [N] | fit [N] |",
+                  f"{sf.dropped} dropped.", ""]
+        for e in sf.at_top():  # tight where Fc, vs and sigma2 trade off (commissioning.md 5.1)
+            width = f"±{100 * e.rel_ci:.1f} %" if math.isfinite(e.rel_ci) else "unbounded"
+            lines.append(f"- {e.name} = {e.value:.5g} N, 95 % {width} ({e.source})")
+        lines += ["", "| v [mm/s] | F - F0 [N] | se [N] | fit [N] |",
                   "|---|---|---|---|"]
         for v, F, se in sf.points:
             lines.append(f"| {v * 1e3:.4g} | {F - sf.F0.value:.1f} | {se:.1f} | "

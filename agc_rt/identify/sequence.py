@@ -95,6 +95,9 @@ def experiment_tree(tree: Mapping[str, Any], name: str, window: Window,
                **dict(program or {})}
     prog = _fit_in_window(options, window)
     ref = {"kind": "identify", **options, "direction": prog.direction}
+    if name == "sweep":
+        ref["traverse"] = prog.traverse
+        ref["plateaus"] = list(prog.plateaus)
     over: dict[str, Any] = {
         "reference": ref,
         "loop": {"duration": round(prog.duration + 0.05, 3), "on_trip": "exit"},
@@ -117,10 +120,24 @@ def experiment_tree(tree: Mapping[str, Any], name: str, window: Window,
     return out
 
 
+#: [m] longest sweep traverse the runner sets (the traverses' time grows with it)
+TRAVERSE_MAX = 20e-3
+
+
 def _fit_in_window(options: dict[str, Any], window: Window) -> IdentifyProgram:
+    """The program going the way that has room; the sweep's traverses (unless the user set
+    ``traverse``) fill the room on that side, up to :data:`TRAVERSE_MAX`."""
     tried = []
-    for direction in (1, -1):
-        prog = IdentifyProgram(**{**options, "direction": direction})
+    x0 = options["x0"]
+    room = {1: window.x_hi - x0, -1: x0 - window.x_lo}
+    auto = options["experiment"] == "sweep" and "traverse" not in options
+    for direction in sorted((1, -1), key=lambda d: -room[d]) if auto else (1, -1):
+        opts = {**options, "direction": direction}
+        if auto:  # leave the ramps' overshoot (v^2 / 2a) and 0.3 mm inside the window
+            v = options["v_max"]
+            spare = room[direction] - v * v / (2.0 * options["a_ramp"]) - 0.3e-3
+            opts["traverse"] = max(min(spare, TRAVERSE_MAX), 1e-3)
+        prog = IdentifyProgram(**opts)
         lo, hi = prog.extent()
         tried.append((lo, hi))
         if lo >= window.x_lo and hi <= window.x_hi:

@@ -1,8 +1,8 @@
 """Every estimator over a set of logs, in dependency order: the identified model.
 
 Order (each needs the ones before it): drive lag (all logs), steady Stribeck curve (sweep),
-bulk modulus and leakage (all logs), presliding (needs the curve), moving mass (needs the
-curve and sigma0). A missing experiment leaves its parameters unidentified (and says so); a
+bulk modulus and leakage (all logs), the loaded gap's Ks, preload and leakage at several loads
+(loading, if run), presliding (needs the curve), moving mass (needs the curve and sigma0). A missing experiment leaves its parameters unidentified (and says so); a
 fit the data do not support does the same with the reason.
 """
 
@@ -14,13 +14,13 @@ from pathlib import Path
 from typing import Sequence
 
 from agc_rt.identify import data, fit
-from agc_rt.identify.fit import Estimate, FitError, StribeckFit
+from agc_rt.identify.fit import Estimate, FitError, LoadingFit, StribeckFit
 
 #: a parameter whose 95 % interval is wider than this (relative half-width) is not trusted
 #: (the friction curve's limits are tight: its intervals come from a linearization and were
 #: measured to undercover, tools/identify_study.py, docs/commissioning.md)
 TRUST = {"tau_m": 0.15, "C_t": 0.25, "beta_e": 0.15, "m": 0.2, "Fc": 0.10, "Fs": 0.1,
-         "vs": 0.15, "sigma2": 0.25, "sigma0": 0.3, "sigma1": 0.5}
+         "vs": 0.15, "sigma2": 0.25, "sigma0": 0.3, "sigma1": 0.5, "Ks": 0.05, "F_L0": 0.05}
 
 
 @dataclasses.dataclass
@@ -29,6 +29,7 @@ class Identification:
     estimates: dict[str, Estimate]
     notes: list[str]  #: what could not be identified, and why
     stribeck: StribeckFit | None = None
+    loading: LoadingFit | None = None  #: the loaded-gap holds (Ks, preload, C_t at the loads)
     motor_delay: int | None = None  #: [cycles] command to speed response
 
     def trusted(self, name: str, trust: dict[str, float] | None = None) -> bool:
@@ -86,6 +87,14 @@ def identify(logs: Sequence[data.ExperimentLog]) -> Identification:
     r = attempt("bulk modulus and leakage", lambda: fit.fit_continuity(logs))
     if r is not None:
         est["beta_e"], est["C_t"] = r
+    if "loading" in by:
+        lf = attempt("loaded gap", lambda: fit.fit_loading(by["loading"]))
+        if lf is not None:
+            out.loading = lf
+            est["Ks"], est["F_L0"] = lf.Ks, lf.F_L0
+            # the holds' C_t where it is the better determined of the two (report: both)
+            if lf.C_t.rel_ci < est.get("C_t", lf.C_t).rel_ci or "C_t" not in est:
+                est["C_t"] = lf.C_t
     sf = out.stribeck
     if sf is None:
         notes.append("sigma0, sigma1, m: need the Stribeck curve from a sweep")

@@ -79,7 +79,7 @@ def test_randomized_plant_in_process(seed: int, preset: str, v_max: float,
 
 
 #: a shorter sequence for the CAN run (about 15 s of mill time instead of 30)
-QUICK = {"motor": {"repeats": 1}, "sweep": {"levels": 6, "t_level": 0.15},
+QUICK = {"motor": {"repeats": 1}, "sweep": {"levels": 6, "t_level": 0.15, "passes": 0},
          "presliding": {"cycles_pre": 1}, "mass": {"cycles_mass": 20}}
 
 

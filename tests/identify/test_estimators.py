@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import math
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -11,6 +14,8 @@ from scipy.integrate import solve_ivp
 import agc_rt.control.lugre as lugre
 from agc_rt.identify import fit
 from agc_rt.model import CylinderParams
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 
 
 def test_bristle_path_matches_the_lugre_ode_integrated_by_scipy() -> None:
@@ -55,6 +60,53 @@ def test_stribeck_fit_recovers_a_known_curve_with_its_interval() -> None:
     assert sf.F0.value == pytest.approx(20e3, abs=60.0)
 
 
+def _fit_points(v: np.ndarray, F: np.ndarray, se: np.ndarray) -> fit.StribeckFit:
+    class FakeLog:  # what fit_stribeck reads through level_points
+        known = {"stribeck_exp": 2.0}
+
+    orig = fit.level_points
+    fit.level_points = lambda log: (np.column_stack([v, F, se]), 0)
+    try:
+        return fit.fit_stribeck([FakeLog()])  # type: ignore[list-item]
+    finally:
+        fit.level_points = orig
+
+
+def test_below_twice_vs_fc_and_sigma2_trade_off_but_the_curve_at_the_top_is_tight() -> None:
+    """The default sweep's levels (speeds and steady sample counts) on the default curve, whose
+    vs is about the top speed, 871 N of white force noise per cycle: Fc and sigma2 are nearly
+    collinear, so sigma2 is never trusted (Fc at best barely); F_ss(v_top) and
+    Fc + sigma2 v_top are tight and honest. The fit's
+    intervals agree with the Cramer-Rao bound computed independently (analytic Fisher
+    information, tools/identify_bound.py)."""
+    import identify_bound
+    from agc_rt.identify.program import IdentifyProgram
+    from agc_rt.identify.solve import TRUST
+
+    v_top = 0.0115
+    prog = IdentifyProgram(0.08, "sweep", v_max=v_top, traverse=17.5e-3)
+    levels = identify_bound.steady_samples(prog, 1000.0)
+    v = np.array([lv for lv, _ in levels])
+    se = 871.0 / np.sqrt([n for _, n in levels])
+    Fc, Fs, vs, s2 = 3000.0, 4500.0, 0.010, 2.0e4
+    rng = np.random.default_rng(7)
+    worst: dict[str, float] = {}
+    for _ in range(5):
+        F = 20e3 + fit.stribeck(v, Fc, Fs, vs, s2, 2.0) + rng.normal(0.0, 1.0, len(v)) * se
+        sf = _fit_points(v, F, se)
+        assert sf.sigma2.rel_ci > TRUST["sigma2"]
+        assert abs(sf.Fc.value - Fc) < 3.5 * sf.Fc.se, sf.Fc
+        top, line = sf.at_top()
+        e = math.exp(-(v_top / vs) ** 2)
+        for est, true in ((top, Fc + (Fs - Fc) * e + s2 * v_top), (line, Fc + s2 * v_top)):
+            assert abs(est.value - true) < 3.5 * est.se, est
+            worst[est.name] = max(worst.get(est.name, 0.0), est.rel_ci)
+    assert worst["F_ss(v_top)"] < 0.01 and worst["Fc+sigma2*v_top"] < 0.06
+    b = identify_bound.bounds(levels, 871.0, Fc, Fs - Fc, vs, s2, 2.0, v_top)
+    assert b["F_ss(v_top)"] < 0.005 and b["sigma2"] > 0.5  # sigma2: 1-sigma above 50 %
+    assert 0.5 < top.se / (b["F_ss(v_top)"] * top.value) < 2.0
+
+
 def test_motor_lag_regression_is_exact_on_a_first_order_drive() -> None:
     dt, tau = 1e-3, 3.1e-3
     a = math.exp(-dt / tau)
@@ -73,3 +125,18 @@ def test_motor_lag_regression_is_exact_on_a_first_order_drive() -> None:
     est, d = fit.motor_lag([log])  # type: ignore[list-item]
     assert d == 1
     assert est.value == pytest.approx(tau, rel=1e-9)
+
+
+def test_least_squares_keeps_regressors_of_very_different_scales() -> None:
+    """The continuity rows: a flow volume ~1e-7 m^3 beside a pressure integral ~1e5 Pa s; with
+    thousands of rows lstsq's cut-off once dropped the small column (beta_e came out 0)."""
+    rng = np.random.default_rng(5)
+    n = 3000
+    y = rng.normal(0.0, 1e-7, n)
+    b = rng.normal(0.0, 1.5e5, n)
+    beta, ct = 1.7e9, 1.2e-12
+    a = beta * y - beta * ct * b + rng.normal(0.0, 1.0, n)
+    th, cov, _ = fit._ls(np.column_stack([y, b]), a)
+    assert th[0] == pytest.approx(beta, rel=1e-3)
+    assert -th[1] / th[0] == pytest.approx(ct, rel=1e-3)
+    assert abs(th[0] - beta) < 4.0 * math.sqrt(cov[0, 0])

@@ -40,9 +40,28 @@ def test_sweep_levels_are_log_spaced_over_the_range() -> None:
     assert np.allclose(np.diff(np.log(s)), math.log(10.0) / 2)
     # each level's velocity is held: ascending one way, descending the other
     levels = [seg for seg in p.segments if seg.tag == "level"]
-    assert [abs(seg.v0) for seg in levels] == pytest.approx(s + s[::-1])
+    assert [abs(seg.v0) for seg in levels[:10]] == pytest.approx(s + s[::-1])
     assert {math.copysign(1, seg.v0) for seg in levels[:5]} == {1.0}
-    assert {math.copysign(1, seg.v0) for seg in levels[5:]} == {-1.0}
+    assert {math.copysign(1, seg.v0) for seg in levels[5:10]} == {-1.0}
+    # then out and back at each plateau speed, passes times, the same travel each way
+    plateau = levels[10:]
+    assert len(plateau) == 2 * p.passes * len(p.plateaus)
+    assert [seg.v0 for seg in plateau[:8]] == pytest.approx(
+        [s * f * 0.01 for f in p.plateaus for s in (1, -1)])
+    assert all(abs(seg.x_end - seg.x0) == pytest.approx(p.traverse) for seg in plateau)
+
+
+def test_the_sweep_traverses_fill_the_window_on_the_side_with_room() -> None:
+    tree = load_tree([], SIM)
+    for lo, hi, way, room in ((0.065, 0.098, 1, 0.018), (0.050, 0.085, -1, 0.030)):
+        t = experiment_tree(tree, "sweep", Window(lo, hi, 0.011))
+        ref = t["reference"]
+        assert ref["direction"] == way
+        # the room on that side less the ramps' overshoot and 0.3 mm; at most 20 mm
+        assert min(room, 0.020) - 0.6e-3 < ref["traverse"] <= min(room - 0.3e-3, 0.020)
+        p = IdentifyProgram(**{k: v for k, v in ref.items() if k != "kind"})
+        x_lo, x_hi = p.extent()
+        assert lo <= x_lo and x_hi <= hi
 
 
 def test_the_window_is_checked_before_anything_moves() -> None:
