@@ -55,7 +55,7 @@ def bounds(levels: list[tuple[float, float]], noise: float, Fc: float, dF: float
     g_curve = np.array([0.0, 1.0, e, dF * e * d * (v_top / vs) ** d / vs, v_top])
     g_line = np.array([0.0, 1.0, 0.0, 0.0, v_top])
     return {"Fc": math.sqrt(cov[1, 1]) / Fc, "vs": math.sqrt(cov[3, 3]) / vs,
-            "sigma2": math.sqrt(cov[4, 4]) / s2, "Fc | sigma2 known": math.sqrt(known_s2[1, 1]) / Fc,
+            "sigma2": math.sqrt(cov[4, 4]) / s2, "Fc (sigma2 known)": math.sqrt(known_s2[1, 1]) / Fc,
             "F_ss(v_top)": math.sqrt(g_curve @ cov @ g_curve) / (Fc + dF * e + s2 * v_top),
             "Fc + sigma2 v_top": math.sqrt(g_line @ cov @ g_line) / (Fc + s2 * v_top)}
 
@@ -82,7 +82,7 @@ def main() -> int:
             levels = steady_samples(prog, 1000.0)
             print(f"\nomega {omega:.0f} rad/s: v_top {v_max * 1e3:.2f} mm/s, passes {passes}, "
                   f"sweep {prog.duration:.1f} s")
-            cols = ("Fc", "vs", "sigma2", "Fc | sigma2 known", "F_ss(v_top)", "Fc + sigma2 v_top")
+            cols = ("Fc", "vs", "sigma2", "Fc (sigma2 known)", "F_ss(v_top)", "Fc + sigma2 v_top")
             print("| vs [mm/s] | v_top/vs | sigma2 [N s/m] | " + " | ".join(cols) + " |")
             print("|---" * (3 + len(cols)) + "|")
             for vs in (0.005, 0.007, 0.010, 0.014, 0.020):

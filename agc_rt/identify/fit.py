@@ -331,6 +331,13 @@ def _cumtrapz(a: np.ndarray, dt: float) -> np.ndarray:
     return out
 
 
+#: [m/s] a window spanning a reversal of the program faster than this is dropped: measured on the
+#: sweep's traverses (tools/identify_study.py), the chambers' pressure change over such windows
+#: is 25-60 % larger than the flows predict with the true beta_e (not understood; all other
+#: windows fit within a few %), which biased beta_e +10..+14 % on two draws
+REVERSAL_V = 1.0e-3
+
+
 def continuity_rows(log: ExperimentLog, lengths: Sequence[int] = (40, 400)) -> np.ndarray:
     """Rows (V dp, Dp int w - A dx, int dp_leak dt) of each chamber over windows.
 
@@ -338,7 +345,8 @@ def continuity_rows(log: ExperimentLog, lengths: Sequence[int] = (40, 400)) -> n
     accumulator: only chamber 1 is used). Rules: windows of 40 and 400 cycles, not overlapping
     within a length; a chamber's window is dropped if any cycle is not under control or its
     pressure comes within 30 kPa of the check valve's cracking pressure or 0.5 MPa of the relief
-    setting (the valves' flows are not in the equation); no window ends within 12 cycles of a
+    setting (the valves' flows are not in the equation), or it spans a reversal of the
+    program's velocity faster than :data:`REVERSAL_V`; no window ends within 12 cycles of a
     change of the program's velocity, so the position and the pressures at its ends can be
     smoothed (Savitzky-Golay, 11 cycles, cubic: no bias on the smooth swings, none from a
     kink) -- the position's noise is in a regressor and would bias beta low, the pressure's
@@ -355,9 +363,13 @@ def continuity_rows(log: ExperimentLog, lengths: Sequence[int] = (40, 400)) -> n
     p_hi = k["p_relief"] - 0.5e6
     bad = ~log.ok
     near_kink = np.zeros(len(log.t), dtype=bool)
+    fast_reversal = np.zeros(len(log.t), dtype=bool)
     for seg in log.program.segments:
         c = int(np.searchsorted(log.t, seg.t0 - 1e-9))
         near_kink[max(c - 12, 0):c + 13] = True
+        if seg.v0 * seg.v_end < 0.0 and max(abs(seg.v0), abs(seg.v_end)) > REVERSAL_V:
+            fast_reversal[c:int(np.searchsorted(log.t, seg.t0 + seg.T))] = True
+    bad = bad | fast_reversal
     cbad = np.concatenate([[0], np.cumsum(bad)])
     rows = []
     chambers = [(1, log.pa)] + ([] if preset_r else [(2, log.pb)])

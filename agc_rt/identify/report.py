@@ -60,6 +60,17 @@ def write(ident: Identification, path: Path, wall_s: float | None = None) -> tup
         for v, F, se in sf.points:
             lines.append(f"| {v * 1e3:.4g} | {F - sf.F0.value:.1f} | {se:.1f} | "
                          f"{float(sf.curve(np.array([v]))[0]):.1f} |")
+    lf = ident.loading
+    if lf is not None:
+        lines += ["", "## Loaded gap (loading holds)", "",
+                  f"Ks {lf.Ks.value:.5g} N/m, preload at x_ref {lf.F_L0.value:.5g} N, friction "
+                  f"holding a level {lf.friction.value:.4g} N (not written to plant:, see "
+                  f"docs/commissioning.md sec. 4).", "",
+                  "| x [mm] | F [kN] | dp [MPa] | leak flow [cm^3/s] | approached from |",
+                  "|---|---|---|---|---|"]
+        for x, F, dp, q, sgn in lf.points:
+            lines.append(f"| {x * 1e3:.4f} | {F * 1e-3:.3f} | {dp * 1e-6:.3f} | {q * 1e6:.4f} | "
+                         f"{'below' if sgn > 0 else 'above'} |")
     lines += [""] + [f"![{name}]({png.name})" for name, png in pngs] + [""]
     path.write_text("\n".join(lines))
     return path, note

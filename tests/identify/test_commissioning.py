@@ -21,16 +21,16 @@ from agc_rt.cli import agc_run
 from agc_rt.config import load, load_tree
 from agc_rt.identify import overlay, solve
 from agc_rt.identify.sequence import Window, run_sequence
-from sim_backend.randomize import plant_overrides, random_plant
+from sim_backend.randomize import plant_overrides, random_load, random_plant
 from tests.identify.conftest import NOMINAL_SENSORS, SIM, WINDOW
 
 #: relative error bounds on trusted estimates: about twice the worst of 20 draws (10 per preset,
-#: tools/identify_study.py, docs/commissioning.md sec. 5): tau_m 0.0 %, Fs 0.7 %, beta_e 8.6 %,
-#: C_t 3.0 %, m 7.5 %, sigma0 6.3 %. Fc, vs and sigma2 were trusted in none of the draws (the
-#: pump's top speed is about vs): Fc's and sigma2's bounds are their trust limits; vs was
-#: trusted on the short CAN draw below with +15.6 % (its interval undercovers): bound 2x that.
-BOUNDS = {"tau_m": 0.01, "Fs": 0.015, "Fc": 0.10, "vs": 0.32, "sigma2": 0.25, "beta_e": 0.17,
-          "C_t": 0.06, "m": 0.15, "sigma0": 0.13}
+#: tools/identify_study.py, docs/commissioning.md sec. 5.1): tau_m 0.0 %, Fs 0.8 %, beta_e 7.5 %,
+#: C_t 4.3 %, m 4.9 %, sigma0 6.3 %, vs 16.1 % (trusted 5 times), Fc 4.7 % (trusted once: its
+#: bound is its trust limit). sigma2 was never trusted (its Cramer-Rao bound is 40-70 % at these
+#: speeds): its bound is its trust limit.
+BOUNDS = {"tau_m": 0.01, "Fs": 0.016, "Fc": 0.10, "vs": 0.32, "sigma2": 0.25, "beta_e": 0.15,
+          "C_t": 0.09, "m": 0.10, "sigma0": 0.13}
 
 
 def plant_sets(seed: int, preset: str) -> list[str]:
@@ -126,3 +126,38 @@ def test_overlay_is_taken_by_agc_run_unchanged(default_logs: list[Path], tmp_pat
     outcome = bringup.run(cfg)
     assert outcome.result.trips == [] and outcome.result.cycles == 500
     assert "| beta_e |" in report.read_text()
+
+
+#: loaded-gap bounds: about twice the worst of 20 draws (tools/identify_study.py --loaded,
+#: docs/commissioning.md sec. 5.4)
+LOADED_BOUNDS = {"Ks": 0.01, "F_L0": 0.01, "C_t": 0.05, "beta_e": 0.05}
+
+
+@pytest.mark.slow
+def test_loading_test_on_a_randomized_loaded_gap(tmp_path: Path) -> None:
+    """Preset R, whose leakage the open gap hardly shows (the cap side sits ~13 kPa above the
+    accumulator): the loading staircase identifies Ks, the preload and the leakage at the loads;
+    Ks and the preload are reported for the loaded-mill file, not written to plant: (they would
+    override an open-gap scenario's Ks = 0)."""
+    seed, preset = 14, "R"
+    load = random_load(seed, preset)
+    sets = [*SIM, *plant_sets(seed, preset), "run.x0=0.08206", "plant.x_ref=0.08206",
+            *(f"plant.{k}={v!r}" for k, v in load.items())]
+    results = run_sequence(load_tree([], sets), Window(0.080, 0.090, 0.006), tmp_path,
+                           experiments=("loading",))
+    assert results[0].ok and results[0].mill_s < 11.0
+    ident = solve.identify(solve.load_logs([results[0].log]))
+    truth = random_plant(seed, preset)
+    true = {"Ks": load["Ks"], "F_L0": load["F_L0"], "C_t": truth.C_t, "beta_e": truth.beta_e}
+    for name, bound in LOADED_BOUNDS.items():
+        e = ident.estimates[name]
+        assert ident.trusted(name), e
+        assert abs(e.value / true[name] - 1.0) < bound, (name, e.value, true[name])
+    assert ident.loading is not None and len(ident.loading.points) == 8
+    text, values = overlay.render(ident)
+    assert "Ks" not in values and "F_L0" not in values and "# Loaded gap" in text
+    assert "C_ip" in values
+    from agc_rt.identify import report
+
+    path, _ = report.write(ident, tmp_path / "report.md", wall_s=1.0)
+    assert "## Loaded gap" in path.read_text() and "| below |" in path.read_text()
