@@ -21,5 +21,5 @@ WINDOW = Window(0.070, 0.095, 0.012)
 @pytest.fixture(scope="session")
 def default_logs(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     out = tmp_path_factory.mktemp("identify-default")
-    results = run_sequence(load_tree([], SIM), WINDOW, out)
+    results = run_sequence(load_tree([], SIM), WINDOW, out, programs={"sweep": {"passes": 1}})
     return [r.log for r in results]

@@ -33,6 +33,10 @@ BOUNDS = {"tau_m": 0.01, "Fs": 0.016, "Fc": 0.10, "vs": 0.32, "sigma2": 0.25, "b
           "C_t": 0.09, "m": 0.10, "sigma0": 0.13}
 
 
+#: the sweep with one traverse pass per plateau speed (the default is two)
+ONE_PASS = {"sweep": {"passes": 1}}
+
+
 def plant_sets(seed: int, preset: str) -> list[str]:
     p = random_plant(seed, preset)
     sets = [f"plant.preset={preset}", f"run.seed={seed}"]
@@ -65,11 +69,13 @@ def check_draw(seed: int, preset: str, logs: list[Path]) -> solve.Identification
     return ident
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed,preset,v_max", [(11, "S", 0.012), (12, "R", 0.006)])
 def test_randomized_plant_in_process(seed: int, preset: str, v_max: float,
                                      tmp_path: Path) -> None:
     tree = load_tree([], [*SIM, *plant_sets(seed, preset)])
-    results = run_sequence(tree, Window(0.065, 0.098, v_max), tmp_path)
+    # one traverse pass instead of two keeps the suite short (the bounds hold for either)
+    results = run_sequence(tree, Window(0.065, 0.098, v_max), tmp_path, programs=ONE_PASS)
     assert [r.name for r in results] == ["motor", "sweep", "presliding", "mass"]
     assert all(r.ok for r in results)
     ident = check_draw(seed, preset, [r.log for r in results])
@@ -129,8 +135,8 @@ def test_overlay_is_taken_by_agc_run_unchanged(default_logs: list[Path], tmp_pat
 
 
 #: loaded-gap bounds: about twice the worst of 20 draws (tools/identify_study.py --loaded,
-#: docs/commissioning.md sec. 5.4)
-LOADED_BOUNDS = {"Ks": 0.01, "F_L0": 0.01, "C_t": 0.05, "beta_e": 0.05}
+#: docs/commissioning.md sec. 5.4: Ks 0.5 %, F_L0 0.4 %, C_t 0.2 %, beta_e 0.3 %)
+LOADED_BOUNDS = {"Ks": 0.01, "F_L0": 0.01, "C_t": 0.01, "beta_e": 0.01}
 
 
 @pytest.mark.slow
