@@ -363,8 +363,9 @@ class ReplayComparison:
                     self.diag_new.extend([rec.diag.get(k, math.nan)  # type: ignore[misc]
                                           for k in self.codec.diag_fields])
                 self.diag_old.extend(self._diag_of(v))
-        if self.metrics is not None:
-            self.metrics.add(self.codec.unflatten_without_diag(v))
+        if self.metrics is not None:  # the logged cycle, around the inputs the feed has built
+            f = self.feed
+            self.metrics.add(self.codec.unflatten_around(v, f.tick, f.meas, f.ref))
         if self.keep:
             s = self.series
             s["t"].append(rec.tick.t)

@@ -57,6 +57,7 @@ def burst_us(ctrl: Any, inputs: list[tuple[Any, Any, float]], bursts: int) -> fl
 def arc_before_after(args: argparse.Namespace) -> None:
     from agc_rt import replay as replay_mod
     from tests.unit.control.arc_reference import reference_of
+    from tests.unit.control.rejection_reference import reference_of as rejection_reference_of
 
     def closed_loop(kind: str, extra: Sequence[str] = ()) -> tuple[Any, list[Any]]:
         cfg = load([], [f"controller.kind={kind}", f"loop.duration={args.seconds}",
@@ -74,14 +75,19 @@ def arc_before_after(args: argparse.Namespace) -> None:
     scenario, args.scenario = args.scenario, "eccentricity"
     rej, rej_in = closed_loop("arc_lugre", ("controller.rejection.observer=true",
                                             "controller.rejection.harmonic=true"))
+    # ... the same wrapper with its update as it was (tests/unit/control/rejection_reference.py),
+    # and ARC's own regressor form of the harmonics (controller.harmonics)
+    rej_old = rejection_reference_of(rej)
+    regr, regr_in = closed_loop("arc_lugre", ("controller.harmonics=[0.5625,1.125,1.0,2.0,3.0]",))
     args.scenario = scenario
-    us: dict[str, list[float]] = {"ARC before": [], "ARC after": [], "PID": [],
-                                  "ARC after + rejection (eccentricity)": []}
+    forms = {"ARC before": (old, arc_in), "ARC after": (arc, arc_in), "PID": (pid, pid_in),
+             "ARC after + rejection as it was (eccentricity)": (rej_old, rej_in),
+             "ARC after + rejection (eccentricity)": (rej, rej_in),
+             "ARC after + regressor harmonics (eccentricity)": (regr, regr_in)}
+    us: dict[str, list[float]] = {name: [] for name in forms}
     for _ in range(args.bursts // 10):  # interleaved, so all of them see the same host
-        us["ARC before"].append(burst_us(old, arc_in, 10))
-        us["ARC after"].append(burst_us(arc, arc_in, 10))
-        us["PID"].append(burst_us(pid, pid_in, 10))
-        us["ARC after + rejection (eccentricity)"].append(burst_us(rej, rej_in, 10))
+        for name, (ctrl, inputs) in forms.items():
+            us[name].append(burst_us(ctrl, inputs, 10))
     before = min(us["ARC before"])
     table(f"ARC update on {args.scenario} closed-loop inputs, Python {sys.version.split()[0]}, "
           f"best of {args.bursts} bursts of 200 updates", ("update", "us", "vs ARC before"),

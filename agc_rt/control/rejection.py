@@ -28,7 +28,7 @@ and its projection onto the disk |c_k| <= ``harm_max`` keeps it bounded whatever
 says. The fitted phasors describe Q F_d; divided by Q(j w_k) and advanced by the loop's delay
 (one period plus the motor lag) they predict the true periodic force, whose rate feeds forward
 through the same flow equation (replacing the observer's lagged view of that part). Without a
-usable roll speed (NaN, or below ``roll_speed_min``) the harmonic part switches itself off, keeps
+usable roll speed (NaN, or outside [``roll_speed_min``, ``roll_speed_max``]) the harmonic part switches itself off, keeps
 its phasors, and the loop reports the change as an event; it switches back on when the speed
 returns.
 """
@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 from agc_rt.errors import ConfigError
 from agc_rt.interfaces import Step
@@ -45,6 +45,7 @@ from agc_rt.model import CylinderParams
 from agc_rt.types import Command, Measurement, Reference
 
 _isfinite = math.isfinite
+_hypot = math.hypot
 _ON_VALVE = 0.0  #: [Pa] chamber 2 at or below the accumulator pressure is on its check valve
 
 #: diag keys the wrapper adds to its controller's
@@ -79,6 +80,9 @@ class RejectionConfig:
     harm_rate: float = 0.5  #: [1/s] gamma: each phasor converges as exp(-gamma t)
     harm_max: float = 2.0e4  #: [N] bound of each component's amplitude (the projection's disk)
     roll_speed_min: float = 0.1  #: [rad/s] a smaller (or non-finite) roll speed counts as missing
+    #: [rad/s] so does a larger one (no roll turns that fast: a damaged reading; at 1e300 the
+    #: observer's view of a component underflows and the prediction would divide by zero)
+    roll_speed_max: float = 1.0e3
     #: [s] phase lead of the harmonic prediction: the loop's delay (one period + the motor lag)
     harm_lead: float = 3.5e-3
 
@@ -90,6 +94,7 @@ class RejectionConfig:
         _num("harm_rate", self.harm_rate, 0.0, strict=True)
         _num("harm_max", self.harm_max, 0.0, strict=True)
         _num("roll_speed_min", self.roll_speed_min, 0.0)
+        _num("roll_speed_max", self.roll_speed_max, self.roll_speed_min, strict=True)
         _num("harm_lead", self.harm_lead, 0.0)
         for j, r in enumerate(self.harmonics):
             _num(f"harmonics[{j}]", r, 0.0, strict=True)
@@ -132,23 +137,7 @@ class Rejecting:
         if config.harmonic and not config.harmonics:
             raise ConfigError("controller.rejection.harmonics: the harmonic compensation needs the "
                               "components' turns per work-roll turn (the stand's geometry)")
-
-    # -- the observer's exact step (critically damped double pole, ZOH input)
-    def _q_step(self, y: float, yd: float, u: float, dt: float) -> tuple[float, float]:
-        w = self.config.obs_omega
-        e = math.exp(-w * dt)
-        wt = w * dt
-        d, dd = y - u, yd
-        return (u + e * ((1.0 + wt) * d + dt * dd), e * (-w * w * dt * d + (1.0 - wt) * dd))
-
-    def _g3(self, x: float, p_b: float) -> float:
-        """[N/s per rad/s] force rate per pump speed. Chamber 2 counts only off its check valve:
-        on the loaded mill it sits at the accumulator, and the pump compresses chamber 1 alone."""
-        p = self.model
-        v1 = p.V01 + p.A1 * x
-        if self._preset_r or p_b <= p.p_acc + _ON_VALVE:
-            return p.beta_e * p.Dp * p.A1 / v1
-        return p.beta_e * p.Dp * (p.A1 / v1 + p.A2 / (p.V02 + p.A2 * (p.L - x)))
+        self.update = self._make_update()  # type: ignore[method-assign]
 
     def _f_raw(self, meas: Measurement) -> float:
         p = self.model
@@ -163,75 +152,145 @@ class Rejecting:
         zeros = (0j,) * len(self._orders)
         return RejectionState(inner, f, 0.0, x, 0.0, 0.0, f, zeros, False)
 
-    def update(self, state: RejectionState, meas: Measurement, ref: Reference,
-               dt: float) -> Step[RejectionState]:
-        step = self.inner.update(state.inner, meas, ref, dt)
-        cfg = self.config
-        if not 0.0 < dt < 1.0:
-            dt = self.dt
-        f_raw = self._f_raw(meas)
-        u_in = step.command.omega
-        if not (_isfinite(f_raw) and _isfinite(u_in)):
-            diag = dict(step.diag)
-            diag.update(dict.fromkeys(REJECTION_FIELDS, math.nan))
-            return Step(state._replace(inner=step.state), step.command, diag)
-        w_o = cfg.obs_omega
-        # observer: Q F_raw and Q x (its acceleration is the filter's own, w^2 (x - xf) - 2 w vf)
-        acc = w_o * w_o * (meas.x - state.xf) - 2.0 * w_o * state.vf
-        f, r = self._q_step(state.f, state.r, f_raw, dt)
-        r_dot = w_o * w_o * (f_raw - f) - 2.0 * w_o * r  # [N/s^2] the estimate's curvature
-        xf, vf = self._q_step(state.xf, state.vf, meas.x, dt)
-        m = self.model.m
-        f_d = f - m * acc
-        g3 = self._g3(meas.x, meas.p_b)
+    #: One step, ``(state, meas, ref, dt) -> Step``: an instance attribute made by
+    #: :meth:`_make_update`.
+    update: Callable[[RejectionState, Measurement, Reference, float], Step[RejectionState]]
 
-        # harmonic part: phasors of the components, LMS fit of the estimate, predicted force rate
-        w_roll = meas.roll_speed
-        usable = _isfinite(w_roll) and w_roll >= cfg.roll_speed_min
-        phi, bias, cs = state.phi, state.bias, state.c
-        h_rate_q = h_rate = 0.0
-        amp = 0.0
+    def _make_update(self) -> Callable[[RejectionState, Measurement, Reference, float],
+                                       Step[RejectionState]]:
+        """The update as a closure over the wrapper's constants (the wrapper's own share of a
+        cycle is a few us beside its controller's).
+
+        The observer's arithmetic is that of the readable form (its exact ZOH step, g3, F_raw),
+        operation for operation and in the same order, so with the harmonic part off the result is
+        the same to the last bit: constants are formed once, left to right as the expressions
+        form them, the helper calls are inlined, and the exponential both observer steps share is
+        taken once. The harmonic part does the readable form's complex algebra in real arithmetic
+        (1/Q in closed form instead of a complex power and two divisions): the same to rounding,
+        not to the bit. tests/unit/control/test_rejection_fast.py holds both against the frozen
+        readable form (tests/unit/control/rejection_reference.py).
+        """
+        cfg, p = self.config, self.model
+        inner_update = self.inner.update
+        dt_nominal = self.dt
+        A1, A2, F_L0, Ks, x_ref, m = p.A1, p.A2, p.F_L0, p.Ks, p.x_ref, p.m
+        V01, V02, L = p.V01, p.V02, p.L
+        bDp = p.beta_e * p.Dp
+        bDpA1 = bDp * A1  # beta_e * Dp * A1, as the readable form groups it
+        one_chamber_below = p.p_acc + _ON_VALVE
+        preset_r, leak = self._preset_r, self._leak
+        w_o = cfg.obs_omega
+        nw, ww, tw = -w_o, w_o * w_o, 2.0 * w_o
+        nww = nw * w_o  # -w*w, as -w * w * dt * d groups it
+        obs_lead, db, obs_gain, observer = cfg.obs_lead, cfg.obs_deadband, cfg.obs_gain, \
+            cfg.observer
         orders = self._orders
-        if orders and usable:
-            phi = phi + w_roll * dt
-            y = bias
-            rots = []
-            for k, ratio in enumerate(orders):
-                rot = complex(math.cos(ratio * phi), math.sin(ratio * phi))
-                rots.append(rot)
-                y += (cs[k] * rot).real
-            err = f_d - y
-            g = 2.0 * cfg.harm_rate * dt
-            bias += 0.5 * g * err
-            new_c = []
-            for k, ratio in enumerate(orders):
-                rot = rots[k]
-                c = cs[k] + g * err * rot.conjugate()
-                a = abs(c)
-                if a > cfg.harm_max:  # projection onto the disk |c| <= harm_max
-                    c *= cfg.harm_max / a
-                new_c.append(c)
+        two_rate, hmax, lead_t = 2.0 * cfg.harm_rate, cfg.harm_max, cfg.harm_lead
+        w_min, w_max = cfg.roll_speed_min, cfg.roll_speed_max
+        has_orders = bool(orders)
+        nan_fields = dict.fromkeys(REJECTION_FIELDS, math.nan)
+        cos, sin, exp = math.cos, math.sin, math.exp
+        tnew = tuple.__new__
+
+        def views(w_roll: float) -> tuple[tuple[float, float, float, float], ...]:
+            """Per component: wk, Z = lead/Q(j wk) = e^{j wk tau} (1 + j wk/w_o)^2, |1/Q|."""
+            out = []
+            for ratio in orders:
                 wk = ratio * w_roll
-                jw = complex(0.0, wk)
-                q = (w_o / (jw + w_o)) ** 2  # the observer's view of this component
-                lead = complex(math.cos(wk * cfg.harm_lead), math.sin(wk * cfg.harm_lead))
-                h_rate_q += (jw * c * rot).real
-                h_rate += (jw * c / q * rot * lead).real
-                amp = max(amp, abs(c / q))
-            cs = tuple(new_c)
-        # the rate, led by the loop's delay (one period + the motor lag), through the flow equation
-        rate = r + cfg.obs_lead * r_dot - h_rate_q
-        db = cfg.obs_deadband
-        rate -= db if rate > db else -db if rate < -db else rate  # the part beyond the deadband
-        u_obs = cfg.obs_gain * (rate / g3 + self._leak * f_d) if cfg.observer else 0.0
-        u_harm = h_rate / g3
-        u = u_in + u_obs + u_harm
-        new = RejectionState(step.state, f, r, xf, vf, phi, bias, cs, bool(orders) and usable)
-        diag = dict(step.diag)
-        diag.update({"F_d_hat": f_d, "dF_d_hat": r, "u_obs": u_obs, "u_harm": u_harm,
-                     "harm_active": 1.0 if new.harm_active else 0.0, "harm_amp": amp,
-                     "u_inner": u_in})
-        return Step(new, Command(u, step.command.enable), diag)
+                A = wk / w_o
+                qr, qi = 1.0 - A * A, 2.0 * A  # 1/Q(j wk): the observer's view undone
+                cl, sl = cos(wk * lead_t), sin(wk * lead_t)
+                out.append((wk, qr * cl - qi * sl, qr * sl + qi * cl, 1.0 + A * A))
+            return tuple(out)
+
+        cache: list[Any] = [math.nan, ()]
+
+        def update(state: RejectionState, meas: Measurement, ref: Reference,
+                   dt: float) -> Step[RejectionState]:
+            step = inner_update(state.inner, meas, ref, dt)
+            if not 0.0 < dt < 1.0:
+                dt = dt_nominal
+            x = meas.x
+            pb = meas.p_b
+            f_raw = A1 * meas.p_a - A2 * pb - F_L0 - Ks * (x - x_ref)
+            command = step.command
+            u_in = command.omega
+            if not (_isfinite(f_raw) and _isfinite(u_in)):
+                return Step(state._replace(inner=step.state), command,
+                            {**step.diag, **nan_fields})
+            _, f0, r0, xf0, vf0, phi, bias, cs, _ = state
+            # observer: Q F_raw and Q x (its acceleration is the filter's own), exact steps
+            acc = ww * (x - xf0) - tw * vf0
+            e = exp(nw * dt)
+            wt = w_o * dt
+            a_wt, b_wt, nwwdt = 1.0 + wt, 1.0 - wt, nww * dt
+            d = f0 - f_raw
+            f = f_raw + e * (a_wt * d + dt * r0)
+            r = e * (nwwdt * d + b_wt * r0)
+            r_dot = ww * (f_raw - f) - tw * r  # [N/s^2] the estimate's curvature
+            d = xf0 - x
+            xf = x + e * (a_wt * d + dt * vf0)
+            vf = e * (nwwdt * d + b_wt * vf0)
+            f_d = f - m * acc
+            # g3 [N/s per rad/s], force rate per pump speed: chamber 2 counts only off its check
+            # valve (on the loaded mill it sits at the accumulator; the pump compresses chamber 1)
+            v1 = V01 + A1 * x
+            if preset_r or pb <= one_chamber_below:
+                g3 = bDpA1 / v1
+            else:
+                g3 = bDp * (A1 / v1 + A2 / (V02 + A2 * (L - x)))
+
+            # harmonic part: phasors of the components, LMS fit of the estimate, predicted rate
+            w_roll = meas.roll_speed
+            usable = w_min <= w_roll <= w_max  # False for NaN
+            h_rate_q = h_rate = amp = 0.0
+            if has_orders and usable:
+                # in real arithmetic (the readable form's complex algebra, ~3x dearer):
+                # rot = e^{j r phi} = co + j si, P = c rot, 1/Q(j wk) = (1 + j wk/w_o)^2, lead
+                # e^{j wk tau}, Re(j wk P) = -wk Im P, Re(j wk P lead/Q) = -wk Im(P Z)
+                phi = phi + w_roll * dt
+                y = bias
+                rots = []
+                for ratio, c in zip(orders, cs):
+                    ang = ratio * phi
+                    co, si = cos(ang), sin(ang)
+                    rots.append((co, si))
+                    y += c.real * co - c.imag * si
+                err = f_d - y
+                g = two_rate * dt
+                bias += 0.5 * g * err
+                ge = g * err
+                if w_roll != cache[0]:  # a pure function of the roll speed: one-entry memo
+                    cache[0], cache[1] = w_roll, views(w_roll)
+                new_c = []
+                for c, (co, si), (wk, zr, zi, gain) in zip(cs, rots, cache[1]):
+                    cr, ci = c.real + ge * co, c.imag - ge * si
+                    a = _hypot(cr, ci)
+                    if a > hmax:  # projection onto the disk |c| <= harm_max
+                        s = hmax / a
+                        cr, ci = cr * s, ci * s
+                        a = _hypot(cr, ci)  # hmax (NaN after an infinite step)
+                    new_c.append(complex(cr, ci))
+                    pr, pi = cr * co - ci * si, cr * si + ci * co
+                    h_rate_q -= wk * pi
+                    h_rate -= wk * (pr * zi + pi * zr)
+                    a *= gain  # |c / Q|
+                    if a > amp:
+                        amp = a
+                cs = tuple(new_c)
+            # the rate, led by the loop's delay, through the flow equation
+            rate = r + obs_lead * r_dot - h_rate_q
+            rate -= db if rate > db else -db if rate < -db else rate  # the part beyond it
+            u_obs = obs_gain * (rate / g3 + leak * f_d) if observer else 0.0
+            u_harm = h_rate / g3
+            on = has_orders and usable
+            return Step(tnew(RejectionState, (step.state, f, r, xf, vf, phi, bias, cs, on)),
+                        Command(u_in + u_obs + u_harm, command.enable),
+                        {**step.diag, "F_d_hat": f_d, "dF_d_hat": r, "u_obs": u_obs,
+                         "u_harm": u_harm, "harm_active": 1.0 if on else 0.0, "harm_amp": amp,
+                         "u_inner": u_in})
+
+        return update
 
     def events(self, old: RejectionState, new: RejectionState) -> list[tuple[str, str]]:
         """What the loop reports when the state changes: the harmonic part on or off."""
@@ -239,5 +298,6 @@ class Rejecting:
             return []
         if new.harm_active:
             return [("rejection", "roll speed usable: harmonic compensation on")]
-        return [("rejection", "roll speed missing or below "
-                              f"{self.config.roll_speed_min} rad/s: harmonic compensation off")]
+        return [("rejection", "roll speed missing or outside "
+                              f"[{self.config.roll_speed_min}, {self.config.roll_speed_max}] rad/s:"
+                              " harmonic compensation off")]

@@ -215,11 +215,12 @@ class CycleCodec:
         #: record -> tuple in ``keys`` order (the writer thread's hand-off)
         self.flatten: Callable[[CycleRecord], tuple[Any, ...]] = self.make_flatten()
         self._unflatten: Callable[[dict[str, Any]], CycleRecord] = self._make_unflatten()
-        #: a :meth:`cycle` dict -> CycleRecord with an empty ``diag`` (what the metrics read;
-        #: a replay skips decoding the controller's internals twice)
-        self.unflatten_without_diag: Callable[[dict[str, Any]], CycleRecord] = (
-            self._make_unflatten(with_diag=False))
         self._float_keys = tuple(f.key for f in self.fields if f.kind is float)
+        #: (a :meth:`cycle` dict, its Tick, Measurement, Reference) -> CycleRecord with an empty
+        #: ``diag``: what a replay's metrics read (the controller's internals are not decoded twice,
+        #: and the inputs the replay has already built are used as they are)
+        self.unflatten_around: Callable[[dict[str, Any], Tick, Measurement, Reference],
+                                        CycleRecord] = self._make_unflatten(False, around=True)
         #: a :meth:`cycle` dict -> (Tick, Measurement, Reference): what a replay feeds the loop
         self.inputs_of: Callable[[dict[str, Any]], tuple[Tick, Measurement, Reference]] = (
             self._make_inputs_of())
@@ -261,7 +262,8 @@ class CycleCodec:
                 out[i] = bytes(out[i]).decode("utf-8", "ignore")  # a cut character goes
         return out
 
-    def _make_unflatten(self, with_diag: bool = True) -> Callable[[dict[str, Any]], CycleRecord]:
+    def _make_unflatten(self, with_diag: bool = True,
+                        around: bool = False) -> Callable[..., CycleRecord]:
         def value(f: Field) -> str:
             v = f"d[{f.key!r}]"
             if f.kind is float:  # inline fast path: a float stays as it is
@@ -279,11 +281,14 @@ class CycleCodec:
             if top == "diag":
                 args.append("{" + ", ".join(f"{f.path[1]!r}: {value(f)}" for f in group
                                             if with_diag) + "}")
+            elif around and top in ("tick", "meas", "ref"):
+                args.append(top)
             elif top in _SUB_TYPES:
                 args.append(f"{_SUB_TYPES[top].__name__}({', '.join(value(f) for f in group)})")
             else:
                 args.append(value(group[0]))
-        src = "def unflatten(d):\n    return CycleRecord(" + ", ".join(args) + ")\n"
+        src = (f"def unflatten(d{', tick, meas, ref' if around else ''}):\n"
+               "    return CycleRecord(" + ", ".join(args) + ")\n")
         namespace: dict[str, Any] = {"CycleRecord": CycleRecord, "F": to_float, **_ENUMS,
                                      **{t.__name__: t for t in _SUB_TYPES.values()}}
         exec(src, namespace)  # noqa: S102 - source built from dataclass field names only

@@ -22,6 +22,7 @@ from agc_rt.interfaces import Step
 from agc_rt.model import CylinderParams
 from agc_rt.types import Measurement, Reference
 from tests.unit.control.arc_reference import reference_of
+from tests.unit.control.twin import Twin, step_differences
 
 DT = 1e-3
 STATE_FIELDS = ArcState._fields[:13]  # the fields the frozen form knows
@@ -36,42 +37,7 @@ def same(a: float, b: float) -> bool:
 
 
 def differences(fast: Step[Any], slow: Step[Any]) -> list[str]:
-    out = []
-    if not same(fast.command.omega, slow.command.omega):
-        out.append(f"omega {fast.command.omega!r} vs {slow.command.omega!r}")
-    if fast.command.enable != slow.command.enable:
-        out.append("enable")
-    if tuple(fast.diag) != tuple(slow.diag):
-        out.append("diag keys")
-    out += [f"diag {k} {fast.diag[k]!r} vs {v!r}" for k, v in slow.diag.items()
-            if not same(fast.diag.get(k, math.nan), v)]
-    out += [f"state {k} {getattr(fast.state, k)!r} vs {getattr(slow.state, k)!r}"
-            for k in STATE_FIELDS if not same(getattr(fast.state, k), getattr(slow.state, k))]
-    return out
-
-
-class Twin:
-    """A controller that runs the fast and the frozen form side by side and notes differences;
-    the loop drives the plant with the fast one."""
-
-    def __init__(self, fast: Any) -> None:
-        self.fast, self.slow = fast, reference_of(fast)
-        self.diag_fields = fast.diag_fields
-        self.cycles = 0
-        self.mismatches: list[str] = []
-
-    def reset(self, meas: Measurement, ref: Reference) -> tuple[Any, Any]:
-        return self.fast.reset(meas, ref), self.slow.reset(meas, ref)
-
-    def update(self, state: tuple[Any, Any], meas: Measurement, ref: Reference,
-               dt: float) -> Step[Any]:
-        f = self.fast.update(state[0], meas, ref, dt)
-        s = self.slow.update(state[1], meas, ref, dt)
-        self.cycles += 1
-        diff = differences(f, s)
-        if diff and len(self.mismatches) < 5:
-            self.mismatches.append(f"t={meas.t:.4f}: " + "; ".join(diff[:4]))
-        return Step((f.state, s.state), f.command, f.diag)
+    return step_differences(fast, slow, same, STATE_FIELDS)
 
 
 STEP = ["reference.t0=0.2", "reference.T_r=0.5"]  # the step inside the short run
@@ -97,7 +63,8 @@ def test_closed_loop_runs_match_the_frozen_form_bit_for_bit(
     real = bringup.make_controller
 
     def make(c: Any) -> Any:
-        twins.append(Twin(real(c)))
+        fast = real(c)
+        twins.append(Twin(fast, reference_of(fast), differences))
         return twins[-1]
 
     monkeypatch.setattr(bringup, "make_controller", make)
