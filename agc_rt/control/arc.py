@@ -49,6 +49,7 @@ from agc_rt.types import Command, Measurement, Reference
 _sqrt = math.sqrt
 _exp = math.exp
 _isfinite = math.isfinite
+_cos, _sin, _hypot = math.cos, math.sin, math.hypot
 _proj = projected_step
 _tuple_new = tuple.__new__  # a NamedTuple without its Python-level __new__: all fields given
 
@@ -581,32 +582,40 @@ class _ArcLaw:
 
     # -- harmonic regressor terms (only with ``harmonics``; docs/controllers.md 6.2) -------------
     def _harmonic_force(self, phi: float, hc: tuple[complex, ...], roll_speed: float,
-                        dt: float) -> tuple[float, list[complex] | None, float]:
-        """(angle, the phasors e^{j r_k phi} or None when the roll speed is not usable, the
-        modelled periodic force sum Re(c_k e^{j r_k phi}) [N])."""
-        c = self.config
-        if not (_isfinite(roll_speed) and roll_speed >= c.roll_speed_min):
+                        dt: float) -> tuple[float, list[tuple[float, float]] | None, float]:
+        """(angle, the phasors e^{j r_k phi} as (cos, sin), or None when the roll speed is not
+        usable, the modelled periodic force sum Re(c_k e^{j r_k phi}) [N])."""
+        if not (_isfinite(roll_speed) and roll_speed >= self.config.roll_speed_min):
             return phi, None, 0.0
         phi += roll_speed * dt
-        rots = [complex(math.cos(r * phi), math.sin(r * phi)) for r in c.harmonics]
-        return phi, rots, sum((ck * rk).real for ck, rk in zip(hc, rots))
+        rots = []
+        f = 0.0
+        for r, c in zip(self.config.harmonics, hc):  # real arithmetic: ~2x cheaper than complex
+            ang = r * phi
+            co, si = _cos(ang), _sin(ang)
+            rots.append((co, si))
+            f += c.real * co - c.imag * si
+        return phi, rots, f
 
-    def _harmonic_adapt(self, hc: tuple[complex, ...], rots: list[complex], cc: float, dt: float,
-                        roll_speed: float) -> tuple[tuple[complex, ...], float]:
+    def _harmonic_adapt(self, hc: tuple[complex, ...], rots: list[tuple[float, float]],
+                        cc: float, dt: float, roll_speed: float) -> tuple[tuple[complex, ...], float]:
         """One projected step of c_k' = -gamma_h c e^{-j r_k phi} (the gradient of the force model
         Re(c e^{j theta}) times the adaptation signal, as for dn), kept in |c_k| <= h_max; and the
-        computable part of the model's rate, Re(c_k' e^{j theta}) + Re(j r_k w c_k e^{j theta})."""
+        computable part of the model's rate, Re(c_k' e^{j theta}) + Re(j r_k w c_k e^{j theta}),
+        in real arithmetic."""
         g = -self.config.gamma_h * cc * dt
         h_max = self.config.h_max
         out = []
         rate = 0.0
-        for ck, rk, r in zip(hc, rots, self.config.harmonics):
-            cn = ck + g * rk.conjugate()
-            a = abs(cn)
+        for ck, (co, si), r in zip(hc, rots, self.config.harmonics):
+            cr, ci = ck.real, ck.imag
+            nr, ni = cr + g * co, ci - g * si
+            a = _hypot(nr, ni)
             if a > h_max:  # projection onto the disk: keeps the phasor bounded whatever happens
-                cn *= h_max / a
-            rate += ((cn - ck) / dt * rk).real + (complex(0.0, r * roll_speed) * ck * rk).real
-            out.append(cn)
+                a = h_max / a
+                nr, ni = nr * a, ni * a
+            rate += ((nr - cr) * co - (ni - ci) * si) / dt - r * roll_speed * (cr * si + ci * co)
+            out.append(complex(nr, ni))
         return tuple(out), rate
 
     def _events(self, old: ArcState, new: ArcState) -> list[tuple[str, str]]:
