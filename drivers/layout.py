@@ -27,7 +27,10 @@ EDS_DIR = Path(__file__).resolve().parent / "eds"
 
 #: signals the driver reads (TPDO) and the staleness group each belongs to
 READ_SIGNALS = {"x": "position", "p_a": "pressure", "p_b": "pressure", "omega": "drive",
-                "statusword": "drive", "torque": "drive"}
+                "statusword": "drive", "torque": "drive",
+                # optional: the work roll's speed (e.g. the drive's second encoder, 0x60E5:1), for
+                # the eccentricity compensation; its own group, so a missing one stops nothing
+                "roll_speed": "roll"}
 #: signals the driver writes (RPDO of the drive)
 WRITE_SIGNALS = ("controlword", "omega_cmd")
 REQUIRED = ("x", "p_a", "p_b", "omega", "statusword", "controlword", "omega_cmd")

@@ -275,6 +275,10 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
         """[m^3/rad] (the drive's torque reading)."""
         return self.plant.params.Dp
 
+    def roll_speed(self) -> float:
+        """[rad/s] the work roll's speed now (the drive's second encoder reads it, 0x60E5:1)."""
+        return self.plant.params.disturbance.roll_speed(self.plant.t)
+
     def _free_steps(self) -> None:
         """Free run (see the class docstring): catch the plant up with the wall clock."""
         drive = self.drive

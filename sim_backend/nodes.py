@@ -52,6 +52,9 @@ class NodeHost(Protocol):
     def pump_displacement(self) -> float:
         """[m^3/rad] the pump's displacement (its torque per pressure difference)."""
 
+    def roll_speed(self) -> float:
+        """[rad/s] the work roll's angular speed now (NaN when the rolls do not turn)."""
+
 # CiA 301 data types -> struct format
 _FMT = {0x1: "?", 0x2: "b", 0x3: "h", 0x4: "i", 0x5: "B", 0x6: "H", 0x7: "I", 0x8: "f",
         0x11: "d", 0x15: "q", 0x1B: "Q"}
@@ -429,6 +432,7 @@ class DriveNode(SimNode):
         self.pos_raw = 0
         self.ext_pos_raw = 0
         self.ext_p_raw = (0, 0)
+        self.roll_raw = 0  #: [velocity units] 0x60E5:1, the second encoder (the work roll)
         self.master_hb_last = -math.inf  #: [s] when the master's heartbeat was last seen
         self.master_hb_lost = False
         self.n = 0.0  #: [rad/s] true motor speed at the last SYNC
@@ -486,6 +490,8 @@ class DriveNode(SimNode):
             return self.ext_pos_raw
         if index == 0x2111 and subindex in (1, 2):
             return self.ext_p_raw[subindex - 1]
+        if index == 0x60E5 and subindex == 1:
+            return self.roll_raw
         return super().value(index, subindex)
 
     def write_value(self, index: int, subindex: int, value: Any) -> None:
@@ -649,6 +655,7 @@ class DriveNode(SimNode):
         self.pos_raw = clamp_int(theta / _TWO_PI * 65536.0, "i")
         self.ext_pos_raw = clamp_int(x * 1e9, "i")
         self.ext_p_raw = (clamp_int(p1, "i"), clamp_int(p2, "i"))
+        self.roll_raw = clamp_int(self.host.roll_speed() / factor, "i")  # NaN (no roll) -> 0
 
 
 def _ramp(u: float, target: float, step: float) -> float:

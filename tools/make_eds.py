@@ -149,6 +149,11 @@ def drive() -> list[Obj]:
             1: Var("Interpolation time period value", U8, "rw", "1"),
             2: Var("Interpolation time index", I8, "rw", "-3"),
         }),
+        # CiA 402 additional velocity actual value: the drive's second encoder input, here the
+        # work roll's encoder (the roll speed the eccentricity compensation needs), velocity units
+        array(0x60E5, "Additional velocity actual value", [
+            Var("Additional velocity actual value 1", I32, "ro", "0", pdo=True),
+        ]),
         var(0x60FF, "Target velocity", I32, "rw", "0", pdo=True),
         var(0x6502, "Supported drive modes", U32, "ro", "0x00000104"),
     ]

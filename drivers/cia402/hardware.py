@@ -430,7 +430,15 @@ class Cia402Hardware:
             health |= Health.HEARTBEAT_LOST
         truth = self._truth
         return Measurement(t, x, p_a, p_b, omega, self._drive_state, age, health, link.emcy_code,
-                           truth() if truth is not None else _NAN)
+                           truth() if truth is not None else _NAN, self._roll_speed())
+
+    def _roll_speed(self) -> float:
+        """[rad/s] the work roll's speed when the layout maps it and it came this cycle, else NaN
+        (the eccentricity compensation then switches itself off; nothing else depends on it)."""
+        where = self.link.signal_slot.get("roll_speed")
+        if where is None or not where[0].fresh:
+            return _NAN
+        return self._value("roll_speed")
 
     # ---- diagnostics -----------------------------------------------------------------------------
     def lost_nodes(self, t: float) -> list[str]:

@@ -32,7 +32,8 @@ from drivers.layout import READ_SIGNALS, Layout
 FrameTap = Callable[[float, int, bytes, bool], None]
 
 _GROUP_FLAGS: Final = {"position": Health.STALE_POSITION, "pressure": Health.STALE_PRESSURE,
-                       "drive": Health.STALE_DRIVE}
+                       "drive": Health.STALE_DRIVE,
+                       "roll": Health.OK}  # a missing roll speed is NaN, no health fact
 
 
 class FrameKind(enum.Enum):

@@ -210,3 +210,25 @@ def test_arc_harmonic_regressor_stays_bounded_and_switches_off_without_a_roll_sp
              if "harmonic regressor" in e.message]
     assert notes == [(0.0, True), (1.5, False), (2.5, True)], notes
     assert missing.summary["max_abs_error_um"] <= 2.0 * plain.summary["max_abs_error_um"]
+
+
+@pytest.mark.slow
+def test_over_canopen_the_roll_speed_arrives_and_the_harmonic_compensation_meets_its_bound() -> None:
+    """The eccentricity scenario over CANopen (hardware.kind cia402: the CiA 402 driver and a
+    SimulatedMill on the in-process bus; the roll speed in the drive's TPDO2 as 0x60E5:1 in
+    0.001 rpm, decoded to rad/s at the driver's boundary): every cycle's speed is the plant's to
+    within half a count (plus the ramp over one period), the harmonic part is on in every cycle,
+    and the closed loop meets the bound of the in-process run (BOUNDS)."""
+    cfg, out, memory = run("eccentricity", "arc_lugre", OBSERVER, HARMONIC, "hardware.kind=cia402",
+                           duration=SHORT["eccentricity"])
+    assert cfg.kind("hardware") == "cia402"
+    count = 2.0 * math.pi / 60.0 / 1000.0  # [rad/s] one 0.001 rpm
+    ramp = (6.67 - 4.44) / 2.0 * cfg.loop.dt  # [rad/s] the speed's change over one period
+    speed = cfg.plant.disturbance.roll_speed
+    worst = max(abs(r.meas.roll_speed - speed(r.tick.t)) for r in memory.records)
+    assert worst <= 0.5 * count + ramp + 1e-12, worst
+    assert all(r.diag["harm_active"] == 1.0 for r in memory.records)
+    s = out.summary
+    assert not s["trips"]
+    print(f"BOUND eccentricity over CAN max {s['max_abs_error_um']:.4g}")
+    assert s["max_abs_error_um"] <= BOUNDS[("eccentricity", "arc_lugre", (OBSERVER, HARMONIC))][1]
