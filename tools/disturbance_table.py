@@ -1,7 +1,7 @@
 """The disturbance comparison (issue 15): every controller with and without each rejection feature
 on the strip-entry, eccentricity and force-variation scenarios, nominal and experiment-like.
 
-    python tools/disturbance_table.py --seeds 2 --markdown out/disturb/table.md   # ~10 min, 1 core
+    python tools/disturbance_table.py --seeds 3 --markdown out/disturb/table.md   # ~15 min, 1 core
     python tools/disturbance_table.py --quick                                     # nominal, 1 seed
 
 Each controller runs with its tuned overlay configs/controller/<kind>.yaml (tools/tune.py, the
@@ -35,14 +35,18 @@ CONDITIONS = ("nominal", "experiment")
 KINDS = (("PID + flow FF", "pid"), ("fuzzy IMC", "fuzzy_imc"), ("ARC-LuGre", "arc_lugre"))
 OBSERVER = ("controller.rejection.observer=true",)
 HARMONIC = ("controller.rejection.harmonic=true",)
+#: ARC's own form: the roll orders as regressor terms (controller.harmonics, gamma_h default 1e7)
+ARC_HARMONICS = ("controller.harmonics=[0.5625,1.125,1.0,2.0,3.0]",)
 #: the eccentricity scenario without its eccentricity: the reference of the 1.3x target
 NO_ECC = ("plant.disturbance.eccentricity.components=[]",)
 
 
-def features(scenario: str) -> list[tuple[str, tuple[str, ...]]]:
+def features(scenario: str, kind: str = "") -> list[tuple[str, tuple[str, ...]]]:
     out = [("none", ()), ("observer", OBSERVER)]
     if scenario == "eccentricity":
         out += [("harmonic", HARMONIC), ("observer + harmonic", OBSERVER + HARMONIC)]
+        if kind.startswith("arc"):
+            out += [("ARC regressor harmonics", ARC_HARMONICS)]
     return out
 
 
@@ -51,7 +55,7 @@ def jobs(scenarios: Sequence[str], conditions: Sequence[str], seeds: int) -> lis
     for scenario in scenarios:
         for condition in conditions:
             for label, kind in KINDS:
-                rows = features(scenario)
+                rows = features(scenario, kind)
                 if scenario == "eccentricity":
                     rows = rows + [("no eccentricity", NO_ECC)]
                 for feat, sets in rows:
@@ -216,7 +220,7 @@ def targets(table: dict[tuple[str, str, str, str], dict[str, Any]]) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (the host is shared)")
     ap.add_argument("--quick", action="store_true", help="nominal only, one seed")
     ap.add_argument("--scenario", action="append", choices=SCENARIOS)

@@ -23,7 +23,8 @@ An LMS fit of the observer's estimate on a bias and the phasors e^{j r_k phi},
 
     c_k += 2 gamma T e e^{-j r_k phi},  e = F_d - b - sum Re(c_k e^{j r_k phi}),  |c_k| <= c_max
 
-converges as e^{-gamma t} (time constant 1/gamma, i.e. r_k w/(2 pi gamma) turns of the component),
+converges as e^{-gamma t} (time constant 1/gamma, i.e. w/(2 pi gamma) work-roll revolutions, while
+gamma is small against the orders' separation; docs/controllers.md sec. 6.2 derives it),
 and its projection onto the disk |c_k| <= ``harm_max`` keeps it bounded whatever the roll speed
 says. The fitted phasors describe Q F_d; divided by Q(j w_k) and advanced by the loop's delay
 (one period plus the motor lag) they predict the true periodic force, whose rate feeds forward

@@ -148,6 +148,23 @@ def test_harmonic_estimate_converges_within_a_stated_number_of_roll_turns() -> N
     assert abs(early[0]) > 0.2 * 3000.0
 
 
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_harmonic_estimate_decays_at_the_derived_rate(k: int) -> None:
+    """docs/controllers.md sec. 6.2: each phasor's error decays as exp(-gamma t), i.e. by e per
+    w/(2 pi gamma) work-roll revolutions (gamma = 0.5 1/s at 10 rad/s: 3.2 revolutions), while
+    gamma is small against the orders' separation (here 0.05 of it). Measured against the
+    truth lagged by the half-sample floor the derivation states: 1.05-1.5 times exp(-k)."""
+    gamma, w = 0.5, 10.0
+    revolutions = k * w / (2.0 * math.pi * gamma)
+    state, errors = _estimator_run(1.0, turns=revolutions, gamma=gamma)
+    for (r, amplitude), err, c in zip(((1.0, 3000.0), (2.0, 1500.0), (3.0, 500.0)), errors,
+                                      state.c):
+        truth = c / (300.0 / (complex(0.0, r * w) + 300.0)) ** 2 - err
+        floor = truth * (1.0 - complex(math.cos(r * w * 5e-4), -math.sin(r * w * 5e-4)))
+        ratio = abs(err + floor) / amplitude / math.exp(-k)
+        assert 0.8 <= ratio <= 1.6, (r, ratio)
+
+
 def test_harmonic_estimate_stays_bounded_with_a_wrong_roll_speed() -> None:
     """10 % off: the components slip against the phasors, the fit cannot lock, and the
     projection keeps every phasor inside its disk (harm_max), so the output stays bounded."""
