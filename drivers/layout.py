@@ -20,6 +20,7 @@ import canopen
 from agc_rt.config import build, deep_merge, named_file, read_yaml
 from agc_rt.errors import ConfigError
 from drivers.canopen import od
+from drivers.canopen.eds_cache import import_od
 from drivers.canopen.pdo import DATA_TYPES, PdoCodec, PdoField
 
 #: the shipped EDS files
@@ -27,7 +28,10 @@ EDS_DIR = Path(__file__).resolve().parent / "eds"
 
 #: signals the driver reads (TPDO) and the staleness group each belongs to
 READ_SIGNALS = {"x": "position", "p_a": "pressure", "p_b": "pressure", "omega": "drive",
-                "statusword": "drive", "torque": "drive"}
+                "statusword": "drive", "torque": "drive",
+                # optional: the work roll's speed (e.g. the drive's second encoder, 0x60E5:1), for
+                # the eccentricity compensation; its own group, so a missing one stops nothing
+                "roll_speed": "roll"}
 #: signals the driver writes (RPDO of the drive)
 WRITE_SIGNALS = ("controlword", "omega_cmd")
 REQUIRED = ("x", "p_a", "p_b", "omega", "statusword", "controlword", "omega_cmd")
@@ -159,7 +163,7 @@ def load_od(name: str, spec: NodeSpec) -> canopen.ObjectDictionary:
     if not path.exists():
         raise ConfigError(f"hardware.nodes.{name}.eds: no such EDS file {str(path)!r}")
     try:
-        return canopen.import_od(str(path), spec.node_id)
+        return import_od(str(path), spec.node_id)
     except Exception as err:  # canopen raises assorted errors on a malformed file
         raise ConfigError(f"hardware.nodes.{name}.eds: cannot read {path.name}: {err}") from err
 
