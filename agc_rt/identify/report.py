@@ -51,11 +51,26 @@ def write(ident: Identification, path: Path, wall_s: float | None = None) -> tup
     if sf is not None:
         lines += ["", "## Steady friction (sweep levels)", "",
                   f"F0 (load at rest) {sf.F0.value:.1f} N; {len(sf.points)} levels used, "
-                  f"{sf.dropped} dropped.", "", "| v [mm/s] | F - F0 [N] | se [N] | fit [N] |",
+                  f"{sf.dropped} dropped.", ""]
+        for e in sf.at_top():  # tight where Fc, vs and sigma2 trade off (commissioning.md 5.1)
+            width = f"±{100 * e.rel_ci:.1f} %" if math.isfinite(e.rel_ci) else "unbounded"
+            lines.append(f"- {e.name} = {e.value:.5g} N, 95 % {width} ({e.source})")
+        lines += ["", "| v [mm/s] | F - F0 [N] | se [N] | fit [N] |",
                   "|---|---|---|---|"]
         for v, F, se in sf.points:
             lines.append(f"| {v * 1e3:.4g} | {F - sf.F0.value:.1f} | {se:.1f} | "
                          f"{float(sf.curve(np.array([v]))[0]):.1f} |")
+    lf = ident.loading
+    if lf is not None:
+        lines += ["", "## Loaded gap (loading holds)", "",
+                  f"Ks {lf.Ks.value:.5g} N/m, preload at x_ref {lf.F_L0.value:.5g} N, friction "
+                  f"holding a level {lf.friction.value:.4g} N (not written to plant:, see "
+                  f"docs/commissioning.md sec. 4).", "",
+                  "| x [mm] | F [kN] | dp [MPa] | leak flow [cm^3/s] | approached from |",
+                  "|---|---|---|---|---|"]
+        for x, F, dp, q, sgn in lf.points:
+            lines.append(f"| {x * 1e3:.4f} | {F * 1e-3:.3f} | {dp * 1e-6:.3f} | {q * 1e6:.4f} | "
+                         f"{'below' if sgn > 0 else 'above'} |")
     lines += [""] + [f"![{name}]({png.name})" for name, png in pngs] + [""]
     path.write_text("\n".join(lines))
     return path, note

@@ -22,6 +22,7 @@ from agc_rt.interfaces import Step
 from agc_rt.model import CylinderParams
 from agc_rt.types import Measurement, Reference
 from tests.unit.control.arc_reference import reference_of
+from tests.unit.control.twin import Twin, step_differences
 
 DT = 1e-3
 STATE_FIELDS = ArcState._fields[:13]  # the fields the frozen form knows
@@ -36,42 +37,7 @@ def same(a: float, b: float) -> bool:
 
 
 def differences(fast: Step[Any], slow: Step[Any]) -> list[str]:
-    out = []
-    if not same(fast.command.omega, slow.command.omega):
-        out.append(f"omega {fast.command.omega!r} vs {slow.command.omega!r}")
-    if fast.command.enable != slow.command.enable:
-        out.append("enable")
-    if tuple(fast.diag) != tuple(slow.diag):
-        out.append("diag keys")
-    out += [f"diag {k} {fast.diag[k]!r} vs {v!r}" for k, v in slow.diag.items()
-            if not same(fast.diag.get(k, math.nan), v)]
-    out += [f"state {k} {getattr(fast.state, k)!r} vs {getattr(slow.state, k)!r}"
-            for k in STATE_FIELDS if not same(getattr(fast.state, k), getattr(slow.state, k))]
-    return out
-
-
-class Twin:
-    """A controller that runs the fast and the frozen form side by side and notes differences;
-    the loop drives the plant with the fast one."""
-
-    def __init__(self, fast: Any) -> None:
-        self.fast, self.slow = fast, reference_of(fast)
-        self.diag_fields = fast.diag_fields
-        self.cycles = 0
-        self.mismatches: list[str] = []
-
-    def reset(self, meas: Measurement, ref: Reference) -> tuple[Any, Any]:
-        return self.fast.reset(meas, ref), self.slow.reset(meas, ref)
-
-    def update(self, state: tuple[Any, Any], meas: Measurement, ref: Reference,
-               dt: float) -> Step[Any]:
-        f = self.fast.update(state[0], meas, ref, dt)
-        s = self.slow.update(state[1], meas, ref, dt)
-        self.cycles += 1
-        diff = differences(f, s)
-        if diff and len(self.mismatches) < 5:
-            self.mismatches.append(f"t={meas.t:.4f}: " + "; ".join(diff[:4]))
-        return Step((f.state, s.state), f.command, f.diag)
+    return step_differences(fast, slow, same, STATE_FIELDS)
 
 
 STEP = ["reference.t0=0.2", "reference.T_r=0.5"]  # the step inside the short run
@@ -97,7 +63,8 @@ def test_closed_loop_runs_match_the_frozen_form_bit_for_bit(
     real = bringup.make_controller
 
     def make(c: Any) -> Any:
-        twins.append(Twin(real(c)))
+        fast = real(c)
+        twins.append(Twin(fast, reference_of(fast), differences))
         return twins[-1]
 
     monkeypatch.setattr(bringup, "make_controller", make)
@@ -201,3 +168,32 @@ def test_random_inputs_reach_the_saturation_and_the_bounds() -> None:
     assert differences(step, reference_of(fast).update(
         fast.reset(Measurement(0.0, x, p_a, 1e6, 0.0), Reference(x)),
         Measurement(0.0, x + 5e-5, p_a, 1e6, 0.0), Reference(x, 1e-3, 1.0), DT)) == []
+
+
+# ---- the harmonic regressor (controller.harmonics): real arithmetic against the complex algebra
+@settings(max_examples=200, deadline=None)
+@given(phi=st.floats(0.0, 1e3), roll=st.floats(0.1, 50.0), cc=st.floats(-1e-2, 1e-2),
+       hc=st.lists(st.complex_numbers(max_magnitude=3e4, allow_nan=False), min_size=3,
+                   max_size=3),
+       h_max=st.sampled_from([2e4, 50.0]))
+def test_harmonic_regressor_matches_its_complex_algebra(
+        phi: float, roll: float, cc: float, hc: list[complex], h_max: float) -> None:
+    cfg = ArcPlusConfig(harmonics=(0.5625, 1.0, 3.0), gamma_h=1e7, h_max=h_max)
+    ctrl = ArcLugreController(cfg, LOADED, DT)
+    phi1, rots, f_h = ctrl._harmonic_force(phi, tuple(hc), roll, DT)
+    # the readable complex form (docs/controllers.md sec. 6.2)
+    phi_ref = phi + roll * DT
+    rk = [complex(math.cos(r * phi_ref), math.sin(r * phi_ref)) for r in cfg.harmonics]
+    assert phi1 == phi_ref
+    assert f_h == pytest.approx(sum((c * k).real for c, k in zip(hc, rk)), rel=1e-12, abs=1e-9)
+    new, rate = ctrl._harmonic_adapt(tuple(hc), rots, cc, DT, roll)
+    g = -cfg.gamma_h * cc * DT
+    rate_ref = 0.0
+    for c, k, r, n in zip(hc, rk, cfg.harmonics, new):
+        cn = c + g * k.conjugate()
+        if abs(cn) > h_max:
+            cn *= h_max / abs(cn)
+        assert n == pytest.approx(cn, rel=1e-12, abs=1e-9)
+        rate_ref += ((cn - c) / DT * k).real + (complex(0.0, r * roll) * c * k).real
+    assert rate == pytest.approx(rate_ref, rel=1e-9, abs=1e-3)
+    assert ctrl._harmonic_force(phi, tuple(hc), math.nan, DT) == (phi, None, 0.0)
