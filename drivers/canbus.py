@@ -196,6 +196,26 @@ class FrameQueue:
 _new_message = object.__new__
 
 
+def data_frame(can_id: int, data: bytes | bytearray, error: bool = False) -> can.Message:
+    """The frame ``can.Message(arbitration_id=can_id, data=data, is_extended_id=False,
+    is_error_frame=error)`` builds, every slot set directly: a third of its cost (keyword
+    parsing), for code that sends several frames a period (the simulated mill)."""
+    msg = _new_message(can.Message)
+    msg.timestamp = 0.0
+    msg.arbitration_id = can_id
+    msg.is_extended_id = False
+    msg.is_remote_frame = False
+    msg.is_error_frame = error
+    msg.channel = None
+    msg.is_fd = False
+    msg.is_rx = True
+    msg.bitrate_switch = False
+    msg.error_state_indicator = False
+    msg.data = bytearray(data)
+    msg.dlc = len(data)
+    return msg
+
+
 class ZeroCopyVirtualBus(VirtualBus):
     """A handle on python-can's in-process virtual channel ``channel`` that does not deep-copy.
 
@@ -240,20 +260,37 @@ class ZeroCopyVirtualBus(VirtualBus):
         copy.is_rx = True
         copy.bitrate_switch = msg.bitrate_switch
         copy.error_state_indicator = msg.error_state_indicator
+        self._deliver(copy, timeout)
+
+    def send_frame(self, can_id: int, data: bytes | bytearray, error: bool = False) -> None:
+        """``send(data_frame(can_id, data, error))`` with the receivers' frame built directly,
+        once (no sender-side Message to copy): for a sender that makes a new frame each time
+        (the simulated mill)."""
+        if not self._open:
+            raise can.CanOperationError("Cannot operate on a closed bus")
+        msg = data_frame(can_id, data, error)
+        msg.timestamp = time.time()
+        msg.channel = self.channel_id
+        self._deliver(msg, None)
+
+    def _deliver(self, frame: can.Message, timeout: float | None) -> None:
+        """Queue the receivers' ``frame`` for every handle on the channel (this one only with
+        ``receive_own_messages``, as its own copy with ``is_rx`` False)."""
         own = self.queue
         lost = False
         for bus_queue in self.channel:
             try:
                 if bus_queue is not own:
-                    bus_queue.put(copy, True, timeout)
+                    bus_queue.put(frame, True, timeout)
                 elif self.receive_own_messages:
-                    echo = can.Message(timestamp=copy.timestamp, arbitration_id=copy.arbitration_id,
-                                       is_extended_id=copy.is_extended_id,
-                                       is_remote_frame=copy.is_remote_frame,
-                                       is_error_frame=copy.is_error_frame, channel=copy.channel,
-                                       dlc=copy.dlc, data=copy.data, is_fd=copy.is_fd,
-                                       is_rx=False, bitrate_switch=copy.bitrate_switch,
-                                       error_state_indicator=copy.error_state_indicator)
+                    echo = can.Message(timestamp=frame.timestamp,
+                                       arbitration_id=frame.arbitration_id,
+                                       is_extended_id=frame.is_extended_id,
+                                       is_remote_frame=frame.is_remote_frame,
+                                       is_error_frame=frame.is_error_frame, channel=frame.channel,
+                                       dlc=frame.dlc, data=frame.data, is_fd=frame.is_fd,
+                                       is_rx=False, bitrate_switch=frame.bitrate_switch,
+                                       error_state_indicator=frame.error_state_indicator)
                     bus_queue.put(echo, True, timeout)
             except queue.Full:
                 lost = True

@@ -77,6 +77,8 @@ class FaultPlan:
 
     def active(self, kind: str, node: str, t: float) -> Iterator[Fault]:
         """The active faults of ``kind`` on ``node`` (or on every node, for ``node=""`` faults)."""
+        if not self.faults:
+            return
         for f in self.faults:
             if f.kind == kind and (f.node == node or f.node == "") and f.active(t):
                 yield f

@@ -44,7 +44,7 @@ import canopen
 from can.interfaces.virtual import VirtualBus
 
 from agc_rt.model import CylinderParams
-from drivers.canbus import ZeroCopyVirtualBus
+from drivers.canbus import ZeroCopyVirtualBus, data_frame
 from sim_backend.faults import Fault, FaultPlan
 from sim_backend.nodes import DriveNode, DriveState, EncoderNode, Nmt, PressureNode, SimNode
 from sim_backend.plant import PumpCylinderPlant
@@ -53,6 +53,10 @@ from sim_backend.sensors import SensorParams, Sensors
 SYNC_COB = 0x080
 #: socketcan error-frame classes (linux/can/error.h) the mill can report
 CAN_ERR_BUSOFF, CAN_ERR_RESTARTED = 0x040, 0x100
+
+#: Nmt members read per frame (a member read through its Enum class costs ~0.6 us on Python 3.11)
+_INITIALISING, _PRE_OPERATIONAL = Nmt.INITIALISING, Nmt.PRE_OPERATIONAL
+_OPERATIONAL = Nmt.OPERATIONAL
 
 
 @dataclass(frozen=True, slots=True)
@@ -161,6 +165,8 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
         self.plant.reset(params.x_ref if x0 is None else x0)
         self.sensors = Sensors(sensors or SensorParams())
         self.bus, self.own_bus = bus, own_bus
+        #: the zero-copy channel builds the receivers' frame itself (one Message per frame)
+        self._send_frame = bus.send_frame if isinstance(bus, ZeroCopyVirtualBus) else None
         self.period, self.clock = period, clock
         self.faults = FaultPlan()
         self.network = _MillNetwork(self)
@@ -230,13 +236,12 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
     def service(self) -> int:
         """Serve every frame waiting on the mill's bus, now. Returns how many."""
         n = 0
+        recv, on_frame = self.bus.recv, self.on_frame
         with self._lock:
-            while True:
-                msg = self.bus.recv(0.0)
-                if msg is None:
-                    return n
-                self.on_frame(msg)
+            while (msg := recv(0.0)) is not None:
+                on_frame(msg)
                 n += 1
+        return n
 
     def start(self) -> SimulatedMill:
         """Serve the bus from a thread until :meth:`stop` (threaded mode)."""
@@ -282,7 +287,7 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
         self.t = t
         for node in self.nodes:
             node.heartbeat_due(t)
-        if self.drive is not None and self.drive.nmt is not Nmt.INITIALISING:
+        if self.drive is not None and self.drive.nmt is not _INITIALISING:
             self.drive._check_master_heartbeat(t)
 
     def motor_angle(self) -> float:
@@ -341,7 +346,7 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
             self._release_delayed()
         cob = msg.arbitration_id
         data = bytes(msg.data)
-        if self._check_bus_off():
+        if (self._bus_off or self.faults.faults) and self._check_bus_off():
             if cob == SYNC_COB:
                 self._on_sync(blocked=True)  # the SYNC is the simulation's clock, too
             return
@@ -362,14 +367,14 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
             return
         if fn == 0x600:
             node = self.node_by_id.get(nid)
-            if node is not None and node.nmt in (Nmt.PRE_OPERATIONAL, Nmt.OPERATIONAL) and data:
+            if node is not None and node.nmt in (_PRE_OPERATIONAL, _OPERATIONAL) and data:
                 if not self.faults.drops(node.name, "sdo", self.now()):
                     self.network.notify(cob, bytearray(data), self.now())
                     self._events()
             return
         for node in self.nodes:
             rpdo = node.rpdos.get(cob)
-            if rpdo is not None and node.nmt is Nmt.OPERATIONAL:
+            if rpdo is not None and node.nmt is _OPERATIONAL:
                 node.on_rpdo(rpdo, data)
                 self._events()
                 return
@@ -437,8 +442,10 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
         self._send(can_id, data)
 
     def _send(self, can_id: int, data: bytes, error: bool = False) -> None:
-        self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False,
-                                  is_error_frame=error))
+        if self._send_frame is not None:
+            self._send_frame(can_id, data, error)
+        else:
+            self.bus.send(data_frame(can_id, data, error))
         self.frames_sent += 1
 
     def _release_delayed(self) -> None:

@@ -65,12 +65,15 @@ ABORT_VALUE_RANGE = 0x06090030
 ABORT_NOT_IN_STATE = 0x08000022  #: data cannot be transferred because of the device state
 
 
+_floor, _isfinite = math.floor, math.isfinite
+
+
 def clamp_int(value: float, fmt: str) -> int:
     """Round and saturate to the integer type of struct format ``fmt``."""
     lo, hi = _INT_RANGE[fmt]
     if value != value:
         return 0
-    r = math.floor(value + 0.5) if math.isfinite(value) else (hi if value > 0 else lo)
+    r = _floor(value + 0.5) if _isfinite(value) else (hi if value > 0 else lo)
     return lo if r < lo else (hi if r > hi else r)
 
 
@@ -79,6 +82,12 @@ class Nmt(enum.IntEnum):
     STOPPED = 0x04
     OPERATIONAL = 0x05
     PRE_OPERATIONAL = 0x7F
+
+
+#: Nmt members as module constants (used in the per-SYNC path instead of ``Nmt.X``): reading a
+#: member through its Enum class costs ~0.6 us on Python 3.11, a module global ~20 ns
+_INITIALISING, _STOPPED, _OPERATIONAL, _PRE_OPERATIONAL = (
+    Nmt.INITIALISING, Nmt.STOPPED, Nmt.OPERATIONAL, Nmt.PRE_OPERATIONAL)
 
 
 class _Tpdo:
@@ -123,7 +132,7 @@ class SimNode:
         self.local.nmt.stop_heartbeat = self._no_periodic_task  # type: ignore[method-assign]
         self.local.add_read_callback(self._on_sdo_read)
         self.local.add_write_callback(self._on_sdo_write)
-        self.nmt = Nmt.INITIALISING
+        self.nmt = _INITIALISING
         self._cache: dict[tuple[int, int], Any] = {}
         self.tpdos: list[_Tpdo] = []
         self._sync_tpdos: list[_Tpdo] = []  #: transmission types 0-240
@@ -181,7 +190,7 @@ class SimNode:
     def _on_sdo_write(self, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
         self._cache.pop((index, subindex), None)
         if 0x1400 <= index < 0x1C00:
-            if self.nmt is Nmt.OPERATIONAL and not self._mapping_change_allowed(index, subindex, data):
+            if self.nmt is _OPERATIONAL and not self._mapping_change_allowed(index, subindex, data):
                 raise SdoAbortedError(ABORT_NOT_IN_STATE)
             self._pdo_stale = True
         self.write_value(index, subindex, od.decode_raw(data))
@@ -202,7 +211,7 @@ class SimNode:
         self.hb_next = -math.inf
         if reset_application:
             self.reset_application()
-        self.nmt = Nmt.PRE_OPERATIONAL
+        self.nmt = _PRE_OPERATIONAL
         self.host.transmit(self, "heartbeat", 0x700 + self.node_id, b"\x00")  # boot-up
 
     def reset_application(self) -> None:
@@ -210,12 +219,12 @@ class SimNode:
 
     def nmt_command(self, command: int) -> None:
         if command == 0x01:
-            self.nmt = Nmt.OPERATIONAL
+            self.nmt = _OPERATIONAL
             self._compile_pdos()
         elif command == 0x02:
-            self.nmt = Nmt.STOPPED
+            self.nmt = _STOPPED
         elif command == 0x80:
-            self.nmt = Nmt.PRE_OPERATIONAL
+            self.nmt = _PRE_OPERATIONAL
         elif command == 0x81:
             self.boot(reset_application=True)
         elif command == 0x82:
@@ -291,14 +300,12 @@ class SimNode:
                 self._apply_rpdo(rpdo, values)
 
     def _tpdo_data(self, tpdo: _Tpdo) -> bytes:
-        values = []
-        for index, subindex in tpdo.objects:
-            v = self.value(index, subindex)
-            values.append(self.param(index, subindex) if v is None else v)
-        return tpdo.fmt.pack(*values)
+        value, param = self.value, self.param
+        return tpdo.fmt.pack(*[param(index, subindex) if (v := value(index, subindex)) is None
+                               else v for index, subindex in tpdo.objects])
 
     def send_sync_tpdos(self) -> None:
-        if self.nmt is not Nmt.OPERATIONAL:
+        if self.nmt is not _OPERATIONAL:
             return
         if self._pdo_stale:
             self._compile_pdos()
@@ -316,7 +323,7 @@ class SimNode:
 
     def send_event_tpdos(self, t: float) -> None:
         """Event-driven TPDOs (254/255): on change of their data, or when the event timer runs out."""
-        if self.nmt is not Nmt.OPERATIONAL:
+        if self.nmt is not _OPERATIONAL:
             return
         if self._pdo_stale:
             self._compile_pdos()
@@ -329,7 +336,7 @@ class SimNode:
 
     # ---- heartbeat and EMCY ---------------------------------------------------------------------
     def heartbeat_due(self, t: float) -> None:
-        period_ms = self.param(0x1017, 0) if self.nmt is not Nmt.INITIALISING else 0
+        period_ms = self.param(0x1017, 0) if self.nmt is not _INITIALISING else 0
         if period_ms <= 0:
             self.hb_next = -math.inf
             return
@@ -347,7 +354,7 @@ class SimNode:
         self.error_register = register if code else 0
         self.emcy_count += 1
         cob = self.param(0x1014, 0) if self.has(0x1014) else 0x80 + self.node_id
-        if cob & 0x80000000 or self.nmt is Nmt.STOPPED:
+        if cob & 0x80000000 or self.nmt is _STOPPED:
             return
         data = struct.pack("<HB5s", code, register, manufacturer[:5].ljust(5, b"\0"))
         self.host.transmit(self, "emcy", cob & 0x7FF, data)
@@ -387,16 +394,22 @@ class DriveState(enum.IntEnum):
     FAULT = 7
 
 
+#: DriveState members as module constants (see the Nmt ones above)
+_NOT_READY, _SWITCH_ON_DISABLED = DriveState.NOT_READY, DriveState.SWITCH_ON_DISABLED
+_READY_TO_SWITCH_ON, _SWITCHED_ON = DriveState.READY_TO_SWITCH_ON, DriveState.SWITCHED_ON
+_OPERATION_ENABLED, _QUICK_STOP_ACTIVE = DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE
+_FAULT_REACTION_ACTIVE, _FAULT = DriveState.FAULT_REACTION_ACTIVE, DriveState.FAULT
+
 #: statusword bits 0-6 per state (CiA 402 table), plus bit 4 voltage enabled where powered
 _SW = {
-    DriveState.NOT_READY: 0x0000,
-    DriveState.SWITCH_ON_DISABLED: 0x0040,
-    DriveState.READY_TO_SWITCH_ON: 0x0021,
-    DriveState.SWITCHED_ON: 0x0033,
-    DriveState.OPERATION_ENABLED: 0x0037,
-    DriveState.QUICK_STOP_ACTIVE: 0x0017,
-    DriveState.FAULT_REACTION_ACTIVE: 0x001F,
-    DriveState.FAULT: 0x0008,
+    _NOT_READY: 0x0000,
+    _SWITCH_ON_DISABLED: 0x0040,
+    _READY_TO_SWITCH_ON: 0x0021,
+    _SWITCHED_ON: 0x0033,
+    _OPERATION_ENABLED: 0x0037,
+    _QUICK_STOP_ACTIVE: 0x0017,
+    _FAULT_REACTION_ACTIVE: 0x001F,
+    _FAULT: 0x0008,
 }
 SW_REMOTE, SW_TARGET_REACHED, SW_INTERNAL_LIMIT, SW_FOLLOWS = 0x0200, 0x0400, 0x0800, 0x1000
 
@@ -416,7 +429,7 @@ class DriveNode(SimNode):
 
     def __init__(self, name: str, node_id: int, host: NodeHost, eds: Path | None = None) -> None:
         super().__init__(name, node_id, host, eds)
-        self.state = DriveState.SWITCH_ON_DISABLED
+        self.state = _SWITCH_ON_DISABLED
         self.controlword = 0
         self.target = 0  #: [velocity units] 0x60FF
         self.mode = 0  #: 0x6060
@@ -436,7 +449,7 @@ class DriveNode(SimNode):
         self._vf = 1.0
 
     def reset_application(self) -> None:
-        self.state = DriveState.SWITCH_ON_DISABLED
+        self.state = _SWITCH_ON_DISABLED
         self.controlword = self.target = self.mode = self.error_code = 0
         self.u = 0.0
 
@@ -457,7 +470,7 @@ class DriveNode(SimNode):
     # ---- process image ----------------------------------------------------------------------------
     def statusword(self) -> int:
         sw = _SW[self.state] | SW_REMOTE
-        if self.state is DriveState.OPERATION_ENABLED:
+        if self.state is _OPERATION_ENABLED:
             if self.mode == CSV:
                 sw |= SW_FOLLOWS
             elif self.mode == PV and abs(self.u - self.target * self.velocity_factor) < 1e-9:
@@ -507,55 +520,55 @@ class DriveNode(SimNode):
         rising_reset = bool(cw & 0x80) and not self.controlword & 0x80
         self.controlword = cw
         s = self.state
-        if s is DriveState.FAULT:
+        if s is _FAULT:
             if rising_reset:
-                self.state = DriveState.SWITCH_ON_DISABLED  # 15
+                self.state = _SWITCH_ON_DISABLED  # 15
                 self.error_code = 0
                 self.emcy(0x0000, 0x00)  # error reset
             return
-        if s in (DriveState.NOT_READY, DriveState.FAULT_REACTION_ACTIVE):
+        if s in (_NOT_READY, _FAULT_REACTION_ACTIVE):
             return
         disable_voltage = not cw & 0x02
         quick_stop = bool(cw & 0x02) and not cw & 0x04
         shutdown = cw & 0x07 == 0x06
         switch_on = cw & 0x0F == 0x07
         enable = cw & 0x0F == 0x0F
-        if s is DriveState.SWITCH_ON_DISABLED:
+        if s is _SWITCH_ON_DISABLED:
             if shutdown:
-                self.state = DriveState.READY_TO_SWITCH_ON  # 2
-        elif s is DriveState.READY_TO_SWITCH_ON:
+                self.state = _READY_TO_SWITCH_ON  # 2
+        elif s is _READY_TO_SWITCH_ON:
             if disable_voltage or quick_stop:
-                self.state = DriveState.SWITCH_ON_DISABLED  # 7
+                self.state = _SWITCH_ON_DISABLED  # 7
             elif switch_on:
-                self.state = DriveState.SWITCHED_ON  # 3
+                self.state = _SWITCHED_ON  # 3
             elif enable:
-                self.state = DriveState.OPERATION_ENABLED  # 3 + 4
+                self.state = _OPERATION_ENABLED  # 3 + 4
                 self._on_enable()
-        elif s is DriveState.SWITCHED_ON:
+        elif s is _SWITCHED_ON:
             if disable_voltage or quick_stop:
-                self.state = DriveState.SWITCH_ON_DISABLED  # 10
+                self.state = _SWITCH_ON_DISABLED  # 10
             elif shutdown:
-                self.state = DriveState.READY_TO_SWITCH_ON  # 6
+                self.state = _READY_TO_SWITCH_ON  # 6
             elif enable:
-                self.state = DriveState.OPERATION_ENABLED  # 4
+                self.state = _OPERATION_ENABLED  # 4
                 self._on_enable()
-        elif s is DriveState.OPERATION_ENABLED:
+        elif s is _OPERATION_ENABLED:
             if disable_voltage:
-                self.state = DriveState.SWITCH_ON_DISABLED  # 9
+                self.state = _SWITCH_ON_DISABLED  # 9
             elif quick_stop:
-                self.state = DriveState.QUICK_STOP_ACTIVE  # 11
+                self.state = _QUICK_STOP_ACTIVE  # 11
                 self._quick_stop_entered()
             elif shutdown:
-                self.state = DriveState.READY_TO_SWITCH_ON  # 8
+                self.state = _READY_TO_SWITCH_ON  # 8
             elif switch_on:
-                self.state = DriveState.SWITCHED_ON  # 5
-        elif s is DriveState.QUICK_STOP_ACTIVE:
+                self.state = _SWITCHED_ON  # 5
+        elif s is _QUICK_STOP_ACTIVE:
             if disable_voltage:
-                self.state = DriveState.SWITCH_ON_DISABLED  # 12
+                self.state = _SWITCH_ON_DISABLED  # 12
             elif enable and 5 <= self.param(0x605A, 0) <= 8:
-                self.state = DriveState.OPERATION_ENABLED  # 16
-        if self.state not in (DriveState.OPERATION_ENABLED, DriveState.QUICK_STOP_ACTIVE,
-                              DriveState.FAULT_REACTION_ACTIVE):
+                self.state = _OPERATION_ENABLED  # 16
+        if self.state not in (_OPERATION_ENABLED, _QUICK_STOP_ACTIVE,
+                              _FAULT_REACTION_ACTIVE):
             self.u = 0.0  # power stage off: nothing driven
 
     def _on_enable(self) -> None:
@@ -564,18 +577,18 @@ class DriveNode(SimNode):
 
     def _quick_stop_entered(self) -> None:
         if self.param(0x605A, 0) == 0:
-            self.state = DriveState.SWITCH_ON_DISABLED  # option 0: disable drive function
+            self.state = _SWITCH_ON_DISABLED  # option 0: disable drive function
             self.u = 0.0
 
     def fault(self, code: int) -> None:
         """An internal fault: EMCY, then FAULT REACTION ACTIVE (13) and FAULT once stopped (14)."""
-        if self.state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
+        if self.state in (_FAULT, _FAULT_REACTION_ACTIVE):
             return
         self.error_code = code
         self.emcy(code, error_register_for(code))
-        self.state = DriveState.FAULT_REACTION_ACTIVE
+        self.state = _FAULT_REACTION_ACTIVE
         if self.param(0x605E, 0) == 0:
-            self.state = DriveState.FAULT  # reaction 0: disable drive, motor coasts
+            self.state = _FAULT  # reaction 0: disable drive, motor coasts
             self.u = 0.0
 
     def master_heartbeat(self, node_id: int, t: float) -> None:
@@ -599,17 +612,17 @@ class DriveNode(SimNode):
             self.fault(0x8130)
         elif reaction == 2:
             self.apply_controlword(0x0000)
-        elif reaction == 3 and self.state is DriveState.OPERATION_ENABLED:
+        elif reaction == 3 and self.state is _OPERATION_ENABLED:
             self.apply_controlword(0x0002)
-        if behaviour == 0 and self.nmt is Nmt.OPERATIONAL:
-            self.nmt = Nmt.PRE_OPERATIONAL
+        if behaviour == 0 and self.nmt is _OPERATIONAL:
+            self.nmt = _PRE_OPERATIONAL
         elif behaviour == 2:
-            self.nmt = Nmt.STOPPED
+            self.nmt = _STOPPED
 
     def update(self, t: float, dt: float, n: float) -> None:
         """At the SYNC: watchdog, injected faults, then the output for the next period."""
         self.n = n
-        if self.nmt is not Nmt.INITIALISING:
+        if self.nmt is not _INITIALISING:
             self._check_master_heartbeat(t)
         for f in self.host.faults.active("drive_fault", self.name, t):
             if id(f) not in self._fired:  # a fault fires once, at its start; a later one too
@@ -619,7 +632,7 @@ class DriveNode(SimNode):
         s = self.state
         factor = self.velocity_factor
         vmax = self.speed_limit()
-        if s is DriveState.OPERATION_ENABLED:
+        if s is _OPERATION_ENABLED:
             target = self.target * factor
             self.limited = abs(target) > vmax
             target = max(-vmax, min(vmax, target))
@@ -630,13 +643,13 @@ class DriveNode(SimNode):
                 self.u = _ramp(self.u, target, rate * dt)
             else:
                 self.u = 0.0
-        elif s in (DriveState.QUICK_STOP_ACTIVE, DriveState.FAULT_REACTION_ACTIVE):
+        elif s in (_QUICK_STOP_ACTIVE, _FAULT_REACTION_ACTIVE):
             self.u = _ramp(self.u, 0.0, self.param(0x6085, 0) * factor * dt)
             stopped = self.u == 0.0 and abs(n) <= self.param(0x606F, 0) * factor
-            if stopped and s is DriveState.FAULT_REACTION_ACTIVE:
-                self.state = DriveState.FAULT  # 14
+            if stopped and s is _FAULT_REACTION_ACTIVE:
+                self.state = _FAULT  # 14
             elif stopped and self.param(0x605A, 0) <= 4:
-                self.state = DriveState.SWITCH_ON_DISABLED  # 12 (automatic after the stop)
+                self.state = _SWITCH_ON_DISABLED  # 12 (automatic after the stop)
         else:
             self.u = 0.0
 

@@ -77,6 +77,17 @@ class Goal(enum.Enum):
     DISABLED = "disabled"  #: voltage off at once
 
 
+#: the members next_controlword compares against, as module constants: it runs every cycle, and
+#: reading a member through its Enum class costs ~0.6 us on Python 3.11 (a global ~20 ns)
+_FAULT = DriveState.FAULT
+_FAULT_REACTION_ACTIVE = DriveState.FAULT_REACTION_ACTIVE
+_NOT_READY_TO_SWITCH_ON = DriveState.NOT_READY_TO_SWITCH_ON
+_SWITCH_ON_DISABLED = DriveState.SWITCH_ON_DISABLED
+_QUICK_STOP_ACTIVE = DriveState.QUICK_STOP_ACTIVE
+_OPERATION_ENABLED = DriveState.OPERATION_ENABLED
+_ENABLED, _STOPPED = Goal.ENABLED, Goal.STOPPED
+
+
 def next_controlword(state: DriveState, goal: Goal, fault_reset: bool = False) -> int:
     """The controlword that moves a drive in ``state`` one step towards ``goal``.
 
@@ -84,18 +95,18 @@ def next_controlword(state: DriveState, goal: Goal, fault_reset: bool = False) -
     ``CW_FAULT_RESET`` (the caller sends ``CW_DISABLE_VOLTAGE`` the cycle before, so bit 7 rises).
     A drive in FAULT is never reset unless asked, and never re-enabled in the same step.
     """
-    if state is DriveState.FAULT:
+    if state is _FAULT:
         return CW_FAULT_RESET if fault_reset else CW_DISABLE_VOLTAGE
-    if state is DriveState.FAULT_REACTION_ACTIVE or state is DriveState.NOT_READY_TO_SWITCH_ON:
+    if state is _FAULT_REACTION_ACTIVE or state is _NOT_READY_TO_SWITCH_ON:
         return CW_DISABLE_VOLTAGE  # automatic transitions; nothing to command
-    if goal is Goal.ENABLED:
-        if state is DriveState.SWITCH_ON_DISABLED:
+    if goal is _ENABLED:
+        if state is _SWITCH_ON_DISABLED:
             return CW_SHUTDOWN  # 2
-        if state is DriveState.QUICK_STOP_ACTIVE:
+        if state is _QUICK_STOP_ACTIVE:
             return CW_DISABLE_VOLTAGE  # 12; re-enabling from quick stop goes through SOD
         return CW_ENABLE_OPERATION  # 3+4 from RTSO, 4 from SO, hold in OE
-    if goal is Goal.STOPPED:
-        if state is DriveState.OPERATION_ENABLED or state is DriveState.QUICK_STOP_ACTIVE:
+    if goal is _STOPPED:
+        if state is _OPERATION_ENABLED or state is _QUICK_STOP_ACTIVE:
             return CW_QUICK_STOP  # 11, then hold until the drive has stopped
         return CW_DISABLE_VOLTAGE  # 7, 10 (nothing is moving)
     return CW_DISABLE_VOLTAGE  # 9, 7, 10, 12

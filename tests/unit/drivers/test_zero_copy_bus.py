@@ -131,3 +131,36 @@ def test_a_full_bounded_queue_and_a_closed_handle_are_errors(channel: str) -> No
         tx.send(FRAMES[0])
     with pytest.raises(can.CanOperationError):
         rx.recv(0.0)
+
+
+SLOTS = ("timestamp", "arbitration_id", "is_extended_id", "is_remote_frame", "is_error_frame",
+         "channel", "dlc", "data", "is_fd", "is_rx", "bitrate_switch", "error_state_indicator")
+
+
+@pytest.mark.parametrize("data, error", [(b"\x01\x02\x03", False), (b"", False), (bytes(8), True)])
+def test_data_frame_is_the_message_pythons_constructor_builds(data: bytes, error: bool) -> None:
+    from drivers.canbus import data_frame
+
+    fast = data_frame(0x187, data, error)
+    ref = can.Message(arbitration_id=0x187, data=data, is_extended_id=False, is_error_frame=error)
+    assert {s: getattr(fast, s) for s in SLOTS} == {s: getattr(ref, s) for s in SLOTS}
+    assert type(fast.data) is bytearray and fast.equals(ref)
+
+
+def test_send_frame_delivers_what_send_of_the_same_frame_delivers(channel: str) -> None:
+    from drivers.canbus import data_frame
+
+    tx = ZeroCopyVirtualBus(channel=channel)
+    rx = can.Bus(interface="virtual", channel=channel, ignore_config=True)
+    try:
+        tx.send_frame(0x186, b"\x10\x20\x30\x40")
+        tx.send(data_frame(0x186, b"\x10\x20\x30\x40"))
+        a, b = rx.recv(0.0), rx.recv(0.0)
+        assert a is not None and b is not None and rx.recv(0.0) is None
+        assert fields(a) == fields(b) and a.channel == b.channel == channel and a.is_rx
+        assert 0.0 < a.timestamp <= b.timestamp
+    finally:
+        tx.shutdown()
+        rx.shutdown()
+    with pytest.raises(can.CanOperationError):
+        tx.send_frame(0x186, b"")
