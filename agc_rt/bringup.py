@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -124,9 +125,10 @@ class TeeSink:
         for s in self.sinks:
             s.event(t, kind, message, **fields)
 
-    def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:
+    def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool,
+                  stamp: float = math.nan, flags: int = 0) -> None:
         for s in self.frame_sinks:
-            s.put_frame(t, can_id, data, is_tx)
+            s.put_frame(t, can_id, data, is_tx, stamp, flags)
 
     def close(self) -> None:
         for s in self.sinks:

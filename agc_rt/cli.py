@@ -386,7 +386,10 @@ def log_export(log: str, out: str | None, fields: str, start: float | None, end:
         if Path(can_out).suffix.lower() not in CAN_SUFFIXES:
             raise click.UsageError(f"--can {can_out}: the suffix chooses the format, one of "
                                    f"{', '.join(CAN_SUFFIXES)}")
-        click.echo(f"wrote {export_can(log, can_out)} CAN frames to {can_out}")
+        written, skipped = export_can(log, can_out)
+        left_out = (f" ({skipped} remote/error frames left out: the format has none)"
+                    if skipped else "")
+        click.echo(f"wrote {written} CAN frames to {can_out}{left_out}")
         return
     if list_fields:
         click.echo("\n".join(logtools.cycle_keys(log)))

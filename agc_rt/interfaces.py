@@ -9,14 +9,19 @@ once, never ``hasattr``. A frame tap is handed to the hardware factory at constr
 
 from __future__ import annotations
 
+import math
 import os
 from typing import (Any, Callable, Generic, Mapping, NamedTuple, Protocol, Sequence, TypeVar,
                     runtime_checkable)
 
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, SyncEvent, Tick
 
-#: ``tap(t, can_id, data, is_tx)``: called for every CAN frame of the cycle path
-FrameTap = Callable[[float, int, bytes, bool], None]
+#: ``tap(t, can_id, data, is_tx, stamp, flags)``: called for every CAN frame the hardware sends
+#: or receives; ``t`` the cycle's log time, ``stamp`` [s, Unix epoch] the frame's own time (the
+#: interface's receive timestamp, or the send time), ``flags`` :data:`FRAME_EXTENDED` |
+#: :data:`FRAME_REMOTE` | :data:`FRAME_ERROR`
+FrameTap = Callable[[float, int, bytes, bool, float, int], None]
+FRAME_EXTENDED, FRAME_REMOTE, FRAME_ERROR = 1, 2, 4  #: frame flags
 
 
 class Hardware(Protocol):
@@ -161,5 +166,6 @@ class FileSink(Protocol):
 class FrameSink(Protocol):
     """A sink that also records CAN frames (the MCAP log's ``/agc/can``)."""
 
-    def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:
-        """O(1), never blocks, like :meth:`CycleSink.put`."""
+    def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool,
+                  stamp: float = math.nan, flags: int = 0) -> None:
+        """O(1), never blocks, like :meth:`CycleSink.put` (arguments as :data:`FrameTap`)."""

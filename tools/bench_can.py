@@ -1,6 +1,6 @@
 """CAN link benchmark: frames, bytes and bus load per cycle; the driver's CPU cost per cycle.
 
-    python tools/bench_can.py [--cycles 5000] [--hil SECONDS]
+    python tools/bench_can.py [--cycles 5000] [--hil SECONDS] [--sync SECONDS [--rate HZ]]
 
 1. Traffic: a lockstep run of the driver against SimulatedMill on the virtual bus, every frame
    counted by a listening handle. Bus load at 1 Mbit/s from the classic 11-bit frame length:
@@ -21,6 +21,15 @@
    only loopback): SYNC period and SYNC -> last TPDO latency (p50/p99/max) seen by a third
    handle, and agc-run's missed periods. (In process the lockstep handle answers a SYNC inside
    its send(): there is no transport latency to compare.)
+5. With ``--sync S``: the two pacers (docs/can.md 8) compared in one run, S seconds each in real
+   time at ``--rate`` (default 1000 Hz, window 800 us): ``periodic`` (the loop's timer, the
+   master sends each SYNC in read()), ``hardware/master`` (the master's SYNC thread) and
+   ``hardware/node`` (the drive produces the SYNC), in process (the simulated mill in its own
+   thread on the virtual bus; periodic: the lockstep handle) and across processes (agc-sim and
+   agc-run on udp_multicast in a private network namespace; needs root). The figures are the
+   driver's own (run summary ``link``, from the interfaces' frame timestamps): SYNC period
+   p50/p99/max with its jitter (p99 and max minus the period), SYNC -> last TPDO p50/p99/max,
+   and the loop's missed periods.
 """
 
 from __future__ import annotations
@@ -259,6 +268,85 @@ def hil_inside(group: str, seconds: float) -> int:
     return 0
 
 
+#: the pacers compared by --sync: extra agc-run arguments
+PACERS = {"periodic": [],
+          "hardware/master": ["--set", "loop.pacer=hardware", "--set", "hardware.sync.producer=master"],
+          "hardware/node": ["--set", "loop.pacer=hardware", "--set", "hardware.sync.producer=node"]}
+
+
+def run_agc(site: str, extra: list[str], seconds: float, rate: float) -> dict[str, Any]:
+    """A real-time agc-run (PID holding, no log) with ``extra`` arguments; its summary."""
+    import json
+    import subprocess
+    import tempfile
+
+    root = Path(__file__).resolve().parent.parent
+    out = Path(tempfile.mkdtemp(prefix="bench-can-")) / "s.json"
+    subprocess.run([sys.executable, "-c", "from agc_rt.cli import agc_run; agc_run()", "-c", site,
+                    *extra, "--clock", "realtime", "--controller", "pid", "--duration", str(seconds),
+                    "--no-log", "-q", "--set", "control.enabled=false", "--set",
+                    f"loop.rate_hz={rate:g}", "--set", "safety.max_following_error=0",
+                    *WATCHDOGS_100MS, "--set", "hardware.sync.lost_periods=100",
+                    "--set", "loop.on_trip=wait", "--summary", str(out)], cwd=root,
+                   stderr=subprocess.DEVNULL, timeout=seconds + 120)
+    return json.loads(out.read_text())  # type: ignore[no-any-return]
+
+
+def sync_line(name: str, summary: dict[str, Any], rate: float) -> str:
+    link = summary["link"]
+    per, lat = link["period_us"], link["sync_to_last_tpdo_us"]
+    period = 1e6 / rate
+
+    def fig(d: dict[str, Any]) -> str:
+        return "no samples" if not d["n"] else f"{d['p50']:.0f}/{d['p99']:.0f}/{d['max']:.0f}"
+
+    jitter = "" if not per["n"] else f" (jitter p99 {per['p99'] - period:+.0f}, max {per['max'] - period:+.0f})"
+    return (f"  {name:16s} period {fig(per)}{jitter}   SYNC->last TPDO {fig(lat)} us   "
+            f"{run_line(summary)}")
+
+
+def sync_in_process(seconds: float, rate: float) -> None:
+    root = Path(__file__).resolve().parent.parent
+    site = str(root / "configs/site/simulated-can.yaml")
+    print(f"pacers in process, virtual bus, {rate:g} Hz, {seconds:g} s each (p50/p99/max us; load "
+          f"average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs):")
+    for name, extra in PACERS.items():
+        print(sync_line(name, run_agc(site, extra, seconds, rate), rate), flush=True)
+
+
+def sync_inside(group: str, seconds: float, rate: float) -> int:
+    """In a private namespace: agc-sim and agc-run across processes, once per pacer."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    site = str(root / "configs/site/hil-udp.yaml")
+    chan = ["--set", f"hardware.bus.channel={group}"]
+    print(f"pacers across processes, udp_multicast, {rate:g} Hz, {seconds:g} s each (p50/p99/max "
+          f"us; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs):")
+    for name, extra in PACERS.items():
+        sim = subprocess.Popen([sys.executable, "-m", "sim_backend.cli", "-c", site, *chan,
+                                "--clock", "wall"], cwd=root, stderr=subprocess.PIPE)
+        assert sim.stderr is not None
+        sim.stderr.readline()  # "serving ..."
+        try:
+            summary = run_agc(site, chan + extra, seconds, rate)
+        finally:
+            sim.terminate()
+            sim.wait(10)
+        print(sync_line(name, summary, rate), flush=True)
+    return 0
+
+
+def in_netns(*args: str) -> bool:
+    """Run this script with ``args`` in a private network namespace with only loopback."""
+    import subprocess
+
+    setup = "ip link set lo up && ip route add 239.0.0.0/8 dev lo && exec \"$@\""
+    done = subprocess.run(["unshare", "-n", "sh", "-c", setup, "sh", sys.executable, __file__,
+                           *args])
+    return done.returncode == 0
+
+
 def run_line(summary: dict[str, Any]) -> str:
     trips = summary["trips"]
     return (f"{summary['cycles']} cycles, missed {summary['missed_cycles']}, held "
@@ -277,10 +365,25 @@ def main() -> int:
     ap.add_argument("--hil", type=float, default=0.0, metavar="S",
                     help="also run S seconds in real time in process and across processes "
                          "(udp_multicast in a private network namespace; needs root)")
+    ap.add_argument("--sync", type=float, default=0.0, metavar="S",
+                    help="only compare the pacers: S seconds each, in process and across "
+                         "processes (needs root for the namespace)")
+    ap.add_argument("--rate", type=float, default=1000.0, metavar="HZ",
+                    help="loop rate of --sync (default 1000)")
     ap.add_argument("--_inside", nargs=2, metavar=("GROUP", "S"), help=argparse.SUPPRESS)
+    ap.add_argument("--_sync_inside", nargs=3, metavar=("GROUP", "S", "HZ"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args._inside:
         return hil_inside(args._inside[0], float(args._inside[1]))
+    if args._sync_inside:
+        return sync_inside(args._sync_inside[0], float(args._sync_inside[1]),
+                           float(args._sync_inside[2]))
+    if args.sync > 0:
+        sync_in_process(args.sync, args.rate)
+        if not in_netns("--_sync_inside", "239.74.200.2", str(args.sync), str(args.rate)):
+            print("across processes: not measured (no private network namespace: needs root "
+                  "and unshare)")
+        return 0
     tr = traffic(args.cycles)
     cost = driver_cost(args.cycles)
     t_struct, t_canopen = codec_ratio()
@@ -309,12 +412,7 @@ def main() -> int:
         print(f"  {controller:9s} zero-copy vs VirtualBus: {us[1] / us[2]:.2f}x faster; "
               f"over CAN at {100.0 * us[0] / us[2]:.0f} % of the in-process speed")
     if args.hil > 0:
-        import subprocess
-
-        setup = "ip link set lo up && ip route add 239.0.0.0/8 dev lo && exec \"$@\""
-        done = subprocess.run(["unshare", "-n", "sh", "-c", setup, "sh", sys.executable,
-                               __file__, "--_inside", "239.74.200.1", str(args.hil)])
-        if done.returncode != 0:
+        if not in_netns("--_inside", "239.74.200.1", str(args.hil)):
             print("across processes: not measured (no private network namespace: needs root "
                   "and unshare)")
     return 0

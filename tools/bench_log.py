@@ -84,8 +84,9 @@ class Probe:
     def event(self, t: float, kind: str, message: str, **fields: object) -> None:
         self.inner.event(t, kind, message, **fields)
 
-    def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:
-        self.inner.put_frame(t, can_id, data, is_tx)
+    def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool,
+                  stamp: float = float("nan"), flags: int = 0) -> None:
+        self.inner.put_frame(t, can_id, data, is_tx, stamp, flags)
 
     def close(self) -> None:
         self.inner.close()

@@ -238,12 +238,14 @@ class LogFile:
             self.live.message(LOG_TOPIC, ns, fox)
         self.stats.events += 1
 
-    def frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:
+    def frame(self, t: float, can_id: int, data: bytes, is_tx: bool,
+              stamp: float = math.nan, flags: int = 0) -> None:
         assert self._writer is not None
         if self._frames_ch is None:
             self._frames_ch = self._register(FRAME_TOPIC, schema.FRAME_SCHEMA_NAME,
                                              schema.frame_schema())
-        payload = schema.DEFAULT_BACKEND.dumps(schema.frame_dict(t, can_id, data, is_tx))
+        payload = schema.DEFAULT_BACKEND.dumps(schema.frame_dict(t, can_id, data, is_tx, stamp,
+                                                                 flags))
         ns = self.epoch_ns + _ns(t)
         self._writer.add_message(self._frames_ch, ns, payload, ns, self.stats.frames & 0xFFFFFFFF)
         if self.live is not None:

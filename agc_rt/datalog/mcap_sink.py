@@ -22,6 +22,7 @@ from __future__ import annotations
 import atexit
 import dataclasses
 import logging
+import math
 import mmap
 import os
 import pickle
@@ -46,7 +47,8 @@ from agc_rt.types import CycleRecord
 log = logging.getLogger("agc_rt.datalog")
 
 #: t, can_id, is_tx, length, data (CAN FD payloads up to 64 bytes)
-FRAME_RECORD = struct.Struct("<dI?B64s")
+#: t, id, tx, length, data, stamp, flags (agc_rt.interfaces.FrameTap)
+FRAME_RECORD = struct.Struct("<dI?B64sdB")
 #: a Pascal string holds at most this many bytes of ``reason`` (the trip event has it in full)
 REASON_BYTES = 255
 #: diag keys the process writer's ring slots can hold when they are learnt from the first record
@@ -113,7 +115,7 @@ class McapSink:
                                           self.wait_when_full)
         #: O(1) hand-offs, bound once so the control thread pays one call
         self.put: Callable[[CycleRecord], None] = self._writer.put  # type: ignore[method-assign]
-        self.put_frame: Callable[[float, int, bytes, bool], None] = (  # type: ignore[method-assign]
+        self.put_frame: Callable[..., None] = (  # type: ignore[method-assign]
             self._writer.put_frame if cfg.frames else _ignore_frame)
         self.closed = False
         atexit.register(self.close)
@@ -122,7 +124,8 @@ class McapSink:
         """Hand one record to the writer; O(1), never blocks, drops and counts when full
         (``when_full: wait``, for lockstep runs only, waits for room instead)."""
 
-    def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:  # replaced
+    def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool,  # replaced
+                  stamp: float = math.nan, flags: int = 0) -> None:
         """Hand one CAN frame to the writer (the driver calls this for every frame)."""
 
     def event(self, t: float, kind: str, message: str, **fields: object) -> None:
@@ -157,7 +160,8 @@ class McapSink:
                         s.drops, s.frame_drops)
 
 
-def _ignore_frame(t: float, can_id: int, data: bytes, is_tx: bool) -> None:
+def _ignore_frame(t: float, can_id: int, data: bytes, is_tx: bool,
+                  stamp: float = math.nan, flags: int = 0) -> None:
     pass
 
 
@@ -184,9 +188,10 @@ class _ThreadWriter:
             else:
                 drops[0] += 1
 
-        def put_frame(t: float, can_id: int, data: bytes, is_tx: bool) -> None:
+        def put_frame(t: float, can_id: int, data: bytes, is_tx: bool,
+                      stamp: float = math.nan, flags: int = 0) -> None:
             if qsize() < cap or (wait and self._room()):
-                qput((1, t, can_id, bytes(data), is_tx))
+                qput((1, t, can_id, bytes(data), is_tx, stamp, flags))
             else:
                 drops[1] += 1
 
@@ -235,7 +240,7 @@ class _ThreadWriter:
         elif item[0] == 0:
             lf.event(item[1], item[2], item[3], item[4])
         else:
-            lf.frame(item[1], item[2], item[3], item[4])
+            lf.frame(item[1], item[2], item[3], item[4], item[5], item[6])
 
     def _guard(self, fn: Callable[..., None], *args: Any) -> None:
         try:
@@ -333,9 +338,10 @@ class _ProcessWriter:
 
         frames = self.frames
 
-        def put_frame(t: float, can_id: int, data: bytes, is_tx: bool) -> None:
+        def put_frame(t: float, can_id: int, data: bytes, is_tx: bool,
+                      stamp: float = math.nan, flags: int = 0) -> None:
             try:
-                push_frame((t, can_id, is_tx, len(data), data))
+                push_frame((t, can_id, is_tx, len(data), data, stamp, flags))
             except (struct.error, TypeError, ValueError, OverflowError):
                 frames.drops += 1
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -24,6 +25,8 @@ class Frame(NamedTuple):
     can_id: int
     data: bytes
     is_tx: bool
+    stamp: float = math.nan  #: [s, Unix epoch] the frame's own receive/send time (NaN: unknown)
+    flags: int = 0  #: agc_rt.interfaces.FRAME_EXTENDED | FRAME_REMOTE | FRAME_ERROR
 
 
 class MemorySink:
@@ -41,8 +44,9 @@ class MemorySink:
     def event(self, t: float, kind: str, message: str, **fields: object) -> None:
         self.events.append(Event(t, kind, message, dict(fields)))
 
-    def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool) -> None:
-        self.frames.append(Frame(t, can_id, bytes(data), is_tx))
+    def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool,
+                  stamp: float = math.nan, flags: int = 0) -> None:
+        self.frames.append(Frame(t, can_id, bytes(data), is_tx, stamp, flags))
 
     def close(self) -> None:
         self.closed = True

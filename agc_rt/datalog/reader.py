@@ -311,9 +311,17 @@ def decode_event(data: bytes) -> Event:
 
 
 def decode_frame(data: bytes) -> Frame:
+    """One ``/can/frames`` message. Logs from before frames had their own time and flags give
+    NaN for ``stamp`` and, as flags, extended for an id above 0x7FF."""
     try:
         d = schema.DEFAULT_BACKEND.loads(data)
-        return Frame(to_float(d["t"]), int(d["id"]), bytes.fromhex(d["data"]), bool(d["tx"]))
+        can_id = int(d["id"])
+        if "ext" in d:
+            flags = sum(bit for key, bit in schema.FRAME_FLAG_KEYS if d.get(key))
+        else:
+            flags = 1 if can_id > 0x7FF else 0
+        return Frame(to_float(d["t"]), can_id, bytes.fromhex(d["data"]), bool(d["tx"]),
+                     to_float(d.get("stamp")), flags)
     except (ValueError, KeyError, TypeError) as err:
         raise LogFormatError(f"bad CAN frame message: {err}") from None
 

@@ -490,6 +490,13 @@ def frame_schema() -> dict[str, Any]:
             "data": {"type": "string", "pattern": "^([0-9a-f]{2}){0,64}$",
                      "description": "payload bytes as lowercase hex"},
             "tx": {"type": "boolean", "description": "true if sent by agc_rt"},
+            # added later: logs from before have none of these (see reader.decode_frame)
+            "stamp": {"type": "number", "description": "[s] the frame's own time on the Unix "
+                      "epoch: the interface's receive timestamp, or the send time"},
+            "ext": {"type": "boolean", "description": "29-bit (extended) identifier"},
+            "rtr": {"type": "boolean", "description": "remote transmission request"},
+            "err": {"type": "boolean", "description": "an error frame of the CAN controller "
+                    "(the id holds the error class, linux/can/error.h)"},
         },
         "required": ["t", "id", "data", "tx"],
         "additionalProperties": False,
@@ -501,9 +508,17 @@ def event_dict(t: float, kind: str, message: str, fields: Mapping[str, Any]) -> 
             "fields": json_safe(dict(fields))}
 
 
-def frame_dict(t: float, can_id: int, data: bytes, is_tx: bool) -> dict[str, Any]:
-    return {"t": json_safe(float(t)), "id": int(can_id), "data": bytes(data).hex(),
-            "tx": bool(is_tx)}
+#: frame flags (agc_rt.interfaces.FRAME_EXTENDED, FRAME_REMOTE, FRAME_ERROR) as /can/frames keys
+FRAME_FLAG_KEYS = (("ext", 1), ("rtr", 2), ("err", 4))
+
+
+def frame_dict(t: float, can_id: int, data: bytes, is_tx: bool, stamp: float = NAN,
+               flags: int = 0) -> dict[str, Any]:
+    d = {"t": json_safe(float(t)), "id": int(can_id), "data": bytes(data).hex(),
+         "tx": bool(is_tx), **{key: bool(flags & bit) for key, bit in FRAME_FLAG_KEYS}}
+    if math.isfinite(stamp):
+        d["stamp"] = float(stamp)
+    return d
 
 
 # ---- events for Foxglove's Log panel -------------------------------------------------------------

@@ -122,8 +122,8 @@ class WriterProcess:
                         print(f"agc_rt log writer: skipped a record: {err}", file=sys.stderr)
                 self.last_t = values[1]
                 n += 1
-        for t, can_id, is_tx, length, data in self.frames.drain(BATCH * 4):
-            lf.frame(t, can_id, data[:length], is_tx)
+        for t, can_id, is_tx, length, data, stamp, flags in self.frames.drain(BATCH * 4):
+            lf.frame(t, can_id, data[:length], is_tx, stamp, flags)
             n += 1
         drops = [self.cycles.producer_drops if self.cycles is not None else 0,
                  self.frames.producer_drops]

@@ -54,6 +54,7 @@ def reset_nodes(link: CyclicLink, layout: Layout) -> None:
                                   f"{layout.master.bootup_timeout_ms} ms after NMT reset "
                                   "communication")
             continue
+        link.note(msg)
         cob = msg.arbitration_id
         if cob & 0x780 == od.HEARTBEAT_BASE and bytes(msg.data) == b"\x00":
             waiting.pop(cob & 0x7F, None)

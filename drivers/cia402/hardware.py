@@ -42,7 +42,7 @@ from drivers.canopen.emcy import EmcyEvent
 from drivers.canopen.pdo import PdoCodec, int_range
 from drivers.canopen.setup import SdoSession
 import drivers.cia402.bringup as bringup
-from drivers.cia402.link import CyclicLink, FrameTap, LinkStats
+from drivers.cia402.link import CyclicLink, FrameTap, LinkStats, RecordingBus
 from drivers.layout import READ_SIGNALS, Layout, load_od, pdo_codec
 from drivers.scaling import Scale
 
@@ -126,6 +126,7 @@ class Cia402Hardware:
         self._threshold = layout.drive.velocity_threshold
         self._reset_cycle_state()
         self._session: SdoSession | None = None
+        self._session_bus: RecordingBus | None = None
         self.mode: OpMode | None = None
         self.configured = False
 
@@ -202,7 +203,7 @@ class Cia402Hardware:
                                      else self.simulator.lockstep_bus)
                 # ground truth for the run's metrics only (Measurement.x_true), never for control
                 self._truth = self.simulator.true_position
-            link.bus = self._open(False, link.cycle_ids())
+            link.bus = self._open(False, None if self.config.receive_all else link.cycle_ids())
             bringup.reset_nodes(link, self.layout)
             self._session = self._open_session()
             velocity_unit = self.scales["omega_cmd"].factor  # rad/s per velocity unit
@@ -222,6 +223,7 @@ class Cia402Hardware:
                 if self.sync_paced and self.sync_node is None:
                     link.start_sync(self.dt, kernel_timer=self.config.bus.interface == "socketcan")
             link.flush()
+            self._record_session()
         except BaseException:
             self.close()
             raise
@@ -242,7 +244,8 @@ class Cia402Hardware:
         nodes = {name: (spec.node_id, self.dictionaries[name])
                  for name, spec in self.layout.nodes.items()}
         sdo_ids = [od.SDO_TX_BASE + spec.node_id for spec in self.layout.nodes.values()]
-        bus = self._open(True, sdo_ids)
+        bus = RecordingBus(self._open(True, sdo_ids), self.link.sdo_cobs)
+        self._session_bus = bus
         try:
             return SdoSession(bus, nodes, self.layout.master.sdo_timeout_ms * 1e-3)
         except BaseException:
@@ -253,6 +256,12 @@ class Cia402Hardware:
         if self._session is not None:
             self._session.close()
             self._session = None
+        self._record_session()
+
+    def _record_session(self) -> None:
+        """The SDO session's frames so far, on record (from the control thread)."""
+        if self._session_bus is not None:
+            self.link.take(self._session_bus, self._t)
 
     def activate(self) -> None:
         """Walk the drive to OPERATION ENABLED by SDO (bounded; nothing cyclic is sent).

@@ -15,11 +15,12 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, Callable, Final, Mapping
+from typing import Any, Final, Mapping
 
 import can
 
 from agc_rt.errors import HardwareError
+from agc_rt.interfaces import FRAME_ERROR, FRAME_EXTENDED, FRAME_REMOTE, FrameTap
 from agc_rt.types import Health
 from drivers.canbus import decode_error_frame
 from drivers.canopen import od
@@ -29,8 +30,41 @@ from drivers.canopen.nmt import NmtState, decode_heartbeat, heartbeat_frame
 from drivers.canopen.pdo import PdoCodec
 from drivers.layout import READ_SIGNALS, Layout
 
-#: ``(t, can_id, data, is_tx)`` for every frame the cycle path sends or receives
-FrameTap = Callable[[float, int, bytes, bool], None]
+
+def frame_flags(msg: can.Message) -> int:
+    """A frame's flags for the record (agc_rt.interfaces.FRAME_*)."""
+    return ((FRAME_EXTENDED if msg.is_extended_id else 0) | (FRAME_REMOTE if msg.is_remote_frame else 0)
+            | (FRAME_ERROR if msg.is_error_frame else 0))
+
+
+class RecordingBus(can.BusABC):
+    """A handle that keeps what it sends and receives of ``ids`` (with the send time or the
+    interface's receive timestamp), from whatever thread, until :meth:`CyclicLink.take` hands it
+    to the frame tap on the control thread. For the SDO session, whose canopen Notifier thread
+    must not call the log's sinks."""
+
+    def __init__(self, bus: can.BusABC, ids: frozenset[int]) -> None:
+        super().__init__(channel=bus.channel_info)
+        self.inner, self.ids = bus, ids
+        self.channel_info = bus.channel_info
+        self.kept: deque[tuple[float, can.Message, bool]] = deque()  #: (stamp, frame, is_tx)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        stamp = time.time()
+        self.inner.send(msg, timeout)
+        if msg.arbitration_id in self.ids:
+            self.kept.append((stamp, msg, True))
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        msg = self.inner.recv(timeout)
+        if msg is not None and msg.arbitration_id in self.ids:
+            self.kept.append((msg.timestamp, msg, False))
+        return msg, True
+
+    def shutdown(self) -> None:  # the session's close() shuts the handle it was given
+        super().shutdown()
+        self.inner.shutdown()
+
 
 _GROUP_FLAGS: Final = {"position": Health.STALE_POSITION, "pressure": Health.STALE_PRESSURE,
                        "drive": Health.STALE_DRIVE,
@@ -199,6 +233,9 @@ class CyclicLink:
                 for s, i in signals.items():
                     self.signal_slot[s] = (slot, i)
         node_ids = [spec.node_id for spec in layout.nodes.values()]
+        #: the SDO session's COB-IDs: its own handle records them (:class:`RecordingBus`)
+        self.sdo_cobs = frozenset([od.SDO_TX_BASE + n for n in node_ids]
+                                  + [od.SDO_RX_BASE + n for n in node_ids])
         self.dispatch: dict[int, tuple[FrameKind, Any]] = {}
         for slot in self.tpdos:
             self.dispatch[slot.codec.cob_id] = (FrameKind.TPDO, slot)
@@ -377,11 +414,34 @@ class CyclicLink:
             self.on_frame(msg, t, False)
 
     def flush(self) -> None:
-        """Discard everything queued (bring-up traffic)."""
+        """Discard everything queued (bring-up traffic), on record."""
         bus = self.bus
         if bus is not None:
-            while bus.recv(0.0) is not None:
-                pass
+            while (msg := bus.recv(0.0)) is not None:
+                self.note(msg)
+
+    def note(self, msg: can.Message, t: float = 0.0) -> None:
+        """Put a received frame on record without acting on it (bring-up's boot-ups, flushes)."""
+        tap = self.frame_tap
+        if tap is not None and (msg.arbitration_id not in self.sdo_cobs or msg.is_extended_id):
+            tap(self.stamp(t), msg.arbitration_id, bytes(msg.data), self.is_own(msg),
+                msg.timestamp, frame_flags(msg))
+
+    def is_own(self, msg: can.Message) -> bool:
+        """The master's own scheduled frame, back through this handle (heartbeat, its SYNC)."""
+        if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+            return False
+        cob = msg.arbitration_id
+        return cob == self._hb_cob or (cob == od.SYNC_COB and self.own_sync)
+
+    def take(self, recorder: RecordingBus, t: float = 0.0) -> None:
+        """Put what ``recorder`` kept on record (on the control thread)."""
+        tap, kept = self.frame_tap, recorder.kept
+        while kept:
+            stamp, msg, is_tx = kept.popleft()
+            if tap is not None:
+                tap(self.stamp(t), msg.arbitration_id, bytes(msg.data), is_tx, stamp,
+                    frame_flags(msg))
 
     def wait_until(self, deadline: float, t: float) -> None:
         """Real-time pacing: handle frames (at log time ``t``) until ``deadline`` (monotonic)."""
@@ -422,6 +482,7 @@ class CyclicLink:
         """A cycle frame: a failure is a health fact and an event, never an exception."""
         bus = self.bus
         assert bus is not None
+        stamp = time.time()  # before: a lockstep peer answers inside send()
         try:
             bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
         except (can.CanError, OSError) as err:
@@ -434,15 +495,18 @@ class CyclicLink:
         st.tx_bytes += len(data)
         tap = self.frame_tap
         if tap is not None:
-            tap(self.stamp(t), can_id, data, True)
+            tap(self.stamp(t), can_id, data, True, stamp, 0)
 
     def send_raw(self, can_id: int, data: bytes) -> None:
         """Bring-up frames (NMT): errors are startup errors."""
         assert self.bus is not None
+        stamp = time.time()
         try:
             self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
         except (can.CanError, OSError) as err:
             raise HardwareError(f"hardware.bus: cannot send NMT 0x{data[0]:02X}: {err}") from err
+        if self.frame_tap is not None:
+            self.frame_tap(self.stamp(0.0), can_id, data, True, stamp, 0)
 
     def stamp(self, t: float) -> float:
         """[s] a frame's log time: the cycle's, never before the last frame's. deactivate()
@@ -458,9 +522,13 @@ class CyclicLink:
 
     # ---- receiving ----------------------------------------------------------------------------------
     def on_frame(self, msg: can.Message, t: float, in_window: bool) -> None:
-        """One received frame. Decodes what it knows; counts the rest. Never raises."""
+        """One received frame, on record. Decodes what it knows; counts the rest. Never raises."""
         st = self.stats
+        tap = self.frame_tap
         if msg.is_error_frame:
+            if tap is not None:
+                tap(self.stamp(t), msg.arbitration_id, bytes(msg.data), False, msg.timestamp,
+                    frame_flags(msg))
             st.error_frames += 1
             report = decode_error_frame(msg)
             if report.bus_off:
@@ -475,15 +543,15 @@ class CyclicLink:
         entry = None if msg.is_extended_id or msg.is_remote_frame else self.dispatch.get(cob)
         if entry is None:
             st.foreign += 1
+            if tap is not None:
+                self.note(msg, t)
             return
         data = bytes(msg.data)
         st.rx += 1
         st.rx_bytes += len(data)
         kind, obj = entry
-        tap = self.frame_tap
         if tap is not None:
-            own = kind is FrameKind.OWN or (kind is FrameKind.SYNC and self.own_sync)
-            tap(self.stamp(t), cob, data, own)
+            tap(self.stamp(t), cob, data, self.is_own(msg), msg.timestamp, 0)
         if kind is FrameKind.TPDO:
             self._on_tpdo(obj, data, t, in_window, msg.timestamp)
         elif kind is FrameKind.EMCY:

@@ -46,6 +46,9 @@ class Cia402HardwareConfig:
     deactivate_cycles: int = 500  #: SYNC cycles deactivate() may take to stop and disable
     lockstep_timeout_ms: int = 1000  #: lockstep on a real bus (agc-sim on vcan0): TPDO wait
     first_sync_timeout_ms: int = 100  #: TPDO wait until each TPDO has come once (first SYNCs)
+    #: the cycle's handle receives (and so records) every frame on the bus, unknown ids too,
+    #: not only the ids it consumes and error frames (more work on a busy bus)
+    receive_all: bool = False
     master: dict[str, Any] = dataclasses.field(default_factory=dict)
     nodes: dict[str, Any] = dataclasses.field(default_factory=dict)
     drive: dict[str, Any] = dataclasses.field(default_factory=dict)

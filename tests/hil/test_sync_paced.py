@@ -36,10 +36,10 @@ PACED = ("loop.clock=realtime", "loop.pacer=hardware", "loop.rate_hz=250",
 def run_paced(cfg: AppConfig, duration: float,
               on_tick: Callable[[Any, SimulatedMill], None] | None = None
               ) -> tuple[Any, MemorySink, Cia402Hardware, SimulatedMill]:
-    hw = build_hardware(cfg)
+    sink = MemorySink()
+    hw = build_hardware(cfg, sink.put_frame)
     pacer = bringup.make_pacer(cfg, hw)
     assert isinstance(pacer, HardwarePacedPacer)
-    sink = MemorySink()
     mills: list[SimulatedMill] = []
 
     def tick(rec: Any) -> None:
@@ -82,6 +82,15 @@ def test_the_loop_runs_on_the_producers_sync(can_cfg: Callable[..., AppConfig],
     # a TPDO cannot arrive before the SYNC it answers: the measured latency is never negative
     lat = list(hw.link.timing.latency)
     assert lat and min(lat) >= 0.0
+    # what the master schedules is on record as sent, at the times it went out on the bus
+    # (received back from the scheduler's handle): its heartbeat, and its SYNC when it produces
+    beats = [f.stamp for f in sink.frames if f.can_id == 0x701]
+    assert beats and all(f.is_tx for f in sink.frames if f.can_id == 0x701)
+    assert all(b > a for a, b in zip(beats, beats[1:]))
+    syncs = [f for f in sink.frames if f.can_id == 0x080]
+    assert syncs and all(f.is_tx == (producer == "master") for f in syncs)
+    gaps = sorted(b - a for a, b in zip(beats, beats[1:]))
+    print(f"{producer}: master heartbeat gap p50 {gaps[len(gaps) // 2] * 1e3:.1f} ms")
     print(f"{producer}: {len(records)} cycles, missed {sum(r.tick.missed for r in records)}; SYNC period "
           f"{report['period_us']}; SYNC->last TPDO {report['sync_to_last_tpdo_us']} us")
 

@@ -76,8 +76,10 @@ def test_zero_copy_lockstep_gives_python_cans_virtual_bus_run_frame_for_frame(
     # every frame on the wire, in order (bring-up SDO, NMT, SYNC, PDOs, heartbeats)
     assert len(wire_fast.seen) > 5 * cycles
     assert [f for _, f in wire_fast.seen] == [f for _, f in wire_ref.seen]
-    # the driver's tap and every cycle: what it measured, commanded and decided
-    assert fast.sinks[0].frames == ref.sinks[0].frames
+    # the driver's tap and every cycle: what it measured, commanded and decided (each frame
+    # also carries its own wall-clock time, which two runs cannot share)
+    assert [f._replace(stamp=0.0) for f in fast.sinks[0].frames] == \
+        [f._replace(stamp=0.0) for f in ref.sinks[0].frames]
     for a, b in zip(fast.records, ref.records):
         assert (a.tick, a.meas, a.ref, a.raw, a.applied, a.clipped, a.verdict, a.reason) == \
                (b.tick, b.meas, b.ref, b.raw, b.applied, b.clipped, b.verdict, b.reason)

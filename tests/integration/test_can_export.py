@@ -35,11 +35,12 @@ def can_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def logged(path: Path) -> list[tuple[float, int, bytes, bool]]:
+    """The log's frames with their own times, in the order of those times (as exported)."""
     with LogScan(path) as scan:
-        t0 = scan.epoch_ns * 1e-9
-        return [(t0 + f.t, f.can_id, f.data, f.is_tx)
-                for f in (decode_frame(m.data) for m in scan.messages()
-                          if scan.topic(m.channel_id) == FRAME_TOPIC)]
+        frames = [(f.stamp, f.can_id, f.data, f.is_tx)
+                  for f in (decode_frame(m.data) for m in scan.messages()
+                            if scan.topic(m.channel_id) == FRAME_TOPIC)]
+    return sorted(frames, key=lambda f: f[0])
 
 
 @pytest.mark.parametrize("suffix", sorted(FORMATS))

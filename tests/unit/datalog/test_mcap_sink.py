@@ -73,7 +73,8 @@ def test_every_record_event_and_frame_reaches_the_file(tmp_path: Path, writer: s
     for k, r in enumerate(recs):
         sink.put(r)
         if k % 10 == 0:
-            sink.put_frame(r.tick.t, 0x181, bytes([k % 256, 1, 2]), k % 20 == 0)
+            sink.put_frame(r.tick.t, 0x181, bytes([k % 256, 1, 2]), k % 20 == 0, 1000.0 + k,
+                           1 if k % 30 == 0 else 0)  # own time; every third one extended
     sink.event(2.5, "trip", "stale data for 4 cycles", cycles=4)
     sink.close()
     sink.close()  # idempotent
@@ -96,7 +97,9 @@ def test_every_record_event_and_frame_reaches_the_file(tmp_path: Path, writer: s
     assert trip["cycles"] == 4 and abs(trip["unix_time"] - time.time()) < 3600
     frames = got["/can/frames"]
     assert len(frames) == 250 and frames[1][1] == {"t": 0.01, "id": 0x181, "data": "0a0102",
-                                                   "tx": False}
+                                                   "tx": False, "ext": False, "rtr": False,
+                                                   "err": False, "stamp": 1010.0}
+    assert frames[3][1]["ext"] and frames[3][1]["stamp"] == 1030.0
     assert frames[1][0].log_time == epoch + 10_000_000
     # the events again as foxglove.Log, stamped with their log time, trips at level ERROR
     logs = got["/agc/log"]
