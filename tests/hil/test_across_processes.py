@@ -334,7 +334,10 @@ def test_cycles_paced_by_the_sync_across_processes(ns: Netns, peers: list[Peer],
     from agc_rt.types import Health
 
     sim = start_sim(ns, peers, group, tmp_path, "--clock", "wall")
+    # a healthy run: the SYNC counts as lost only after 200 ms (a loaded host starves the
+    # producer thread for tens of ms; the killed-producer test below keeps 60 ms)
     code, _, err = start_run(ns, peers, group, tmp_path, *SLOW_RT, *NO_SOCKET, *PACED_BY[producer],
+                             "--set", "hardware.sync.lost_periods=50",
                              "--duration", "2", "-q").finish()
     _, _, sim_err = stop(sim)
     assert code == 0, err
