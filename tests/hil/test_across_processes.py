@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import signal
 import subprocess
 import textwrap
@@ -72,9 +73,24 @@ def peers() -> Iterator[list[Peer]]:
             p.proc.communicate(timeout=10)
 
 
+def _fifo(priority: int) -> list[str]:
+    """``chrt -f PRIORITY`` where the host allows SCHED_FIFO, else nothing.
+
+    agc-sim stands in for the drive and the sensors, which have their own processors on a mill,
+    and agc-run for a controller on a real-time host (its loop thread takes SCHED_FIFO itself,
+    loop.rt, but its heartbeat and SYNC threads would inherit the default policy). The test's
+    own load (the other pytest worker, the host's other jobs) must not starve them, or these
+    tests measure this host's scheduler instead of the link."""
+    chrt = shutil.which("chrt")
+    if chrt is None or subprocess.run([chrt, "-f", str(priority), "true"],
+                                      capture_output=True).returncode:
+        return []
+    return [chrt, "-f", str(priority)]
+
+
 def start_sim(ns: Netns, peers: list[Peer], group: str, tmp: Path, *args: str) -> Peer:
     """agc-sim on ``group``, serving once it says so; its record goes to tmp/sim.csv."""
-    proc = ns.popen([PYTHON, "-m", "sim_backend.cli", "-c", HIL,
+    proc = ns.popen([*_fifo(40), PYTHON, "-m", "sim_backend.cli", "-c", HIL,
                      "--set", f"hardware.bus.channel={group}", "--record", str(tmp / "sim.csv"),
                      *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     peer = Peer(proc)
@@ -84,7 +100,7 @@ def start_sim(ns: Netns, peers: list[Peer], group: str, tmp: Path, *args: str) -
 
 
 def start_run(ns: Netns, peers: list[Peer], group: str, tmp: Path, *args: str) -> Peer:
-    proc = ns.popen([PYTHON, "-c", AGC_RUN, "-c", HIL, "--set", f"hardware.bus.channel={group}",
+    proc = ns.popen([*_fifo(45), PYTHON, "-c", AGC_RUN, "-c", HIL, "--set", f"hardware.bus.channel={group}",
                      "--log", str(tmp / "run.mcap"), "--summary", str(tmp / "run.json"), *args],
                     stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     peer = Peer(proc)
@@ -200,7 +216,7 @@ WIRE = textwrap.dedent("""
 
 def start_wire(ns: Netns, peers: list[Peer], group: str, path: Path) -> Peer:
     """A listener in the namespace writing every frame on ``group`` (time, id, data) to ``path``."""
-    proc = ns.popen([PYTHON, "-c", WIRE, group, str(path)], stdout=subprocess.PIPE,
+    proc = ns.popen([*_fifo(30), PYTHON, "-c", WIRE, group, str(path)], stdout=subprocess.PIPE,
                     stderr=subprocess.PIPE)
     peer = Peer(proc)
     peers.append(peer)
