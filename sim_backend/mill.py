@@ -538,8 +538,8 @@ def serve_virtual_bus(cfg: Any, channel: str, nodes: Mapping[str, int]) -> Simul
     return SimulatedMill.virtual(cfg.plant, channel, sensors=sensor_params, x0=cfg.run.x0,
                                  nodes=ids, period=cfg.loop.dt,
                                  substeps=cfg.options("hardware").get("substeps"),
-                                 zero_copy=cfg.options("hardware").get("zero_copy", True))
+                                 zero_copy=cfg.options("hardware").get("zero_copy") is not False)
 
 
-__all__ = ["SimulatedMill", "MillNodes", "LockstepBus", "CopyingLockstepBus", "SyncRecord", "serve_virtual_bus", "Fault",
-           "FaultPlan"]
+__all__ = ["SimulatedMill", "MillNodes", "LockstepBus", "CopyingLockstepBus", "SyncRecord",
+           "serve_virtual_bus", "Fault", "FaultPlan"]

@@ -19,8 +19,9 @@ class Cia402HardwareConfig:
     layout: str = "mill"  #: configs/bus/NAME.yaml or a path
     simulate: bool = False  #: run a SimulatedMill behind a virtual bus in this process
     substeps: int | None = None  #: with simulate: plant integrator sub-steps (as kind sim)
-    #: with simulate: the virtual channel without deep copies (False: python-can's VirtualBus)
-    zero_copy: bool = True
+    #: with simulate: the virtual channel without deep copies (default; false: python-can's
+    #: VirtualBus, the reference)
+    zero_copy: bool | None = None
     fault_reset_on_start: bool = False  #: reset a drive found in FAULT at activate()
     deactivate_cycles: int = 500  #: SYNC cycles deactivate() may take to stop and disable
     lockstep_timeout_ms: int = 1000  #: lockstep on a real bus (agc-sim on vcan0): TPDO wait
@@ -34,5 +35,7 @@ class Cia402HardwareConfig:
         if self.simulate and self.bus.interface != "virtual":
             raise ConfigError(f"hardware.simulate: the simulated mill needs bus.interface virtual, "
                               f"got {self.bus.interface!r}")
+        if self.zero_copy is not None and not self.simulate:
+            raise ConfigError("hardware.zero_copy: only with hardware.simulate: true")
         if self.deactivate_cycles < 1:
             raise ConfigError(f"hardware.deactivate_cycles: must be >= 1, got {self.deactivate_cycles}")

@@ -89,6 +89,16 @@ def test_zero_copy_lockstep_gives_python_cans_virtual_bus_run_frame_for_frame(
     assert not changed, f"{len(changed)} frames changed after sending, first {changed[0]}"
 
 
+def test_zero_copy_is_refused_on_a_real_bus() -> None:
+    from agc_rt.config import load
+    from agc_rt.errors import ConfigError
+    from drivers.cia402 import build_hardware
+
+    cfg = load(["configs/site/stand1.yaml"], ["hardware.zero_copy=false", "log.enabled=false"])
+    with pytest.raises(ConfigError, match="hardware.zero_copy: only with hardware.simulate: true"):
+        build_hardware(cfg)
+
+
 def test_the_lockstep_handles_follow_the_mills_transport(channel: str) -> None:
     from agc_rt.model import CylinderParams
 
