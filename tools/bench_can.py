@@ -77,12 +77,12 @@ def traffic(cycles: int) -> dict[str, Any]:
     hw.activate()
     spy = can.Bus(interface="virtual", channel=hw.simulator.bus.channel_id, ignore_config=True)
     try:
-        t0 = time.perf_counter()
+        t0 = time.process_time()  # CPU of this process: other load on the machine does not count
         for k in range(cycles):
             tick = Tick(k, k * DT, DT)
             hw.read(tick)
             hw.write(Command(5.0), tick)
-        elapsed = time.perf_counter() - t0
+        elapsed = time.process_time() - t0
         frames = []
         while (m := spy.recv(0.0)) is not None:
             frames.append(len(m.data))
@@ -298,7 +298,7 @@ def main() -> int:
     print(f"  TPDO decode: struct {t_struct:.2f} us vs canopen PdoMap {t_canopen:.2f} us "
           f"= {t_canopen / t_struct:.0f}x")
     print(f"  driver + SimulatedMill + plant on the zero-copy channel, no loop: "
-          f"{tr['cycle_us']:.0f} us = real-time factor {tr['rtf']:.1f}; driver share "
+          f"{tr['cycle_us']:.0f} us CPU = real-time factor {tr['rtf']:.1f}; driver share "
           f"{100 * cost['total_p50'] / tr['cycle_us']:.0f} %")
     print(f"lockstep speed, whole loop, step-10um, CPU per cycle (best of {args.repeats} x "
           f"{args.seconds:g} s; real-time factor = 1000 us / CPU per cycle):")
