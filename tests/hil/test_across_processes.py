@@ -100,8 +100,8 @@ def start_sim(ns: Netns, peers: list[Peer], group: str, tmp: Path, *args: str) -
 
 
 def start_run(ns: Netns, peers: list[Peer], group: str, tmp: Path, *args: str) -> Peer:
-    proc = ns.popen([*_fifo(45), PYTHON, "-c", AGC_RUN, "-c", HIL, "--set", f"hardware.bus.channel={group}",
-                     "--log", str(tmp / "run.mcap"), "--summary", str(tmp / "run.json"), *args],
+    proc = ns.popen([*_fifo(45), PYTHON, "-c", AGC_RUN, "-c", HIL,
+                     "--set", f"hardware.bus.channel={group}", "--log", str(tmp / "run.mcap"), "--summary", str(tmp / "run.json"), *args],
                     stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     peer = Peer(proc)
     peers.append(peer)
