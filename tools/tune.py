@@ -3,6 +3,7 @@
     python tools/tune.py --controller pid                    # search its built-in grid
     python tools/tune.py --controller arc_lugre --write      # ... and write configs/controller/arc_lugre.yaml
     python tools/tune.py --controller pid --grid wc=150,200,250 --grid ki=1e4,2e4
+    python tools/tune.py --controller pid --addon rejection   # the add-on's settings, on the mill's disturbances
 
 Procedure: coordinate search. Start from the controller's current defaults (its overlay file, if
 any); for each parameter in turn, run every listed value with the others held at the best so
@@ -13,6 +14,14 @@ trips or ends with an error costs 1e3. Then the winner is checked for robustness
 model parameter the controllers use is mis-set by -30 % and +30 % in turn on the 10 um step and
 on the sinusoid (nominal sensors, no other model error), and the worst max |e| is reported; a candidate whose worst
 case exceeds ``--robust-limit`` is flagged.
+
+With ``--addon rejection`` the same coordinate search runs over the disturbance rejection add-on's
+settings (``controller.rejection.*``, agc_rt.control.rejection) of a controller kept at its tuned
+overlay, on the mill's disturbances instead of the paper's cases: strip-entry and force-variation
+with the observer, eccentricity with observer + harmonic, nominal and experiment-like. Its cost is
+the mean over those runs of (max |e| + rms e) relative to the same run without the add-on (1 =
+the add-on changes nothing; the strip entry's 160 um would otherwise drown the rest). It prints
+the best settings; the robustness check does not apply (the add-on adds no model of its own).
 """
 
 from __future__ import annotations
@@ -59,6 +68,21 @@ GRIDS: dict[str, dict[str, list[Any]]] = {
     },
 }
 
+#: the add-ons' grids (``--addon``), values in SI as in their Config classes
+ADDON_GRIDS: dict[str, dict[str, list[Any]]] = {
+    "rejection": {
+        "obs_omega": [150.0, 300.0, 600.0],
+        "obs_lead": [0.0, 2.0e-3, 3.5e-3, 5.0e-3],
+        "obs_deadband": [0.5e6, 1.5e6, 3.0e6],
+        "harm_rate": [0.25, 0.5, 1.0],
+        "harm_lead": [0.0, 3.5e-3],
+    },
+}
+_OBS = ("controller.rejection.observer=true",)
+#: (scenario, the features switched on there) for ``--addon rejection``
+ADDON_SCENARIOS = (("strip-entry", _OBS), ("force-variation", _OBS),
+                   ("eccentricity", _OBS + ("controller.rejection.harmonic=true",)))
+
 #: nominal-model parameters mis-set by +-30 % in the robustness check
 ROBUST_PARAMS = ("beta_e", "C_t", "Dp", "m", "A1", "V01", "V02", "Ks", "sigma0", "sigma1", "sigma2",
                  "Fc", "Fs", "tau_m")
@@ -99,6 +123,54 @@ def evaluate(kind: str, params: dict[str, Any], workers: int,
     return cost(results), results
 
 
+def _figure(r: dict[str, Any]) -> float:
+    s = r["summary"]
+    if s is None or s.get("trip_reason") or s.get("trips") or s.get("max_abs_error_um") is None:
+        return 1e3
+    return s["max_abs_error_um"] + s["rms_error_um"]
+
+
+def addon_jobs(kind: str, params: dict[str, Any] | None) -> list[Job]:
+    """The add-on runs (``params``: its settings; None: the same runs without the add-on)."""
+    sets = () if params is None else tuple(
+        f"controller.rejection.{k}={_yaml_value(v)}" for k, v in params.items())
+    variant = Variant(kind, kind, sets)  # with the kind's tuned overlay
+    return [Job(sc, cond, variant, () if params is None else feats)
+            for sc, feats in ADDON_SCENARIOS for cond in TUNE_CONDITIONS]
+
+
+def tune_addon(kind: str, addon: str, grid: dict[str, list[Any]], passes: int,
+               workers: int) -> dict[str, Any]:
+    """Coordinate search of an add-on's settings; cost relative to the runs without it."""
+    plain = [_figure(r) for r in run_matrix(addon_jobs(kind, None), workers=workers, show=False)]
+
+    def relative(params: dict[str, Any]) -> tuple[float, list[dict[str, Any]]]:
+        results = run_matrix(addon_jobs(kind, params), workers=workers, show=False)
+        ratios = [_figure(r) / p for r, p in zip(results, plain)]
+        return sum(ratios) / len(ratios), results
+
+    best: dict[str, Any] = {}
+    best_cost, _ = relative(best)
+    print(f"{addon} on {kind}, defaults: cost {best_cost:.4f} (1 = as without it)", flush=True)
+    for p in range(passes):
+        for key, values in grid.items():
+            for value in values:
+                if best.get(key) == value:
+                    continue
+                trial = {**best, key: value}
+                c, _ = relative(trial)
+                mark = ""
+                if c < best_cost:
+                    best, best_cost, mark = trial, c, "  <- best"
+                print(f"pass {p + 1} {key}={_yaml_value(value)}: cost {c:.4f}{mark}", flush=True)
+    c, results = relative(best)
+    print(f"\nbest {addon} settings for {kind}: {best or 'the defaults'}: cost {c:.4f}")
+    for r, p0 in zip(results, plain):
+        print(f"  {r['job'].scenario:15s} {r['job'].condition:10s} max + rms {_figure(r):.4g} um "
+              f"(without it {p0:.4g})")
+    return best
+
+
 def robustness(kind: str, params: dict[str, Any], workers: int) -> tuple[float, str]:
     """Worst max |e| [um] over +-30 % errors in each nominal model parameter (one at a time,
     nominal sensors, 10 um step and sinusoid)."""
@@ -127,9 +199,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--robust-limit", type=float, default=5.0, help="[um] worst-case flag")
     ap.add_argument("--write", action="store_true", help="write configs/controller/<kind>.yaml")
+    ap.add_argument("--addon", choices=sorted(ADDON_GRIDS),
+                    help="tune this add-on's settings on the mill's disturbances instead")
     args = ap.parse_args(argv)
     kind = args.controller
-    grid = dict(GRIDS[kind])
+    grid = dict(ADDON_GRIDS[args.addon] if args.addon else GRIDS[kind])
     if args.grid:
         from agc_rt.config import yaml_load
 
@@ -137,6 +211,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         for g in args.grid:
             key, _, values = g.partition("=")
             grid[key] = [yaml_load(v) for v in values.split(",")]
+    if args.addon:
+        if args.write:
+            ap.error("--write does not apply to --addon (the settings are printed)")
+        tune_addon(kind, args.addon, grid, args.passes, args.jobs)
+        return 0
     overlay = CONFIG_DIR / "controller" / f"{kind}.yaml"
     start = read_yaml(overlay).get("controller", {}) if overlay.exists() else {}
     best = {k: v for k, v in start.items() if k != "kind"}
