@@ -149,13 +149,16 @@ def tune_addon(kind: str, addon: str, grid: dict[str, list[Any]], passes: int,
         ratios = [_figure(r) / p for r, p in zip(results, plain)]
         return sum(ratios) / len(ratios), results
 
+    from agc_rt import registry
+
+    defaults = registry.load("addon", addon).Config()
     best: dict[str, Any] = {}
     best_cost, _ = relative(best)
     print(f"{addon} on {kind}, defaults: cost {best_cost:.4f} (1 = as without it)", flush=True)
     for p in range(passes):
         for key, values in grid.items():
             for value in values:
-                if best.get(key) == value:
+                if best.get(key, getattr(defaults, key)) == value:
                     continue
                 trial = {**best, key: value}
                 c, _ = relative(trial)
