@@ -24,6 +24,12 @@ Two ways to run it (docs/can.md 5):
 * **Threaded** (:meth:`start`; ``agc-sim`` on vcan0, any master that is not ours): a thread
   blocks on the bus and serves frames as they arrive.
 
+**SYNC producer** (threaded mode): a node whose 0x1005 has bit 30 set (the master writes it at
+bring-up when it wants the node to produce the SYNC) sends SYNC every 0x1006 on the monotonic
+clock, in PRE-OPERATIONAL and OPERATIONAL, and acts on its own SYNC as on any other (a sender
+never receives its own frame back). :meth:`SimulatedMill.silence_sync` stops it, as a
+producer that fails while the node lives on.
+
 ``clock="sync"`` (default) runs the simulation clock on the SYNC: t_k = k x period, and
 heartbeats and faults follow it, so a run is the same however fast it goes. ``clock="wall"``
 takes heartbeat and fault times from the monotonic clock (a master that stalls is noticed even
@@ -44,15 +50,20 @@ import canopen
 from can.interfaces.virtual import VirtualBus
 
 from agc_rt.model import CylinderParams
-from drivers.canbus import ZeroCopyVirtualBus
+from drivers.canbus import ZeroCopyVirtualBus, data_frame
 from sim_backend.faults import Fault, FaultPlan
 from sim_backend.nodes import DriveNode, DriveState, EncoderNode, Nmt, PressureNode, SimNode
 from sim_backend.plant import PumpCylinderPlant
 from sim_backend.sensors import SensorParams, Sensors
 
 SYNC_COB = 0x080
+SYNC_PRODUCER_BIT = 1 << 30  #: 0x1005 bit 30 (CiA 301): this node produces the SYNC
 #: socketcan error-frame classes (linux/can/error.h) the mill can report
 CAN_ERR_BUSOFF, CAN_ERR_RESTARTED = 0x040, 0x100
+
+#: Nmt members read per frame (a member read through its Enum class costs ~0.6 us on Python 3.11)
+_INITIALISING, _PRE_OPERATIONAL = Nmt.INITIALISING, Nmt.PRE_OPERATIONAL
+_OPERATIONAL = Nmt.OPERATIONAL
 
 
 @dataclass(frozen=True, slots=True)
@@ -161,6 +172,8 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
         self.plant.reset(params.x_ref if x0 is None else x0)
         self.sensors = Sensors(sensors or SensorParams())
         self.bus, self.own_bus = bus, own_bus
+        #: the zero-copy channel builds the receivers' frame itself (one Message per frame)
+        self._send_frame = bus.send_frame if isinstance(bus, ZeroCopyVirtualBus) else None
         self.period, self.clock = period, clock
         self.faults = FaultPlan()
         self.network = _MillNetwork(self)
@@ -191,6 +204,9 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
         self._stop = threading.Event()
         self._t0_wall = time.monotonic()
         self._extra_buses: list[can.BusABC] = []
+        self._next_sync: float | None = None  #: monotonic deadline of the SYNC we produce
+        self.sync_silenced = False  #: the SYNC producer has failed (silence_sync)
+        self.syncs_produced = 0
         if self.drive is not None:
             # The drive was holding the cylinder before the master connected: its target is the
             # holding speed (in-process SimHardware starts the same way).
@@ -230,13 +246,12 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
     def service(self) -> int:
         """Serve every frame waiting on the mill's bus, now. Returns how many."""
         n = 0
+        recv, on_frame = self.bus.recv, self.on_frame
         with self._lock:
-            while True:
-                msg = self.bus.recv(0.0)
-                if msg is None:
-                    return n
-                self.on_frame(msg)
+            while (msg := recv(0.0)) is not None:
+                on_frame(msg)
                 n += 1
+        return n
 
     def start(self) -> SimulatedMill:
         """Serve the bus from a thread until :meth:`stop` (threaded mode)."""
@@ -268,7 +283,11 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            msg = self.bus.recv(0.005 if self.clock == "wall" else 0.05)
+            timeout = 0.005 if self.clock == "wall" else 0.05
+            wait = self._produce_sync_if_due()
+            if wait is not None:
+                timeout = min(timeout, wait)
+            msg = self.bus.recv(timeout)
             with self._lock:
                 if msg is not None:
                     self.on_frame(msg)
@@ -277,12 +296,50 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
                     if self.free_run:
                         self._free_steps()
 
+    def sync_period(self) -> float | None:
+        """[s] the period of the SYNC this mill produces: a node's 0x1005 has bit 30 (CiA 301)
+        and it may send (pre-operational or operational); None: it produces none."""
+        if self.sync_silenced:
+            return None
+        for node in self.nodes:
+            if node.nmt in (Nmt.PRE_OPERATIONAL, Nmt.OPERATIONAL) and node.has(0x1005) \
+                    and int(node.param(0x1005)) & SYNC_PRODUCER_BIT:
+                us = node.param(0x1006)
+                return us * 1e-6 if us > 0 else None
+        return None
+
+    def _produce_sync_if_due(self) -> float | None:
+        """Produce the SYNC when it is due (absolute deadlines on the monotonic clock; periods
+        already gone are skipped, the phase kept). Returns [s] until the next one, or None."""
+        period = self.sync_period()
+        if period is None:
+            self._next_sync = None
+            return None
+        now = time.monotonic()
+        if self._next_sync is None:
+            self._next_sync = now + period
+        if now < self._next_sync:
+            return self._next_sync - now
+        with self._lock:
+            blocked = self._check_bus_off()
+            if not blocked:
+                self._send(SYNC_COB, b"")
+            self.syncs_produced += 1
+            self._on_sync(blocked=blocked)  # a node acts on the SYNC it sends, too
+        late = time.monotonic() - self._next_sync
+        self._next_sync += period * (1 + int(late // period))
+        return max(0.0, self._next_sync - time.monotonic())
+
+    def silence_sync(self) -> None:
+        """The SYNC producer fails (the node itself lives on): no more SYNC from this mill."""
+        self.sync_silenced = True
+
     def _wall_tick(self) -> None:
         t = self.now()
         self.t = t
         for node in self.nodes:
             node.heartbeat_due(t)
-        if self.drive is not None and self.drive.nmt is not Nmt.INITIALISING:
+        if self.drive is not None and self.drive.nmt is not _INITIALISING:
             self.drive._check_master_heartbeat(t)
 
     def motor_angle(self) -> float:
@@ -345,7 +402,7 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
             self._release_delayed()
         cob = msg.arbitration_id
         data = bytes(msg.data)
-        if self._check_bus_off():
+        if (self._bus_off or self.faults.faults) and self._check_bus_off():
             if cob == SYNC_COB:
                 self._on_sync(blocked=True)  # the SYNC is the simulation's clock, too
             return
@@ -366,14 +423,14 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
             return
         if fn == 0x600:
             node = self.node_by_id.get(nid)
-            if node is not None and node.nmt in (Nmt.PRE_OPERATIONAL, Nmt.OPERATIONAL) and data:
+            if node is not None and node.nmt in (_PRE_OPERATIONAL, _OPERATIONAL) and data:
                 if not self.faults.drops(node.name, "sdo", self.now()):
                     self.network.notify(cob, bytearray(data), self.now())
                     self._events()
             return
         for node in self.nodes:
             rpdo = node.rpdos.get(cob)
-            if rpdo is not None and node.nmt is Nmt.OPERATIONAL:
+            if rpdo is not None and node.nmt is _OPERATIONAL:
                 node.on_rpdo(rpdo, data)
                 self._events()
                 return
@@ -441,8 +498,10 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
         self._send(can_id, data)
 
     def _send(self, can_id: int, data: bytes, error: bool = False) -> None:
-        self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False,
-                                  is_error_frame=error))
+        if self._send_frame is not None:
+            self._send_frame(can_id, data, error)
+        else:
+            self.bus.send(data_frame(can_id, data, error))
         self.frames_sent += 1
 
     def _release_delayed(self) -> None:
@@ -521,8 +580,10 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
         return self.faults.misreported(node, index, subindex, self.now())
 
 
-def serve_virtual_bus(cfg: Any, channel: str, nodes: Mapping[str, int]) -> SimulatedMill:
-    """The mill behind ``hardware.simulate: true`` (loaded by the driver from a plugin string).
+def serve_virtual_bus(cfg: Any, channel: str, nodes: Mapping[str, int],
+                      clock: Literal["sync", "wall"] = "sync") -> SimulatedMill:
+    """The mill behind ``hardware.simulate: true`` (loaded by the driver from a plugin string);
+    ``clock`` as for :class:`SimulatedMill`.
 
     Same plant, sensors, seed, initial position and sub-steps as the in-process simulation of
     ``cfg`` (an :class:`agc_rt.config.AppConfig`), so both trace the same trajectory.
@@ -533,7 +594,7 @@ def serve_virtual_bus(cfg: Any, channel: str, nodes: Mapping[str, int]) -> Simul
     ids = MillNodes(drive=nodes.get("drive"), encoder=nodes.get("encoder"),
                     pressure=nodes.get("pressure"))
     return SimulatedMill.virtual(cfg.plant, channel, sensors=sensor_params, x0=cfg.run.x0,
-                                 nodes=ids, period=cfg.loop.dt,
+                                 nodes=ids, period=cfg.loop.dt, clock=clock,
                                  substeps=cfg.options("hardware").get("substeps"),
                                  zero_copy=cfg.options("hardware").get("zero_copy", True))
 
