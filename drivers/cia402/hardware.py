@@ -345,8 +345,10 @@ class Cia402Hardware:
     def deactivate(self) -> None:
         """Quick stop, then voltage off, over SYNC cycles until the drive reports it has stopped.
 
-        :raises HardwareError: not confirmed within ``deactivate_cycles`` (e.g. the bus is off;
-            the drive's own heartbeat watchdog then stops it).
+        :raises HardwareError: not confirmed within ``deactivate_cycles``, or the drive has not
+            answered for as long as its heartbeat consumer time covers (a dead drive or bus: its
+            own heartbeat watchdog stops it, and the loop is not held up for
+            ``deactivate_cycles`` periods).
         """
         self._want_enabled = False
         if self.link.bus is None:
@@ -362,6 +364,12 @@ class Cia402Hardware:
         silent for ``hardware.sync.lost_periods``, by the master's own deadlines and SYNCs (a
         quick stop needs the cycle)."""
         meas = None
+        silent = 0  #: consecutive cycles without the drive's status
+        spec = self.layout.nodes[self._drive_name]
+        # in real time only: in lockstep the cycles cost no wall time, and the SYNCs are the
+        # simulated mill's clock, on which the drive's own watchdog has to run out
+        give_up = max(3, math.ceil(spec.heartbeat_timeout_ms * 1e-3 / dt)) if self.paced \
+            else self.config.deactivate_cycles + 1
         for _ in range(self.config.deactivate_cycles):
             seq = self._seq + 1
             tick = Tick(seq, self._t + dt if self._seq >= 0 else 0.0, dt)
@@ -384,6 +392,11 @@ class Cia402Hardware:
                     and not meas.health & Health.STALE_DRIVE and abs(meas.omega) <= self._threshold):
                 self._send_rpdo(CW_DISABLE_VOLTAGE, 0, tick.t)  # stay off
                 return
+            silent = silent + 1 if meas.health & Health.STALE_DRIVE else 0
+            if silent >= give_up:
+                raise HardwareError(f"node {self._drive_id} ({self._drive_name}): no answer for "
+                                    f"{silent} cycles while stopping it (its heartbeat watchdog "
+                                    "stops it)")
         state = meas.drive.name if meas is not None else "unknown"
         raise HardwareError(f"node {self._drive_id} ({self._drive_name}): not stopped and disabled "
                             f"after {self.config.deactivate_cycles} cycles (last state {state})")

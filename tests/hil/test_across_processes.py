@@ -386,8 +386,7 @@ def test_killed_sim_trips_the_master_to_a_safe_state(ns: Netns, peers: list[Peer
     sim = start_sim(ns, peers, group, tmp_path, "--clock", "wall")
     run = start_run(ns, peers, group, tmp_path, *SLOW_RT, *NO_SOCKET, *PACED_BY[pacer],
                     "--duration", "3",
-                    "--set", "loop.status_every=0.2",  # a dead drive: deactivate() gives up soon
-                    "--set", "hardware.deactivate_cycles=25",
+                    "--set", "loop.status_every=0.2",
                     "--set", "loop.on_trip=wait")  # keep cycling (and logging) after the trip
     wait_active(run, 0.4)
     sim.proc.kill()
@@ -398,6 +397,10 @@ def test_killed_sim_trips_the_master_to_a_safe_state(ns: Netns, peers: list[Peer
     if pacer == "node":  # the SYNC producer died with it: the first thing the master notices
         assert summary["trips"][0]["reason"].startswith("SYNC lost"), summary["trips"]
     cycles, events = cycles_and_events(tmp_path / "run.mcap")
+    # the dead drive's shutdown gave up once the drive had been silent for its heartbeat
+    # consumer time (100 ms = 25 cycles here), not after hardware.deactivate_cycles (500 = 2 s)
+    said = [e.message for e in events if "while stopping it" in e.message]
+    assert said and "no answer for 25 cycles" in said[0], [e.message for e in events]
     t_trip = next(e.t for e in events if e.kind == "trip")
     first = next(c for c in cycles if c["tick_t"] >= t_trip)
     after = cycles[cycles.index(first):]
