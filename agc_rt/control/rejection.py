@@ -73,12 +73,15 @@ class RejectionConfig:
     #: [N/s] rates below this are not fed forward (pressure noise through the filter's rate is
     #: about 0.1 MN/s rms at 300 rad/s; a strip edge reaches 20 MN/s, eccentricity 0.1 MN/s)
     obs_deadband: float = 1.5e6
-    #: [s] lead of the fed-forward rate (the loop's delay: one period + the motor lag; 0: none)
-    obs_lead: float = 3.5e-3
+    #: [s] lead of the fed-forward rate (about the loop's delay, one period + the motor lag: 3.5
+    #: ms; 5 ms is what tools/tune.py --addon rejection picked for every kind; 0: none)
+    obs_lead: float = 5.0e-3
     #: turns per work-roll turn of each periodic component (the stand's roll diameters and the
     #: harmonic orders; a scenario or site file gives them)
     harmonics: tuple[float, ...] = ()
-    harm_rate: float = 0.5  #: [1/s] gamma: each phasor converges as exp(-gamma t)
+    #: [1/s] gamma: each phasor converges as exp(-gamma t) (tools/tune.py --addon rejection
+    #: picked 0.25 for every kind; it must stay well below the closest orders' separation)
+    harm_rate: float = 0.25
     harm_max: float = 2.0e4  #: [N] bound of each component's amplitude (the projection's disk)
     roll_speed_min: float = 0.1  #: [rad/s] a smaller (or non-finite) roll speed counts as missing
     #: [rad/s] so does a larger one (no roll turns that fast: a damaged reading; at 1e300 the
