@@ -249,3 +249,20 @@ def test_over_canopen_the_roll_speed_arrives_and_the_harmonic_compensation_meets
     assert not s["trips"]
     print(f"BOUND eccentricity over CAN max {s['max_abs_error_um']:.4g}")
     assert s["max_abs_error_um"] <= BOUNDS[("eccentricity", "arc_lugre", (OBSERVER, HARMONIC))][1]
+
+
+@pytest.mark.slow
+def test_over_canopen_a_stopping_roll_switches_the_harmonic_part_off_with_an_event() -> None:
+    """The roll stops (speed ramps 4.44 -> 0 rad/s over 0.5-0.6 s): the speed the drive's
+    TPDO2 carries falls below roll_speed_min = 0.1 rad/s, and the add-on switches its harmonic
+    part off with an event at the cycle the decoded speed crosses it; no trip."""
+    cfg, out, memory = run("eccentricity", "pid", HARMONIC, "hardware.kind=cia402",
+                           "plant.disturbance.eccentricity.speed_end=0.0",
+                           "plant.disturbance.eccentricity.ramp=[0.5, 0.6]", duration=0.7)
+    assert not out.summary["trips"]
+    notes = [(round(e.t, 3), e.message.endswith(" on")) for e in memory.events
+             if e.kind == "rejection"]
+    below = next(r.tick.t for r in memory.records if r.meas.roll_speed < 0.1)
+    assert 0.597 <= below <= 0.6  # 0.1 rad/s is reached 2.3 ms before the ramp's end
+    assert notes == [(0.0, True), (round(below, 3), False)], notes
+    assert all(r.diag["u_harm"] == 0.0 for r in memory.records if r.tick.t >= below)
