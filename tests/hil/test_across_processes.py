@@ -21,6 +21,9 @@ from agc_rt.types import DriveState
 from tests.hil.netns import PYTHON, ROOT, Netns, make_netns, multicast_group
 from tests.reliability.logread import cycles_and_events
 
+#: timing is the subject: run alone after the parallel suite (README), not beside a busy worker
+pytestmark = pytest.mark.realtime
+
 pytest.importorskip("msgpack", reason="udp_multicast needs msgpack (pip install 'python-can[multicast]')")
 
 HIL = str(ROOT / "configs/site/hil-udp.yaml")

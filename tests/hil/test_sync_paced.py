@@ -20,6 +20,9 @@ from drivers.cia402 import Cia402Hardware, build_hardware
 from sim_backend.mill import SimulatedMill
 from sim_backend.nodes import DriveState as SimDriveState
 
+#: timing is the subject: run alone after the parallel suite (README), not beside a busy worker
+pytestmark = pytest.mark.realtime
+
 #: real time on a shared, loaded CI host: 250 Hz, a 3.5 ms window, and watchdogs and limits of
 #: 200-250 ms, so that host stalls do not end the run; what is tested is who produces the SYNC
 #: and what the loop does
