@@ -203,6 +203,8 @@ def test_move_then_stop_reset_start_and_refusals_change_nothing(daemon: Daemon) 
             ok, msg = await call(client, "Move", target, 0.3)
             assert ok, msg
             assert msg.startswith(f"moving {x0 * 1e3:.4f} -> {target * 1e3:.4f} mm in 0.3 s")
+            # the move's end (the position can come within 2 um before the reference's tail)
+            await wait_for(client, "Reference", lambda x: abs(x - target) < 1e-9)
             await wait_for(client, "Position", lambda x: abs(x - target) < 2e-6)
             # refused exactly like the control socket, changing nothing
             ok, msg = await call(client, "Move", 0.5, 1.0)
