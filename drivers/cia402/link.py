@@ -22,7 +22,7 @@ import can
 from agc_rt.errors import HardwareError
 from agc_rt.interfaces import FRAME_ERROR, FRAME_EXTENDED, FRAME_REMOTE, FrameTap
 from agc_rt.types import Health
-from drivers.canbus import decode_error_frame
+from drivers.canbus import data_frame, decode_error_frame
 from drivers.canopen import od
 from drivers.canopen.emcy import EmcyEvent, decode_emcy
 from drivers.canopen.heartbeat import HeartbeatMonitor, HeartbeatProducer
@@ -484,7 +484,7 @@ class CyclicLink:
         assert bus is not None
         stamp = time.time()  # before: a lockstep peer answers inside send()
         try:
-            bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+            bus.send(data_frame(can_id, data))  # the same Message, without keyword parsing
         except (can.CanError, OSError) as err:
             self.stats.send_errors += 1
             self.pending |= Health.BUS_ERROR
@@ -502,7 +502,7 @@ class CyclicLink:
         assert self.bus is not None
         stamp = time.time()
         try:
-            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+            self.bus.send(data_frame(can_id, data))
         except (can.CanError, OSError) as err:
             raise HardwareError(f"hardware.bus: cannot send NMT 0x{data[0]:02X}: {err}") from err
         if self.frame_tap is not None:
