@@ -33,6 +33,23 @@ def random_plant(seed: int, preset_name: str = "S", base: CylinderParams | None 
     return replace(base, **changes)
 
 
+def restricted_plant(seed: int, preset_name: str, v_top: float, noise: float,
+                     ratio: tuple[float, float] = (5.0, 8.0),
+                     viscous: tuple[float, float] = (0.5, 1.0)) -> CylinderParams:
+    """Draw ``seed`` with its friction where the steady curve is identifiable to the issue's
+    targets (docs/commissioning.md sec. 5.1, ``tools/identify_bound.py --condition``): as
+    :func:`random_plant`, except v_top/vs log-uniform in ``ratio`` and the viscous force at the
+    top speed, sigma2 v_top, log-uniform in ``viscous`` x ``noise`` [N] (the force noise of one
+    sample). ``v_top`` [m/s] is the sweep's top speed."""
+    p = random_plant(seed, preset_name)
+    rng = random.Random(f"agc-plant-restricted-{seed}-{preset_name}")
+
+    def between(lo: float, hi: float) -> float:
+        return math.exp(rng.uniform(math.log(lo), math.log(hi)))
+
+    return replace(p, vs=v_top / between(*ratio), sigma2=between(*viscous) * noise / v_top)
+
+
 def plant_overrides(p: CylinderParams) -> dict[str, float]:
     """The drawn numbers as a ``plant:`` config mapping."""
     return {name: float(getattr(p, name)) for name in DRAWN}

@@ -1,8 +1,9 @@
 """The acid test: arc_lugre with the identified model against the true and the default model.
 
     python tools/identify_acid.py --plants 5 --markdown out/identify/acid.md
+    python tools/identify_acid.py --preset R --plants 5 --from out/identify --seeds 3
 
-For each randomized plant (seeds 1..N, preset S; sim_backend.randomize): identify it with the
+For each randomized plant (seeds 1..N, preset S or R; sim_backend.randomize): identify it with the
 default agc-identify sequence (in-process mill, lockstep, nominal sensors), then run the four
 scenarios (paper-sine, step-100um, step-50um, step-10um) with arc_lugre and its tuned overlay
 (configs/controller/arc_lugre.yaml), nominal sensors, the plant = the truth, and the
@@ -10,7 +11,7 @@ controller's nominal model in turn
 
 * ``true``: the truth (model.mismatch = {}),
 * ``identified``: the overlay over the defaults (untrusted numbers stay at their defaults),
-* ``default``: the defaults (CylinderParams()),
+* ``default``: the preset's defaults,
 
 expressed as model.mismatch factors against the truth. Prints max / rms steady-state error [um]
 per plant, scenario and model, and the ratio identified/true. Not part of the tests.
@@ -37,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agc_rt import bringup  # noqa: E402
 from agc_rt.config import load  # noqa: E402
-from agc_rt.model import CylinderParams  # noqa: E402
+from agc_rt.model import CylinderParams, preset  # noqa: E402
 from sim_backend.randomize import DRAWN, plant_overrides, random_plant  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from identify_study import SENSORS, one  # noqa: E402
@@ -50,8 +51,21 @@ def mismatch(model: dict[str, float], truth: CylinderParams) -> dict[str, float]
     return {k: model[k] / getattr(truth, k) for k in MODEL_KEYS if k in model}
 
 
+def over_site(plant: dict[str, float], site: CylinderParams) -> dict[str, float]:
+    """The overlay's plant numbers over a site configured at ``site``: its Fs/Fc rule
+    (agc_rt.identify.overlay.plant_values) applied against the site's values, which in the
+    study's logs were the truth (the simulated plant is configured through plant:)."""
+    model = {k: float(plant.get(k, getattr(site, k))) for k in MODEL_KEYS}
+    if "Fs" in plant and model["Fs"] < model["Fc"]:
+        model["Fs"] = site.Fs
+    if "Fc" in plant and model["Fc"] > model["Fs"]:
+        model["Fc"] = site.Fc
+    return model
+
+
 def run(scenario: str, truth: CylinderParams, factors: dict[str, float], seed: int) -> dict:
     sets = ["loop.clock=lockstep", "log.enabled=false", "hardware.kind=sim", *SENSORS,
+            f"plant.preset={truth.preset}",
             f"run.seed={seed}", "model.mismatch=" + yaml.safe_dump(factors,
                                                                    default_flow_style=True).strip()]
     sets += [f"plant.{k}={v!r}" for k, v in plant_overrides(truth).items()]
@@ -63,12 +77,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--plants", type=int, default=5)
     ap.add_argument("--first", type=int, default=1)
+    ap.add_argument("--preset", default="S", choices=("S", "R"))
     ap.add_argument("--seeds", type=int, default=1, help="sensor-noise seeds per run (median)")
     ap.add_argument("--markdown", type=Path, default=None)
     ap.add_argument("--from", dest="source", type=Path, default=None,
-                    help="take the overlays from a study's --keep folder (S<seed>/overlay.yaml)")
+                    help="take the overlays from a study's --keep folder "
+                         "(<preset><seed>/overlay.yaml)")
     args = ap.parse_args()
-    default = CylinderParams()
+    default = CylinderParams(**preset(args.preset))  # type: ignore[arg-type]
     lines = ["| plant | scenario | true model max / rms | identified max / rms | "
              "default max / rms | identified/true (max, rms) | true max over the seeds |",
              "|---|---|---|---|---|---|---|"]
@@ -76,12 +92,12 @@ def main() -> int:
     print(lines[1])
     with tempfile.TemporaryDirectory() as tmp:
         for seed in range(args.first, args.first + args.plants):
-            truth = random_plant(seed, "S")
-            where = (args.source or Path(tmp)) / f"S{seed}"
+            truth = random_plant(seed, args.preset)
+            where = (args.source or Path(tmp)) / f"{args.preset}{seed}"
             if args.source is None:
-                one(seed, "S", False, where)
+                one(seed, args.preset, False, where)
             ident = yaml.safe_load((where / "overlay.yaml").read_text())["plant"]
-            identified = {k: float(ident.get(k, getattr(default, k))) for k in MODEL_KEYS}
+            identified = over_site(ident, default)
             models = {"true": {}, "identified": mismatch(identified, truth),
                       "default": mismatch({k: getattr(default, k) for k in MODEL_KEYS}, truth)}
             noise_seeds = [seed] + [100 + i for i in range(1, args.seeds)]
@@ -93,7 +109,7 @@ def main() -> int:
                 cells = [f"{mx[n]:.3g} / {rms[n]:.3g}" for n in ("true", "identified", "default")]
                 ratio = f"{mx['identified'] / mx['true']:.2f}, {rms['identified'] / rms['true']:.2f}"
                 spread = [r["max_abs_error_um"] for r in s["true"]]
-                line = (f"| S{seed} | {scenario} | " + " | ".join(cells) + f" | {ratio} | "
+                line = (f"| {args.preset}{seed} | {scenario} | " + " | ".join(cells) + f" | {ratio} | "
                         f"{min(spread):.3g}-{max(spread):.3g} |")
                 lines.append(line)
                 print(line, flush=True)

@@ -10,6 +10,7 @@ used. Plants: every identified number drawn 0.5x-2x its default (sim_backend.ran
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import pytest
@@ -21,8 +22,10 @@ from agc_rt.cli import agc_run
 from agc_rt.config import load, load_tree
 from agc_rt.identify import overlay, solve
 from agc_rt.identify.sequence import Window, run_sequence
-from sim_backend.randomize import plant_overrides, random_load, random_plant
+from sim_backend.randomize import plant_overrides, random_load, random_plant, restricted_plant
 from tests.identify.conftest import NOMINAL_SENSORS, SIM, WINDOW
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 
 #: relative error bounds on trusted estimates: about twice the worst of 20 draws (10 per preset,
 #: tools/identify_study.py, docs/commissioning.md sec. 5.1): tau_m 0.0 %, Fs 0.8 %, beta_e 7.5 %,
@@ -82,6 +85,36 @@ def test_randomized_plant_in_process(seed: int, preset: str, v_max: float,
     # the parameters with the tightest bounds are identified on these draws
     for name in ("tau_m", "Fs", "beta_e", "sigma0", "m"):
         assert ident.trusted(name), (name, ident.estimates[name])
+
+
+#: the steady curve where the Cramer-Rao bound allows the issue's targets (Fc, Fs 5 %, vs 20 %,
+#: sigma2 15 %; docs/commissioning.md 5.1, tools/identify_study.py --restricted): about twice
+#: the worst of the 20 restricted draws, capped at the target where twice the worst exceeds it
+RESTRICTED_BOUNDS = {"Fc": 0.05, "Fs": 0.05, "vs": 0.20, "sigma2": 0.15}
+
+
+@pytest.mark.slow
+def test_stribeck_curve_to_the_issues_targets_where_the_bound_allows(tmp_path: Path) -> None:
+    """A draw restricted to the identifiable region (v_top/vs 5-8, sigma2 v_top 0.5-1x the
+    force noise of one sample; the rest in the issue's box), the sweep alone: Fc, Fs, vs and
+    sigma2 are all trusted, within the targets, and written to the overlay."""
+    import identify_bound
+
+    seed, preset = 31, "S"
+    base = random_plant(seed, preset)
+    truth = restricted_plant(seed, preset, identify_bound.top_speed(base),
+                             identify_bound.force_noise(base))
+    sets = [*SIM, f"run.seed={seed}", *(f"plant.{k}={v!r}" for k, v in plant_overrides(truth).items())]
+    results = run_sequence(load_tree([], sets), Window(0.065, 0.098, 0.012), tmp_path,
+                           experiments=("sweep",))
+    assert results[0].ok
+    ident = solve.identify(solve.load_logs([results[0].log]))
+    _, values = overlay.render(ident)
+    for name, bound in RESTRICTED_BOUNDS.items():
+        e = ident.estimates[name]
+        assert ident.trusted(name), e
+        assert abs(e.value / getattr(truth, name) - 1.0) < bound, (name, e.value, truth)
+        assert values[name] == pytest.approx(e.value)
 
 
 #: a shorter sequence for the CAN run (about 15 s of mill time instead of 30)

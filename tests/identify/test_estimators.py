@@ -107,6 +107,39 @@ def test_below_twice_vs_fc_and_sigma2_trade_off_but_the_curve_at_the_top_is_tigh
     assert 0.5 < top.se / (b["F_ss(v_top)"] * top.value) < 2.0
 
 
+def test_where_the_bound_allows_the_fit_meets_the_issues_friction_targets() -> None:
+    """The identifiability condition of docs/commissioning.md 5.1 (tools/identify_bound.py
+    --condition): with v_top/vs = 5 and twice the floors it states, the default sweep's
+    levels with 871 N of white force noise per cycle give Fc, Fs within 5 %, vs within 20 % and
+    sigma2 within 15 % on every one of 10 noise draws, all trusted; at v_top/vs = 1.15 (the
+    default curve) the same noise leaves sigma2 untrusted and above its target."""
+    import identify_bound
+    from agc_rt.identify.program import IdentifyProgram
+    from agc_rt.identify.solve import TRUST
+
+    v_top, noise = 0.0115, 871.0
+    prog = IdentifyProgram(0.08, "sweep", v_max=v_top, traverse=17.5e-3)
+    levels = identify_bound.steady_samples(prog, 1000.0)
+    v = np.array([lv for lv, _ in levels])
+    se = noise / np.sqrt([n for _, n in levels])
+    vs = v_top / 5.0
+    floor = {k: 2.0 * b / identify_bound.TARGETS[k] for k, b in
+             identify_bound.absolute_bounds(levels, noise, vs, 2.0, v_top).items()}
+    Fc = 2.0 * floor["Fc"]
+    Fs = max(2.0 * floor["Fs"], Fc + 2.0 * floor["vs"])
+    s2 = 2.0 * floor["sigma2"] / v_top
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        F = 20e3 + fit.stribeck(v, Fc, Fs, vs, s2, 2.0) + rng.normal(0.0, 1.0, len(v)) * se
+        sf = _fit_points(v, F, se)
+        for est, true in ((sf.Fc, Fc), (sf.Fs, Fs), (sf.vs, vs), (sf.sigma2, s2)):
+            assert abs(est.value / true - 1.0) < identify_bound.TARGETS[est.name], est
+            assert est.rel_ci < TRUST[est.name], est
+    # the box's default curve: sigma2's 1-sigma bound is 68 %, its 95 % interval too wide
+    F = 20e3 + fit.stribeck(v, 3000.0, 4500.0, 0.010, 2.0e4, 2.0) + rng.normal(0.0, 1.0, len(v)) * se
+    assert _fit_points(v, F, se).sigma2.rel_ci > 2 * identify_bound.TARGETS["sigma2"]
+
+
 def test_motor_lag_regression_is_exact_on_a_first_order_drive() -> None:
     dt, tau = 1e-3, 3.1e-3
     a = math.exp(-dt / tau)
