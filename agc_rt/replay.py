@@ -663,6 +663,10 @@ def _lifecycles(logged: Sequence[Event], replayed: Sequence[tuple[float, str, st
         return None, new
     if not any(m.endswith(f"({Transition.CONFIGURE.value})") for _, m in old):
         new = [(t, m) for t, m in new if not m.endswith(f"({Transition.CONFIGURE.value})")]
+    if not any(m.endswith(f"({Transition.FINISH.value})") for _, m in old):
+        # the log ends before its run did (a killed writer, a cut file): the replay finishes
+        # because the readable cycles ran out, which is not a transition the run made
+        new = [(t, m) for t, m in new if not m.endswith(f"({Transition.FINISH.value})")]
     return old, new
 
 

@@ -162,3 +162,22 @@ def test_real_time_runs_ended_by_ctrl_c_and_sigterm_replay_bit_for_bit(tmp_path:
         assert r.lifecycle_equal, (sig.name, r.lifecycle_difference())
         assert (r.lifecycle_logged[-3][1], r.lifecycle_logged[-1][1]) == (
             "active -> stopping (stop)", "configured -> finished (finish)"), r.lifecycle_logged
+
+
+def test_a_log_cut_short_by_a_killed_writer_replays_up_to_its_last_cycle(tmp_path: Path) -> None:
+    """A log whose writer died (here: the file cut at two thirds) holds no end of its run. The
+    replay runs out of cycles there; that is no 'finish' the run made, so the lifecycle still
+    compares equal (a replay that counted it reported LIFECYCLE MISMATCH and exit 1)."""
+    path = tmp_path / "run.mcap"
+    outcome, _ = _serve(path, {200: lambda op: op.handle({"cmd": "stop"}),
+                               300: lambda op: op.handle({"cmd": "start"})}, "loop.duration=1.5")
+    whole = replay([path])
+    assert whole.lifecycle_equal and whole.lifecycle_replayed[-1][1].endswith("(finish)")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size * 2 // 3])
+    r = replay([cut])
+    assert any("truncated" in d for d in r.damage), r.damage
+    assert 300 < r.comparison.cycles < outcome.result.cycles
+    assert r.comparison.bit_exact, r.text()
+    assert r.lifecycle_equal, r.lifecycle_difference()
+    assert [m for _, m in r.lifecycle_replayed][-1] == "configured -> active (start)"
