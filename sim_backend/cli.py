@@ -62,15 +62,20 @@ def _bus(cfg: Any, interface: str | None, channel: str | None,
             shared = {"interface": conf.bus.interface, "channel": conf.bus.channel,
                       "bitrate": conf.bus.bitrate, "options": dict(conf.bus.options or {})}
     options: dict[str, Any] = dict(shared.get("options", {}))
-    for assignment in bus_options:
-        key, sep, _ = assignment.partition("=")
-        if not sep or not key.strip() or "." in key:
-            raise ConfigError(f"--bus-option {assignment!r}: expected key=value")
+    for assignment in bus_options:  # each checked by _key_value as the command line is read
         options = apply_set(options, assignment)
     return build(BusConfig, {"interface": interface or shared.get("interface", "socketcan"),
                              "channel": channel or shared.get("channel", "vcan0"),
                              "bitrate": shared.get("bitrate", 1_000_000),
                              "options": options or None}, "bus")
+
+
+def _key_value(assignment: str) -> str:
+    """A ``--bus-option`` as typed, checked for its form (a usage error, exit 2)."""
+    key, sep, _ = assignment.partition("=")
+    if not sep or not key.strip() or "." in key:
+        raise click.BadParameter(f"{assignment!r}: expected key=value")
+    return assignment
 
 
 def _write_record(path: str, history: list[SyncRecord]) -> None:
@@ -95,6 +100,7 @@ def _write_record(path: str, history: list[SyncRecord]) -> None:
 @click.option("--channel", default=None,
               help="CAN channel, e.g. vcan0 (default: the config's hardware.bus, else vcan0).")
 @click.option("--bus-option", "bus_options", multiple=True, metavar="KEY=VALUE",
+              callback=lambda ctx, param, values: tuple(_key_value(v) for v in values),
               help="Extra keyword argument for can.Bus, e.g. port=43114 (value parsed as YAML).")
 @click.option("--clock", type=click.Choice(["sync", "wall"]), default="sync", show_default=True,
               help="sync: simulation time = SYNC count x period; wall: heartbeats, the drive's "

@@ -220,6 +220,16 @@ def test_agc_sim_on_an_unknown_interface_is_exit_3(capsys: pytest.CaptureFixture
     assert code == 3 and "cannot open bogus" in one_line(err, "agc-sim")
 
 
+def test_agc_sim_bus_option_without_key_value_is_a_usage_error(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from sim_backend.cli import main as agc_sim
+
+    for bad in ("port", "=1", "a.b=1"):
+        code, _, err = call(agc_sim, "agc-sim", "--bus-option", bad, "--duration", "0.1",
+                            capsys=capsys)
+        assert code == 2 and "expected key=value" in one_line(err, "agc-sim"), (bad, err)
+
+
 # ---- config files: where they come from, what --check says, what they may not contain --------
 def test_a_duplicate_key_names_file_line_and_key(capsys: pytest.CaptureFixture[str],
                                                  tmp_path: Path) -> None:
