@@ -562,10 +562,13 @@ def _replay(run: LoggedRun, cycles: Iterator[Cycle], notes: list[str],
     stopped = "end of log" if feed.at_end and (same or result.trip is None) \
         else result.stopped_by
     logged = sink.cmp.cycles + (0 if feed.at_end else _count(cycles) + 1)
+    lifecycles = _lifecycles(events, sink.events)
+    if lifecycles[0] is not None and not run_ended(lifecycles[0]):
+        notes.append("the log ends before its run did (no finish logged: the daemon was "
+                     "killed, or the file cut); compared up to its last cycle")
     return ReplayResult(run, cfg.kind("controller"), same, sink.cmp, logged, stopped,
                         result.trip, metrics.summary() if metrics else {}, duration, elapsed,
-                        notes, sink.series,
-                        *_lifecycles(events, sink.events))
+                        notes, sink.series, *lifecycles)
 
 
 RUNTIME_EVENTS = (PARAM_EVENT, "controller")  #: the events a replay re-applies by seq
@@ -663,11 +666,16 @@ def _lifecycles(logged: Sequence[Event], replayed: Sequence[tuple[float, str, st
         return None, new
     if not any(m.endswith(f"({Transition.CONFIGURE.value})") for _, m in old):
         new = [(t, m) for t, m in new if not m.endswith(f"({Transition.CONFIGURE.value})")]
-    if not any(m.endswith(f"({Transition.FINISH.value})") for _, m in old):
-        # the log ends before its run did (a killed writer, a cut file): the replay finishes
+    if not run_ended(old):
+        # the log ends before its run did (a killed daemon, a cut file): the replay finishes
         # because the readable cycles ran out, which is not a transition the run made
         new = [(t, m) for t, m in new if not m.endswith(f"({Transition.FINISH.value})")]
     return old, new
+
+
+def run_ended(record: Sequence[tuple[float, str]]) -> bool:
+    """The :func:`lifecycle_record` holds the run's end (every run that ends logs its finish)."""
+    return any(m.endswith(f"({Transition.FINISH.value})") for _, m in record)
 
 
 def _apply_changes(loop: ControlLoop, params: RuntimeParams | None,

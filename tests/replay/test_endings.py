@@ -124,10 +124,11 @@ def test_an_old_replay_would_have_invented_a_trip(tmp_path: Path) -> None:
 
 def test_real_time_runs_ended_by_ctrl_c_and_sigterm_replay_bit_for_bit(tmp_path: Path) -> None:
     """agc-run in real time (the process-writer log, wall-clock ticks with their lateness and
-    missed periods), two at once, stopped after over half a second in the step by SIGINT and by
-    SIGTERM."""
+    missed periods), three at once, stopped after over half a second in the step by SIGINT, by
+    SIGTERM and by SIGKILL (the log writer's own process then finishes the file: a log whose run
+    has no logged end)."""
     runs = {}
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
         path = tmp_path / f"rt-{sig.name}.mcap"
         runs[sig] = path, subprocess.Popen(
             [sys.executable, "-c", "from agc_rt.cli import agc_run_main; agc_run_main()",
@@ -152,6 +153,13 @@ def test_real_time_runs_ended_by_ctrl_c_and_sigterm_replay_bit_for_bit(tmp_path:
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
+    path, proc = runs.pop(signal.SIGKILL)
+    assert proc.returncode == -signal.SIGKILL
+    r = _replay_when_finished(path)
+    assert r.damage == ["the log ends before its run did (no finish logged: the daemon was "
+                        "killed, or the file cut); compared up to its last cycle"], r.damage
+    assert r.comparison.cycles == r.logged_cycles > 200 and r.comparison.bit_exact, r.text()
+    assert r.lifecycle_equal and r.lifecycle_logged[-1][1] == "configured -> active (start)"
     for sig, (path, proc) in runs.items():
         assert proc.returncode == 0, errs[sig]
         r = replay([path])
@@ -162,6 +170,17 @@ def test_real_time_runs_ended_by_ctrl_c_and_sigterm_replay_bit_for_bit(tmp_path:
         assert r.lifecycle_equal, (sig.name, r.lifecycle_difference())
         assert (r.lifecycle_logged[-3][1], r.lifecycle_logged[-1][1]) == (
             "active -> stopping (stop)", "configured -> finished (finish)"), r.lifecycle_logged
+
+
+def _replay_when_finished(path: Path, timeout: float = 10.0) -> Any:
+    """The replay of a log whose writer process may still be finishing it (its daemon was
+    killed): replayed again until the file is whole."""
+    deadline = time.monotonic() + timeout
+    while True:
+        r = replay([path])
+        if not any("truncated" in d for d in r.damage) or time.monotonic() > deadline:
+            return r
+        time.sleep(0.2)
 
 
 def test_a_log_cut_short_by_a_killed_writer_replays_up_to_its_last_cycle(tmp_path: Path) -> None:
@@ -177,6 +196,7 @@ def test_a_log_cut_short_by_a_killed_writer_replays_up_to_its_last_cycle(tmp_pat
     cut.write_bytes(path.read_bytes()[: path.stat().st_size * 2 // 3])
     r = replay([cut])
     assert any("truncated" in d for d in r.damage), r.damage
+    assert any("ends before its run did" in d for d in r.damage), r.damage
     assert 300 < r.comparison.cycles < outcome.result.cycles
     assert r.comparison.bit_exact, r.text()
     assert r.lifecycle_equal, r.lifecycle_difference()
