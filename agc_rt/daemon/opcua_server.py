@@ -183,6 +183,9 @@ class PlantServer:
                                             datatype=_datatype(vtype))
             await var.write_attribute(ua.AttributeIds.Description,
                                       ua.DataValue(ua.Variant(ua.LocalizedText(desc))))
+            # until the daemon's first snapshot a client reads no value, not "" or NaN as if
+            # they were the state and the position
+            await var.write_attribute(ua.AttributeIds.Value, _WAITING)
             self.vars[name] = var
         params = await agc.add_object(self.node_id("AGC.Parameters"),
                                       ua.QualifiedName("Parameters", idx))
@@ -353,8 +356,7 @@ class PlantServer:
             value = _lookup(status, path)
             if name == "TripReason" and value is None:
                 value = ""
-            dv = (ua.DataValue(ua.Variant(value, vtype)) if value is not None else
-                  ua.DataValue(StatusCode=ua.StatusCode(ua.StatusCodes.BadWaitingForInitialData)))
+            dv = ua.DataValue(ua.Variant(value, vtype)) if value is not None else _WAITING
             await write(self.vars[name].nodeid, value_id, dv)
         params = status.get("params") or {}
         for name, var in self.params.items():
@@ -372,6 +374,7 @@ class PlantServer:
                 self._internal = False
 
 
+_WAITING = ua.DataValue(StatusCode=ua.StatusCode(ua.StatusCodes.BadWaitingForInitialData))
 _INITIAL = {ua.VariantType.String: "", ua.VariantType.Double: math.nan,
             ua.VariantType.Boolean: False, ua.VariantType.Int64: 0}
 

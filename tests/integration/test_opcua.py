@@ -377,3 +377,40 @@ def test_sign_and_encrypt_with_certificates_from_the_documented_command(tmp_path
 
     with Daemon(cfg):
         run(go(f"opc.tcp://127.0.0.1:{port}/agc/"))
+
+
+def test_status_reads_waiting_for_initial_data_until_the_first_snapshot() -> None:
+    """A client that connects before the daemon's first snapshot (the server process starts
+    first) reads no value rather than "" and NaN dressed as the state and the position; the
+    first snapshot makes them good."""
+    from agc_rt.daemon.opcua_link import OpcUaConfig
+    from agc_rt.daemon.opcua_server import PlantServer
+
+    endpoint = f"opc.tcp://127.0.0.1:{free_port()}/agc/"
+    a, b = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+
+    async def scenario() -> tuple[Any, Any, Any]:
+        plant = PlantServer(OpcUaConfig(enabled=True, endpoint=endpoint), b)
+        await plant.setup()
+        await plant.server.start()
+        try:
+            async with Client(endpoint) as c:
+                ns = await c.get_namespace_index(NS)
+                state = c.get_node(f"ns={ns};s=AGC.Status.State")
+                pos = c.get_node(f"ns={ns};s=AGC.Status.Position")
+                before = (await state.read_data_value(raise_on_bad_status=False),
+                          await pos.read_data_value(raise_on_bad_status=False))
+                await plant._publish({"state": "active", "x": 0.08206})
+                after = await state.read_data_value(), await pos.read_data_value()
+                return before, after, ns
+        finally:
+            await plant.server.stop()
+
+    try:
+        before, after, _ = asyncio.run(scenario())
+    finally:
+        a.close(), b.close()
+    for dv in before:
+        assert dv.StatusCode.value == ua.StatusCodes.BadWaitingForInitialData, dv
+    assert after[0].StatusCode.is_good() and after[0].Value.Value == "active"
+    assert after[1].Value.Value == 0.08206
