@@ -38,6 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agc_rt import bringup  # noqa: E402
 from agc_rt.config import load  # noqa: E402
+from agc_rt.identify.overlay import consistent_friction  # noqa: E402
 from agc_rt.model import CylinderParams, preset  # noqa: E402
 from sim_backend.randomize import DRAWN, plant_overrides, random_plant  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -52,15 +53,12 @@ def mismatch(model: dict[str, float], truth: CylinderParams) -> dict[str, float]
 
 
 def over_site(plant: dict[str, float], site: CylinderParams) -> dict[str, float]:
-    """The overlay's plant numbers over a site configured at ``site``: its Fs/Fc rule
-    (agc_rt.identify.overlay.plant_values) applied against the site's values, which in the
-    study's logs were the truth (the simulated plant is configured through plant:)."""
-    model = {k: float(plant.get(k, getattr(site, k))) for k in MODEL_KEYS}
-    if "Fs" in plant and model["Fs"] < model["Fc"]:
-        model["Fs"] = site.Fs
-    if "Fc" in plant and model["Fc"] > model["Fs"]:
-        model["Fc"] = site.Fc
-    return model
+    """The overlay's plant numbers over a site configured at ``site``: with the overlay's Fs/Fc
+    rule (agc_rt.identify.overlay.consistent_friction) applied against the site's values (in
+    the study's logs the configured values were the truth: the simulated plant is configured
+    through plant:)."""
+    values, _, _ = consistent_friction({k: float(v) for k, v in plant.items()}, site)
+    return {k: float(values.get(k, getattr(site, k))) for k in MODEL_KEYS}
 
 
 def run(scenario: str, truth: CylinderParams, factors: dict[str, float], seed: int) -> dict:
@@ -107,9 +105,11 @@ def main() -> int:
                 mx = {n: statistics.median(r["max_abs_error_um"] for r in s[n]) for n in s}
                 rms = {n: statistics.fmean(r["rms_error_um"] for r in s[n]) for n in s}
                 cells = [f"{mx[n]:.3g} / {rms[n]:.3g}" for n in ("true", "identified", "default")]
-                ratio = f"{mx['identified'] / mx['true']:.2f}, {rms['identified'] / rms['true']:.2f}"
+                ratio = (f"{mx['identified'] / mx['true']:.2f}, "
+                         f"{rms['identified'] / rms['true']:.2f}")
                 spread = [r["max_abs_error_um"] for r in s["true"]]
-                line = (f"| {args.preset}{seed} | {scenario} | " + " | ".join(cells) + f" | {ratio} | "
+                line = (f"| {args.preset}{seed} | {scenario} | " + " | ".join(cells)
+                        + f" | {ratio} | "
                         f"{min(spread):.3g}-{max(spread):.3g} |")
                 lines.append(line)
                 print(line, flush=True)

@@ -2,7 +2,7 @@
 
     python tools/identify_bound.py                       # the default sweep, preset S
     python tools/identify_bound.py --passes 0 --passes 2 --passes 6 --omega 300 --omega 314
-    python tools/identify_bound.py --condition --preset S      # where the targets are reachable
+    python tools/identify_bound.py --condition --preset S   # where the targets are reachable
 
 The Cramer-Rao bound of the sweep (docs/commissioning.md sec. 5.1): the Fisher information of
 F = F0 + sgn v (Fc + (Fs - Fc) e^-(|v|/vs)^d) + sigma2 v over the program's steady samples, with

@@ -3,9 +3,11 @@
 Trusted estimates are written with their 95 % interval and the configured value as comments;
 the logs they came from are in the header. A parameter whose interval is too wide (see
 :data:`agc_rt.identify.solve.TRUST`) is listed in the header as not trusted and left out of
-``plant:``, so the configured value stays in force. The total leakage C_t is written as C_ip and
-C_ic in the configured ratio (only their sum is identifiable without a valve that isolates the
-pump). The file is checked by resolving it over the runs' configuration before it is written.
+``plant:``, so the configured value stays in force -- except where that would put Fs below Fc
+(:func:`consistent_friction`: a consistent stand-in, flagged). The total leakage C_t is written
+as C_ip and C_ic in the configured ratio (only their sum is identifiable without a valve that
+isolates the pump). The file is checked by resolving it over the runs' configuration before
+it is written.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from agc_rt import __version__
 from agc_rt.config import deep_merge, resolve, yaml_load
 from agc_rt.identify.fit import Estimate
 from agc_rt.identify.solve import TRUST, Identification
+from agc_rt.model import CylinderParams
 
 #: the order of the plant keys in the overlay
 ORDER = ("tau_m", "beta_e", "C_t", "m", "Fc", "Fs", "vs", "sigma2", "sigma0", "sigma1")
@@ -61,13 +64,43 @@ def plant_values(ident: Identification, trust: dict[str, float] | None = None
             out["C_ic"] = e.value * (1.0 - share)
         else:
             out[name] = e.value
-    fc = out.get("Fc", conf.Fc)
-    if "Fs" in out and out["Fs"] < fc:
-        left.append(f"Fs: identified {_num(out.pop('Fs'))} N is below the kept Fc {_num(fc)} N: "
-                    f"left out, the configured value stays")
-    if "Fc" in out and out["Fc"] > out.get("Fs", conf.Fs):
-        left.append(f"Fc: identified {_num(out.pop('Fc'))} N is above the kept Fs: left out")
-    return out, left
+    out, notes, stand_in = consistent_friction(out, conf)
+    left = [line.replace("the configured value stays", "a consistent stand-in is written")
+            if line.split(":")[0] in stand_in else line for line in left]
+    return out, left + notes
+
+
+def consistent_friction(values: dict[str, float], conf: CylinderParams
+                        ) -> tuple[dict[str, float], list[str], set[str]]:
+    """Fs >= Fc between the written and the configured numbers that stay: the values, the lines
+    about what changed, and the names written as stand-ins (not estimates).
+
+    A trusted Fs below a configured Fc that stays (Fc not trusted) is kept, and Fc is written as
+    the configured ratio Fc/Fs times it: dropping the trusted Fs would leave the whole friction
+    level at the configuration, which on a plant with ~0.6x the default friction cost the ARC
+    2x its tracking error (docs/commissioning.md 5.3, plants R1/R2). Likewise a trusted Fc above
+    a configured Fs that stays. Both trusted and inconsistent cannot come out of the fit (it
+    bounds Fs - Fc >= 0); should it, the pair is left out."""
+    out = dict(values)
+    notes: list[str] = []
+    stand_in: set[str] = set()
+    fc, fs = out.get("Fc", conf.Fc), out.get("Fs", conf.Fs)
+    if fs >= fc:
+        return out, notes, stand_in
+    for known, kept in (("Fs", "Fc"), ("Fc", "Fs")):
+        if known in out and kept not in out:
+            ratio = getattr(conf, kept) / getattr(conf, known)
+            out[kept] = ratio * out[known]
+            stand_in.add(kept)
+            notes.append(f"{kept}: the configured {_num(getattr(conf, kept))} N is "
+                         f"{'above' if kept == 'Fc' else 'below'} the identified {known} "
+                         f"{_num(out[known])} N: written as the configured {kept}/{known} "
+                         f"({ratio:.3g}) x the identified {known} = {_num(out[kept])} N, a "
+                         f"consistent stand-in, not an estimate")
+            return out, notes, stand_in
+    notes.append(f"Fc, Fs: identified {_num(out.pop('Fc'))} N above {_num(out.pop('Fs'))} N: "
+                 f"left out, the configured values stay")
+    return out, notes, stand_in
 
 
 def render(ident: Identification, trust: dict[str, float] | None = None,
@@ -98,6 +131,10 @@ def render(ident: Identification, trust: dict[str, float] | None = None,
         keys = ("C_ip", "C_ic") if name == "C_t" else (name,)
         e = ident.estimates.get(name)
         for key in keys:
+            if key in values and not ident.trusted(name, trust or TRUST) and key in ("Fc", "Fs"):
+                lines.append(f"  {key}: {_num(values[key])}  # [N] NOT TRUSTED: a consistent "
+                             f"stand-in (see above); configured {_num(getattr(conf, key))}")
+                continue
             if key not in values or e is None:
                 continue
             lo, hi = e.interval

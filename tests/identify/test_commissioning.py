@@ -104,7 +104,8 @@ def test_stribeck_curve_to_the_issues_targets_where_the_bound_allows(tmp_path: P
     base = random_plant(seed, preset)
     truth = restricted_plant(seed, preset, identify_bound.top_speed(base),
                              identify_bound.force_noise(base))
-    sets = [*SIM, f"run.seed={seed}", *(f"plant.{k}={v!r}" for k, v in plant_overrides(truth).items())]
+    sets = [*SIM, f"run.seed={seed}",
+            *(f"plant.{k}={v!r}" for k, v in plant_overrides(truth).items())]
     results = run_sequence(load_tree([], sets), Window(0.065, 0.098, 0.012), tmp_path,
                            experiments=("sweep",))
     assert results[0].ok
@@ -165,6 +166,34 @@ def test_overlay_is_taken_by_agc_run_unchanged(default_logs: list[Path], tmp_pat
     outcome = bringup.run(cfg)
     assert outcome.result.trips == [] and outcome.result.cycles == 500
     assert "| beta_e |" in report.read_text()
+
+
+def test_a_trusted_fs_below_the_kept_fc_is_written_with_a_consistent_stand_in(
+        default_logs: list[Path]) -> None:
+    """The default site (Fc 3000, Fs 4500 N) and a plant with ~0.6x its friction: Fs trusted at
+    2600 N, Fc not trusted. The overlay keeps the trusted Fs and writes Fc as the configured
+    ratio times it, flagged as a stand-in, and the file resolves (Fs >= Fc) -- instead of
+    dropping Fs and leaving the friction level at the defaults (docs/commissioning.md 5.3)."""
+    from agc_rt.identify.fit import Estimate
+
+    logs = solve.load_logs(default_logs[:1])
+    conf = logs[0].configured
+    assert (conf.Fc, conf.Fs) == (3000.0, 4500.0)
+    ident = solve.Identification(logs, {
+        "Fs": Estimate("Fs", 2600.0, 10.0, "N", "sweep", 40),
+        "Fc": Estimate("Fc", 1500.0, 1500.0, "N", "sweep", 40)}, [])
+    text, values = overlay.render(ident)  # resolves over the runs' configuration
+    assert values["Fs"] == 2600.0 and values["Fc"] == pytest.approx(2600.0 * 3000.0 / 4500.0)
+    assert "Fc: 1733.33  # [N] NOT TRUSTED: a consistent stand-in" in text
+    assert "Fc: identified 1500 N" in text and "a consistent stand-in is written" in text
+    plant = yaml.safe_load(text)["plant"]
+    assert plant["Fc"] <= plant["Fs"]
+    # consistent as configured: nothing added; a trusted Fc above the kept Fs: Fs scaled with it
+    assert overlay.consistent_friction({"Fs": 4000.0}, conf)[0] == {"Fs": 4000.0}
+    out, _, stand_in = overlay.consistent_friction({"Fc": 5000.0}, conf)
+    assert out["Fs"] == pytest.approx(7500.0) and stand_in == {"Fs"}
+    # both trusted but inconsistent (the fit bounds Fs - Fc >= 0, so not from it): both left out
+    assert overlay.consistent_friction({"Fc": 5000.0, "Fs": 4000.0}, conf)[0] == {}
 
 
 #: loaded-gap bounds: about twice the worst of 20 draws (tools/identify_study.py --loaded,

@@ -136,7 +136,8 @@ def test_where_the_bound_allows_the_fit_meets_the_issues_friction_targets() -> N
             assert abs(est.value / true - 1.0) < identify_bound.TARGETS[est.name], est
             assert est.rel_ci < TRUST[est.name], est
     # the box's default curve: sigma2's 1-sigma bound is 68 %, its 95 % interval too wide
-    F = 20e3 + fit.stribeck(v, 3000.0, 4500.0, 0.010, 2.0e4, 2.0) + rng.normal(0.0, 1.0, len(v)) * se
+    F = (20e3 + fit.stribeck(v, 3000.0, 4500.0, 0.010, 2.0e4, 2.0)
+         + rng.normal(0.0, 1.0, len(v)) * se)
     assert _fit_points(v, F, se).sigma2.rel_ci > 2 * identify_bound.TARGETS["sigma2"]
 
 
