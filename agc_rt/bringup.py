@@ -130,6 +130,11 @@ class TeeSink:
         for s in self.frame_sinks:
             s.put_frame(t, can_id, data, is_tx, stamp, flags)
 
+    def frame_tap(self) -> FrameTap | None:
+        """The hardware's frame tap: None when no sink records frames (the driver then does no
+        per-frame bookkeeping for the record)."""
+        return self.put_frame if self.frame_sinks else None
+
     def close(self) -> None:
         for s in self.sinks:
             s.close()
@@ -199,7 +204,7 @@ def assemble(cfg: AppConfig, *, sinks: list[CycleSink] | None = None,
     metrics = MetricsAccumulator(cfg.metrics, x_final)
     tee = TeeSink(metrics, all_sinks)
     try:
-        hw = make_hardware(cfg, tee.put_frame)
+        hw = make_hardware(cfg, tee.frame_tap())
     except Exception:
         for s in all_sinks:  # a started log writer must still finish its file
             s.close()

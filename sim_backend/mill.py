@@ -133,6 +133,12 @@ class LockstepBus(_ServedBySend, ZeroCopyVirtualBus):
     :class:`CopyingLockstepBus` is the same on python-can's own ``VirtualBus``.
     """
 
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        if self._wait or self._filters is not None or not self._open:
+            return super().recv(timeout)
+        items = self.queue.items  # type: ignore[attr-defined]
+        return items.popleft() if items else None  # ZeroCopyVirtualBus.recv(0.0), one call less
+
 
 class CopyingLockstepBus(_ServedBySend, VirtualBus):
     """:class:`LockstepBus` on python-can's ``VirtualBus`` as it is (a deep copy per frame and
@@ -475,26 +481,33 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
     def transmit(self, node: SimNode | None, kind: str, can_id: int, data: bytes) -> None:
         """Send a node's frame through the fault plan. ``kind``: tpdo, heartbeat, emcy, sdo."""
         plan = self.faults
-        if plan.faults:
-            t = self.now()
-            if self._check_bus_off():
-                self.frames_blocked += 1
+        if not plan.faults:  # the common case, several frames per SYNC: what _send does
+            send = self._send_frame
+            if send is not None:
+                send(can_id, data)
+            else:
+                self.bus.send(data_frame(can_id, data))
+            self.frames_sent += 1
+            return
+        t = self.now()
+        if self._check_bus_off():
+            self.frames_blocked += 1
+            return
+        name = node.name if node is not None else ""
+        if plan.drops(name, kind, t):
+            self.frames_blocked += 1
+            return
+        if kind == "tpdo":
+            bad = plan.first("corrupt", name, t)
+            if bad is not None:
+                data = self._corrupt(data, str(bad.get("mode", "truncate")))
+            late = plan.first("delay", name, t)
+            if late is not None:
+                # produced at SYNC index sync_count-1, released by the first frame the mill
+                # receives once `cycles` more SYNCs have passed (after the master's window)
+                self._delayed.append((self.sync_count - 1 + int(late.get("cycles", 1)),
+                                      can_id, data))
                 return
-            name = node.name if node is not None else ""
-            if plan.drops(name, kind, t):
-                self.frames_blocked += 1
-                return
-            if kind == "tpdo":
-                bad = plan.first("corrupt", name, t)
-                if bad is not None:
-                    data = self._corrupt(data, str(bad.get("mode", "truncate")))
-                late = plan.first("delay", name, t)
-                if late is not None:
-                    # produced at SYNC index sync_count-1, released by the first frame the mill
-                    # receives once `cycles` more SYNCs have passed (after the master's window)
-                    self._delayed.append((self.sync_count - 1 + int(late.get("cycles", 1)),
-                                          can_id, data))
-                    return
         self._send(can_id, data)
 
     def _send(self, can_id: int, data: bytes, error: bool = False) -> None:

@@ -19,7 +19,8 @@ import enum
 import math
 import struct
 from pathlib import Path
-from typing import Any, ClassVar, Protocol
+from functools import partial
+from typing import Any, Callable, ClassVar, Protocol
 
 import canopen
 from canopen.objectdictionary import ODVariable
@@ -72,12 +73,29 @@ _floor, _isfinite = math.floor, math.isfinite
 
 
 def clamp_int(value: float, fmt: str) -> int:
-    """Round and saturate to the integer type of struct format ``fmt``."""
+    """Round and saturate to the integer type of struct format ``fmt`` (NaN -> 0)."""
     lo, hi = _INT_RANGE[fmt]
     if value != value:
         return 0
     r = _floor(value + 0.5) if _isfinite(value) else (hi if value > 0 else lo)
     return lo if r < lo else (hi if r > hi else r)
+
+
+def _clamp_to(fmt: str) -> Callable[[float], int]:
+    """``clamp_int(value, fmt)`` with the range bound once (several calls per SYNC): floor
+    raises on NaN and infinity, the rare cases, which then take clamp_int's answer."""
+    lo, hi = _INT_RANGE[fmt]
+
+    def clamp(value: float) -> int:
+        try:
+            r = _floor(value + 0.5)
+        except (ValueError, OverflowError):
+            return clamp_int(value, fmt)
+        return lo if r < lo else (hi if r > hi else r)
+    return clamp
+
+
+_clamp_i32, _clamp_i16 = _clamp_to("i"), _clamp_to("h")
 
 
 class Nmt(enum.IntEnum):
@@ -93,9 +111,29 @@ _INITIALISING, _STOPPED, _OPERATIONAL, _PRE_OPERATIONAL = (
     Nmt.INITIALISING, Nmt.STOPPED, Nmt.OPERATIONAL, Nmt.PRE_OPERATIONAL)
 
 
+#: a zero-argument reader of one mapped object's current value
+Reader = Callable[[], Any]
+
+
+def _packer(fmt: struct.Struct, readers: tuple[Reader, ...]) -> Callable[[], bytes]:
+    """``fmt.pack`` of what ``readers`` read now, as one call (built once per mapping: at each
+    SYNC a comprehension and a star-call would cost as much again as the packing)."""
+    pack = fmt.pack
+    if len(readers) == 1:
+        (a,) = readers
+        return lambda: pack(a())
+    if len(readers) == 2:
+        a, b = readers
+        return lambda: pack(a(), b())
+    if len(readers) == 3:
+        a, b, c = readers
+        return lambda: pack(a(), b(), c())
+    return lambda: pack(*[read() for read in readers])
+
+
 class _Tpdo:
     __slots__ = ("num", "cob_id", "trans_type", "objects", "fmt", "count", "last", "event_ms",
-                 "t_last")
+                 "t_last", "readers", "data")
 
     def __init__(self, num: int, cob_id: int, trans_type: int, objects: list[tuple[int, int]],
                  fmt: str, event_ms: int) -> None:
@@ -105,6 +143,13 @@ class _Tpdo:
         self.last: bytes | None = None
         self.event_ms = event_ms
         self.t_last = -math.inf
+        self.readers: tuple[Reader, ...] = ()
+        self.data: Callable[[], bytes] = bytes  #: the data field now (set with the readers)
+
+    def read_with(self, readers: tuple[Reader, ...]) -> None:
+        """Read the mapped objects with ``readers`` (one per object, in map order)."""
+        self.readers = readers
+        self.data = _packer(self.fmt, readers)
 
 
 class _Rpdo:
@@ -177,9 +222,20 @@ class SimNode:
 
     def value(self, index: int, subindex: int) -> int | float | None:
         """A process value (served live to SDO and TPDOs); None: not a process object."""
+        read = self.reader(index, subindex)
+        return None if read is None else read()
+
+    def reader(self, index: int, subindex: int) -> Reader | None:
+        """The reader of a process object's live value (None: not a process object, its value is
+        the parameter). The one table of process objects: SDO uploads and TPDOs both use it."""
         if index == 0x1001:
-            return self.error_register
+            return lambda: self.error_register
         return None
+
+    def _mapped_reader(self, index: int, subindex: int) -> Reader:
+        """What a TPDO reads for a mapped object: the live value, else the parameter (read
+        each time: the master may write it)."""
+        return self.reader(index, subindex) or partial(self.param, index, subindex)
 
     def write_value(self, index: int, subindex: int, value: Any) -> None:
         """Apply a written process value (RPDO or SDO). May raise SdoAbortedError."""
@@ -262,8 +318,9 @@ class SimNode:
             if mapped is None:
                 continue
             event = self.param(0x1800 + num - 1, 5) if self.has(0x1800 + num - 1, 5) else 0
-            self.tpdos.append(_Tpdo(num, cob & 0x7FF, self.param(0x1800 + num - 1, 2), *mapped,
-                                    event_ms=event))
+            tpdo = _Tpdo(num, cob & 0x7FF, self.param(0x1800 + num - 1, 2), *mapped, event_ms=event)
+            tpdo.read_with(tuple(self._mapped_reader(i, s) for i, s in tpdo.objects))
+            self.tpdos.append(tpdo)
         for num in range(1, 513):
             if not self.has(0x1400 + num - 1, 1):
                 break
@@ -302,11 +359,6 @@ class SimNode:
                 values, rpdo.latched = rpdo.latched, None
                 self._apply_rpdo(rpdo, values)
 
-    def _tpdo_data(self, tpdo: _Tpdo) -> bytes:
-        value, param = self.value, self.param
-        return tpdo.fmt.pack(*[param(index, subindex) if (v := value(index, subindex)) is None
-                               else v for index, subindex in tpdo.objects])
-
     def send_sync_tpdos(self) -> None:
         if self.nmt is not _OPERATIONAL:
             return
@@ -316,22 +368,22 @@ class SimNode:
             tt = tpdo.trans_type
             tpdo.count += 1
             if tt == 0:  # acyclic synchronous: at the SYNC, if the data changed
-                data = self._tpdo_data(tpdo)
+                data = tpdo.data()
                 if data != tpdo.last:
                     tpdo.last = data
                     self.host.transmit(self, "tpdo", tpdo.cob_id, data)
             elif tpdo.count >= tt:
                 tpdo.count = 0
-                self.host.transmit(self, "tpdo", tpdo.cob_id, self._tpdo_data(tpdo))
+                self.host.transmit(self, "tpdo", tpdo.cob_id, tpdo.data())
 
     def send_event_tpdos(self, t: float) -> None:
         """Event-driven TPDOs (254/255): on change of their data, or when the event timer runs out."""
-        if self.nmt is not _OPERATIONAL:
-            return
+        if not self._event_tpdos and not self._pdo_stale or self.nmt is not _OPERATIONAL:
+            return  # (the common case first: asked at every SYNC and every RPDO, mostly for none)
         if self._pdo_stale:
             self._compile_pdos()
         for tpdo in self._event_tpdos:
-            data = self._tpdo_data(tpdo)
+            data = tpdo.data()
             timer = tpdo.event_ms > 0 and t - tpdo.t_last >= tpdo.event_ms * 1e-3 - 1e-12
             if data != tpdo.last or timer:
                 tpdo.last, tpdo.t_last = data, t
@@ -483,30 +535,30 @@ class DriveNode(SimNode):
                 sw |= SW_INTERNAL_LIMIT
         return sw
 
-    def value(self, index: int, subindex: int) -> int | float | None:
+    def reader(self, index: int, subindex: int) -> Reader | None:
         if index == 0x6041:
-            return self.statusword()
+            return self.statusword
         if index == 0x606C:
-            return self.vel_raw
+            return lambda: self.vel_raw
         if index == 0x6077:
-            return self.torque_raw
+            return lambda: self.torque_raw
         if index == 0x6061:
-            return self.mode
+            return lambda: self.mode
         if index == 0x6064:
-            return self.pos_raw
+            return lambda: self.pos_raw
         if index == 0x60FF:
-            return self.target
+            return lambda: self.target
         if index == 0x6040:
-            return self.controlword
+            return lambda: self.controlword
         if index == 0x603F:
-            return self.error_code
+            return lambda: self.error_code
         if index == 0x2110:
-            return self.ext_pos_raw
+            return lambda: self.ext_pos_raw
         if index == 0x2111 and subindex in (1, 2):
-            return self.ext_p_raw[subindex - 1]
+            return lambda: self.ext_p_raw[subindex - 1]
         if index == 0x60E5 and subindex == 1:
-            return self.roll_raw
-        return super().value(index, subindex)
+            return lambda: self.roll_raw
+        return super().reader(index, subindex)
 
     def write_value(self, index: int, subindex: int, value: Any) -> None:
         if index == 0x6040:
@@ -630,11 +682,13 @@ class DriveNode(SimNode):
         self.n = n
         if self.nmt is not _INITIALISING:
             self._check_master_heartbeat(t)
-        for f in self.host.faults.active("drive_fault", self.name, t):
-            if id(f) not in self._fired:  # a fault fires once, at its start; a later one too
-                self._fired.add(id(f))
-                self.fault(int(f.get("code", 0x2310)))
-                break
+        faults = self.host.faults
+        if faults.faults:  # (no generator to make for an empty plan: every SYNC)
+            for f in faults.active("drive_fault", self.name, t):
+                if id(f) not in self._fired:  # a fault fires once, at its start; a later one too
+                    self._fired.add(id(f))
+                    self.fault(int(f.get("code", 0x2310)))
+                    break
         s = self.state
         factor = self.velocity_factor
         vmax = self.speed_limit()
@@ -661,15 +715,16 @@ class DriveNode(SimNode):
 
     def sample(self, x: float, p1: float, p2: float, omega: float, t: float) -> None:
         factor = self.velocity_factor
-        self.vel_raw = clamp_int(omega / factor, "i")
+        host = self.host
+        self.vel_raw = _clamp_i32(omega / factor)
         rated = self.param(0x6076, 0) * 1e-3  # [N m]
-        torque = self.host.pump_displacement() * (p1 - p2)  # ideal pump torque [N m]
-        self.torque_raw = clamp_int(1000.0 * torque / rated, "h") if rated > 0 else 0
-        theta = self.host.motor_angle()
-        self.pos_raw = clamp_int(theta / _TWO_PI * 65536.0, "i")
-        self.ext_pos_raw = clamp_int(x * 1e9, "i")
-        self.ext_p_raw = (clamp_int(p1, "i"), clamp_int(p2, "i"))
-        self.roll_raw = clamp_int(self.host.roll_speed() / factor, "i")  # NaN (no roll) -> 0
+        torque = host.pump_displacement() * (p1 - p2)  # ideal pump torque [N m]
+        self.torque_raw = _clamp_i16(1000.0 * torque / rated) if rated > 0 else 0
+        theta = host.motor_angle()
+        self.pos_raw = _clamp_i32(theta / _TWO_PI * 65536.0)
+        self.ext_pos_raw = _clamp_i32(x * 1e9)
+        self.ext_p_raw = (_clamp_i32(p1), _clamp_i32(p2))
+        self.roll_raw = _clamp_i32(host.roll_speed() / factor)  # NaN (no roll) -> 0
 
 
 def _velocity_factor(code: int) -> float:
@@ -701,16 +756,19 @@ class EncoderNode(SimNode):
         self._stuck_reported = False
         self._range_reported = False
 
-    def value(self, index: int, subindex: int) -> int | float | None:
+    def reader(self, index: int, subindex: int) -> Reader | None:
         if index == 0x6004:
-            return self.position_raw
+            return lambda: self.position_raw
         if index == 0x6503:
-            return self.alarms
-        return super().value(index, subindex)
+            return lambda: self.alarms
+        return super().reader(index, subindex)
 
     def sample(self, x: float, p1: float, p2: float, omega: float, t: float) -> None:
         step = self.param(0x6005, 1) * 1e-9  # [m]
         faults = self.host.faults
+        if not faults.faults and not self._stuck_reported and not self._range_reported:
+            self.position_raw = _clamp_i32(x / step)  # the common case: what the end below does
+            return
         stuck = faults.first("sensor_stuck", self.name, t)
         wild = faults.first("out_of_range", self.name, t)
         if stuck is None and self._stuck_reported:
@@ -732,7 +790,7 @@ class EncoderNode(SimNode):
                 self.emcy(0xFF01, error_register_for(0xFF01), b"\x01")
             self._range_reported = True
             return
-        self.position_raw = clamp_int(x / step, "i")
+        self.position_raw = _clamp_i32(x / step)
 
     def _clear_alarm(self, bit: int) -> None:
         """The condition is gone: clear its alarm; with none left, EMCY error reset (CiA 301)."""
@@ -773,18 +831,25 @@ class PressureNode(SimNode):
             unit = self._units[key] = per_unit * 10.0 ** prefix / 10.0 ** digits
         return unit
 
-    def value(self, index: int, subindex: int) -> int | float | None:
+    def reader(self, index: int, subindex: int) -> Reader | None:
         if subindex in (1, 2):
+            ch = subindex - 1
             if index == 0x9130:
-                return clamp_int(self.pv[subindex - 1], "i")
+                return lambda: _clamp_i32(self.pv[ch])
             if index == 0x6130:
-                return self.pv[subindex - 1] / 10.0 ** self.param(0x6132, subindex)
+                return lambda: self.pv[ch] / 10.0 ** self.param(0x6132, subindex)
             if index == 0x6150:
-                return self.status[subindex - 1]
-        return super().value(index, subindex)
+                return lambda: self.status[ch]
+        return super().reader(index, subindex)
 
     def sample(self, x: float, p1: float, p2: float, omega: float, t: float) -> None:
         faults = self.host.faults
+        reported = self._reported
+        if not faults.faults and not reported[0] and not reported[1]:
+            pv = self.pv  # the common case: what the loop below does without faults
+            pv[0] = p1 / self._unit(1)
+            pv[1] = p2 / self._unit(2)
+            return
         stuck = faults.first("sensor_stuck", self.name, t)
         wild = faults.first("out_of_range", self.name, t)
         if stuck is None and wild is None and any(self._reported):

@@ -29,6 +29,9 @@ class Frame(NamedTuple):
     flags: int = 0  #: agc_rt.interfaces.FRAME_EXTENDED | FRAME_REMOTE | FRAME_ERROR
 
 
+_tuple_new = tuple.__new__
+
+
 class MemorySink:
     """A :class:`~agc_rt.interfaces.CycleSink` that holds everything in memory. Never drops."""
 
@@ -46,7 +49,8 @@ class MemorySink:
 
     def put_frame(self, t: float, can_id: int, data: bytes, is_tx: bool,
                   stamp: float = math.nan, flags: int = 0) -> None:
-        self.frames.append(Frame(t, can_id, bytes(data), is_tx, stamp, flags))
+        # Frame(...) itself, without NamedTuple's keyword-handling __new__ (several per cycle)
+        self.frames.append(_tuple_new(Frame, (t, can_id, bytes(data), is_tx, stamp, flags)))
 
     def close(self) -> None:
         self.closed = True

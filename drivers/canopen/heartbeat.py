@@ -48,6 +48,14 @@ class HeartbeatMonitor:
         return [n for n, timeout in self.timeouts.items()
                 if self.left[n] is not None or t - self.last[n] > timeout + _EPS]
 
+    def any_lost(self, t: float) -> bool:
+        """``bool(lost(t))`` (the same test), stopping at the first: asked every cycle."""
+        left, last = self.left, self.last
+        for n, timeout in self.timeouts.items():
+            if left[n] is not None or t - last[n] > timeout + _EPS:
+                return True
+        return False
+
 
 class HeartbeatProducer:
     """When the master's own heartbeat is due. It is sent by the control loop itself, so a

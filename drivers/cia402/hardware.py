@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Final
 
 import can
 import canopen
@@ -50,6 +50,14 @@ if TYPE_CHECKING:
     from drivers.cia402.options import Cia402HardwareConfig
 
 _NAN = math.nan
+#: members read every cycle, as module constants (an Enum member read through its class costs
+#: ~0.2-0.6 us on Python 3.11)
+_GOAL_ENABLED, _GOAL_STOPPED = Goal.ENABLED, Goal.STOPPED
+_OPERATION_ENABLED, _CSV = DriveState.OPERATION_ENABLED, OpMode.CYCLIC_SYNC_VELOCITY
+
+
+#: the read signals every layout maps, in Measurement order
+_CORE: Final = ("x", "p_a", "p_b", "omega")
 
 
 class Cia402Hardware:
@@ -119,7 +127,16 @@ class Cia402Hardware:
         self.scales: dict[str, Scale] = {
             s: Scale(spec.factor, spec.offset, lo, hi) if s == "omega_cmd" else Scale(spec.factor, spec.offset)
             for s, spec in sig.items()}
-        self._ranges = tuple((s, spec.range[0], spec.range[1]) for s, spec in sig.items()
+        self._omega_cmd = self.scales["omega_cmd"]
+        #: signal -> (its TPDO slot, position in the slot's values, SI factor, SI offset); the
+        #: statusword has no scale (factor 1, offset 0: its raw value)
+        unscaled = Scale(1.0)
+        self._sources = {s: (slot, i, self.scales.get(s, unscaled).factor,
+                             self.scales.get(s, unscaled).offset)
+                         for s, (slot, i) in self.link.signal_slot.items()}
+        #: the range checks: (signal, lo, hi, position in (x, p_a, p_b, omega) or -1)
+        self._ranges = tuple((s, spec.range[0], spec.range[1], _CORE.index(s) if s in _CORE else -1)
+                             for s, spec in sig.items()
                              if spec.range is not None and s in READ_SIGNALS)
         self._node_names = {spec.node_id: name for name, spec in layout.nodes.items()}
         self._sensor_ids = frozenset(i for i, n in self._node_names.items() if n != self._drive_name)
@@ -449,11 +466,11 @@ class Cia402Hardware:
         if not cmd.enable:
             self._want_enabled = False
         state = self._drive_state
-        cw = self._controlword(Goal.ENABLED if self._want_enabled else Goal.STOPPED)
+        cw = self._controlword(_GOAL_ENABLED if self._want_enabled else _GOAL_STOPPED)
         target = 0
-        if (self._want_enabled and state is DriveState.OPERATION_ENABLED
-                and (self.mode is not OpMode.CYCLIC_SYNC_VELOCITY or self._statusword & SW_CSV_FOLLOWS)):
-            target, saturated = self.scales["omega_cmd"].to_raw(cmd.omega)
+        if (self._want_enabled and state is _OPERATION_ENABLED
+                and (self.mode is not _CSV or self._statusword & SW_CSV_FOLLOWS)):
+            target, saturated = self._omega_cmd.to_raw(cmd.omega)
             if saturated:
                 self.link.stats.saturated += 1
         self._send_rpdo(cw, target, tick.t)
@@ -503,7 +520,7 @@ class Cia402Hardware:
         link.drain(t)
         link.heartbeat_if_due(t)
         if not self._rpdo_sent:
-            cw = self._cw if self._want_enabled else next_controlword(self._drive_state, Goal.STOPPED)
+            cw = self._cw if self._want_enabled else next_controlword(self._drive_state, _GOAL_STOPPED)
             self._send_rpdo(cw, self._target_raw if self._want_enabled else 0, t)
             link.drain(t)
         self._rpdo_sent = False
@@ -515,43 +532,41 @@ class Cia402Hardware:
 
     def _value(self, signal: str) -> float:
         """The newest SI value of a read signal (NaN if never received)."""
-        slot, i = self.link.signal_slot[signal]
+        slot, i, factor, offset = self._sources[signal]
         values = slot.values
         if values is None:
             return _NAN
-        return self.scales[signal].to_si(values[i])
+        return factor * values[i] + offset  # Scale.to_si
 
     def _measurement(self, t: float) -> Measurement:
         link = self.link
         health, age = link.close_window(t)
-        sw_slot, sw_i = link.signal_slot["statusword"]
+        value = self._value
+        sw_slot, sw_i, _, _ = self._sources["statusword"]
         if sw_slot.values is not None:
             sw = int(sw_slot.values[sw_i])
             self._statusword = sw
             self._drive_state = decode_statusword(sw)
-        x = self._value("x")
-        p_a = self._value("p_a")
-        p_b = self._value("p_b")
-        omega = self._value("omega")
-        for signal, lo, hi in self._ranges:
-            v = (x if signal == "x" else p_a if signal == "p_a" else p_b if signal == "p_b"
-                 else omega if signal == "omega" else self._value(signal))
+        core = (value("x"), value("p_a"), value("p_b"), value("omega"))
+        for signal, lo, hi, at in self._ranges:
+            v = core[at] if at >= 0 else value(signal)
             if not lo <= v <= hi and v == v:
                 health |= Health.SENSOR_FAULT
         if self._sensor_ids and not self._sensor_ids.isdisjoint(link.node_errors):
             health |= Health.SENSOR_FAULT
-        if link.monitor.lost(t):
+        if link.monitor.any_lost(t):
             health |= Health.HEARTBEAT_LOST
         if self.sync_paced and time.monotonic() - self._t_sync > self._sync_lost_after:
             health |= Health.SYNC_LOST
         truth = self._truth
+        x, p_a, p_b, omega = core
         return Measurement(t, x, p_a, p_b, omega, self._drive_state, age, health, link.emcy_code,
                            truth() if truth is not None else _NAN, self._roll_speed())
 
     def _roll_speed(self) -> float:
         """[rad/s] the work roll's speed when the layout maps it and it came this cycle, else NaN
         (the eccentricity compensation then switches itself off; nothing else depends on it)."""
-        where = self.link.signal_slot.get("roll_speed")
+        where = self._sources.get("roll_speed")
         if where is None or not where[0].fresh:
             return _NAN
         return self._value("roll_speed")

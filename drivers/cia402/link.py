@@ -81,6 +81,13 @@ class FrameKind(enum.Enum):
     OWN = enum.auto()  #: the master's own scheduled frame, back from the scheduler's handle
 
 
+#: FrameKind members as module constants for on_frame (an Enum member read through its class
+#: costs ~0.2-0.6 us on Python 3.11; several per frame)
+_TPDO, _EMCY, _HEARTBEAT, _SYNC, _OWN = (FrameKind.TPDO, FrameKind.EMCY, FrameKind.HEARTBEAT,
+                                         FrameKind.SYNC, FrameKind.OWN)
+_HEALTH_OK: Final = Health.OK
+
+
 class TpdoSlot:
     """One expected synchronous TPDO: its codec, where its values go, and its freshness."""
 
@@ -457,7 +464,7 @@ class CyclicLink:
         """The health facts of the cycle at ``t`` and the age [s] of the oldest stale TPDO;
         counts the TPDOs that did not come."""
         health = self.pending
-        self.pending = Health.OK
+        self.pending = _HEALTH_OK
         if self.bus_off:
             health |= Health.BUS_OFF
         age = 0.0
@@ -551,14 +558,16 @@ class CyclicLink:
         st.rx_bytes += len(data)
         kind, obj = entry
         if tap is not None:
-            tap(self.stamp(t), cob, data, self.is_own(msg), msg.timestamp, 0)
-        if kind is FrameKind.TPDO:
+            # is_own() for a standard data frame with an entry: the heartbeat's or the SYNC's
+            own = kind is _OWN or (kind is _SYNC and self.own_sync)
+            tap(self.stamp(t), cob, data, own, msg.timestamp, 0)
+        if kind is _TPDO:
             self._on_tpdo(obj, data, t, in_window, msg.timestamp)
-        elif kind is FrameKind.EMCY:
+        elif kind is _EMCY:
             self._on_emcy(obj, data, t)
-        elif kind is FrameKind.HEARTBEAT:
+        elif kind is _HEARTBEAT:
             self._on_heartbeat(obj, data, t)
-        elif kind is FrameKind.SYNC:
+        elif kind is _SYNC:
             self.pending_sync = msg
 
     def _on_tpdo(self, slot: TpdoSlot, data: bytes, t: float, in_window: bool,
