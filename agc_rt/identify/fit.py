@@ -207,6 +207,12 @@ def stribeck(v: np.ndarray, Fc: float, Fs: float, vs: float, s2: float, delta: f
     return np.sign(v) * (Fc + (Fs - Fc) * np.exp(-(av / vs) ** delta)) + s2 * v
 
 
+#: a sweep level's motor speed RMS about its mean above both of these is a loop limit cycle
+#: (the speed's noise at a level is ~0.3 rad/s)
+SWING_MIN = 1.0  #: [rad/s]
+SWING_REL = 0.15  #: [-] of the level's mean speed
+
+
 def level_points(log: ExperimentLog) -> tuple[np.ndarray, int]:
     """(v, F, se) per sweep level and the number of levels dropped.
 
@@ -214,7 +220,10 @@ def level_points(log: ExperimentLog) -> tuple[np.ndarray, int]:
     reversal) is not used; the level's velocity is its displacement over the rest divided by the
     time (the position averaged over 11 samples at both ends); a level whose velocity is off the
     commanded one by more than 3 %, or with a cycle not under control, is dropped (stick-slip,
-    lost track).
+    lost track); so is a level whose motor speed swings (RMS about its mean above 1 rad/s and
+    15 % of the mean): a limit cycle of the tracking loop (measured: ~45 Hz on the steep drop of
+    a low-vs curve), over which the mean force is not the steady curve's (off by 7-8 standard
+    errors on one plant, docs/commissioning.md 5.1).
     """
     F = log.force
     pts, dropped = [], 0
@@ -230,6 +239,11 @@ def level_points(log: ExperimentLog) -> tuple[np.ndarray, int]:
         T = log.t[j - 6] - log.t[a + 5]
         v = (x1 - x0) / T
         if abs(v - v_cmd) > 0.03 * abs(v_cmd):
+            dropped += 1
+            continue
+        w = log.w[a:j]
+        swing = float(w.std())
+        if swing > SWING_MIN and swing > SWING_REL * abs(float(w.mean())):
             dropped += 1
             continue
         f = F[a:j]

@@ -151,7 +151,8 @@ def _fit_in_window(options: dict[str, Any], window: Window) -> IdentifyProgram:
 
 
 class FollowingWatch:
-    """Stops the run (operator stop: ramp to zero, disable) when |x - x_d| > e_max."""
+    """Stops the run (operator stop: ramp to zero, disable) and ends it when
+    |x - x_d| > e_max."""
 
     def __init__(self, e_max: float) -> None:
         self.e_max = e_max
@@ -172,7 +173,9 @@ class FollowingWatch:
                            f"(x {x * 1e3:.3f} mm, set-point {rec.ref.x * 1e3:.3f} mm): the piston "
                            f"does not follow (an end stop or a jam inside the window?)")
             self.loop.event("identify", f"aborted: {self.reason}")
-            self.loop.stop()
+            # a stop request as from a signal: ramp to zero, disable, and end the run there
+            # (a bare loop.stop() left the daemon idling to the program's end: 40 s on a sweep)
+            self.loop.latch.request("following error")
 
 
 def run_experiment(tree: Mapping[str, Any], name: str, window: Window, log: Path, *,

@@ -141,6 +141,35 @@ def test_where_the_bound_allows_the_fit_meets_the_issues_friction_targets() -> N
     assert _fit_points(v, F, se).sigma2.rel_ci > 2 * identify_bound.TARGETS["sigma2"]
 
 
+def test_a_sweep_level_on_which_the_loop_oscillates_is_dropped() -> None:
+    """A level whose motor speed swings (the tracking loop's limit cycle, measured at ~45 Hz and
+    27 % RMS on the steep drop of a low-vs curve, where the level's mean force lay 7-8 standard
+    errors off the steady curve) is dropped; the speed's noise alone (0.3 rad/s) and a swing
+    under 15 % of the mean are not."""
+    from types import SimpleNamespace
+
+    from agc_rt.identify.program import Segment
+
+    dt, v, T = 1e-3, 0.42e-3, 0.6
+    t = np.arange(0.0, T, dt)
+    w_mean = v * 0.0616 / (16e-6 / (2.0 * math.pi))  # 10.2 rad/s
+    rng = np.random.default_rng(3)
+
+    def level(swing: float) -> tuple[np.ndarray, int]:
+        w = (w_mean + rng.normal(0.0, 0.3, len(t))
+             + swing * w_mean * math.sqrt(2.0) * np.sin(2.0 * math.pi * 45.0 * t))
+        log = SimpleNamespace(t=t, x=0.08 + v * t, ok=np.ones(len(t), bool), w=w,
+                              force=rng.normal(2e4, 750.0, len(t)),
+                              program=SimpleNamespace(segments=[
+                                  Segment(0.0, T, 0.08, v, tag="level", skip=0.1)]))
+        return fit.level_points(log)  # type: ignore[arg-type]
+
+    for swing, kept in ((0.0, 1), (0.10, 1), (0.27, 0)):
+        pts, dropped = level(swing)
+        assert (len(pts), dropped) == (kept, 1 - kept), swing
+    assert level(0.0)[0][0, 0] == pytest.approx(v, rel=1e-6)
+
+
 def test_motor_lag_regression_is_exact_on_a_first_order_drive() -> None:
     dt, tau = 1e-3, 3.1e-3
     a = math.exp(-dt / tau)

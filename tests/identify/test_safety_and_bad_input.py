@@ -3,6 +3,7 @@ the window) and when `fit` gets logs it cannot use: one line, a defined exit cod
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -56,12 +57,16 @@ def test_sensor_fault_during_a_sweep_ends_safe_with_no_overlay(tmp_path: Path) -
 
 def test_end_stop_nearer_than_the_window_aborts_on_following_error(tmp_path: Path) -> None:
     # the real stroke ends at 84 mm, the user's window says 95 mm
-    code, _, stderr = identify(*RUN, "--experiments", "sweep", "--out", str(tmp_path),
-                               *sim_sets("plant.L=0.084"))
+    code, out, stderr = identify(*RUN, "--experiments", "sweep", "--out", str(tmp_path),
+                                 *sim_sets("plant.L=0.084"))
     assert code == 1
     line = one_error_line(stderr)
     assert "sweep aborted: following error" in line and "end stop" in line
     assert "the drive is disabled" in line and not (tmp_path / "overlay.yaml").exists()
+    # the run ends once the stop ramp is done, not at the program's end (48 s of a sweep)
+    t_abort = float(re.search(r"at t = ([\d.]+) s", line).group(1))
+    mill = float(re.search(r"sweep +FAILED +([\d.]+) s mill", out + stderr).group(1))
+    assert t_abort < mill < t_abort + 0.5, (t_abort, mill)
 
 
 def test_drive_fault_over_can_ends_with_the_drive_disabled(tmp_path: Path) -> None:
