@@ -46,7 +46,7 @@ from agc_rt.datalog.logfile import EVENT_TOPIC
 from agc_rt.datalog.logtools import damage_note
 from agc_rt.datalog.memory_sink import Event
 from agc_rt.datalog.reader import LogScan, codec_for, decode_event
-from agc_rt.datalog.schema import CycleCodec, LogFormatError
+from agc_rt.datalog.schema import CycleCodec, LogFormatError, to_float
 from agc_rt.errors import ConfigError
 from agc_rt.types import Command, CycleRecord, Measurement, Reference, Tick
 
@@ -79,13 +79,27 @@ def open_run(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[Cycle], l
 
     :raises LogFormatError: not an agc_rt log, or no config in it.
     """
+    run, payloads, notes = open_payloads(paths)
+    cycle = run.codec.cycle
+
+    def all_cycles() -> Iterator[Cycle]:
+        with contextlib.closing(payloads):  # type: ignore[type-var]
+            for data in payloads:
+                yield cycle(data)
+
+    return run, all_cycles(), notes
+
+
+def open_payloads(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[bytes], list[str]]:
+    """As :func:`open_run`, with the cycle messages' bytes as they are in the log (the replay
+    decodes them itself: :meth:`CycleCodec.loads`, then :attr:`CycleCodec.inputs_of`)."""
     if not paths:
         raise LogFormatError("no log file given")
     paths = [Path(p) for p in paths]
     first = LogScan(paths[0])
     notes: list[str] = []
     codecs: list[CycleCodec] = []
-    it = _cycle_values(first, paths[1:], notes, codecs)
+    it = _cycle_payloads(first, paths[1:], notes, codecs)
     try:
         head = next(it, None)  # metadata precedes the first cycle message
         run = _logged_run(first, paths, codecs)
@@ -94,12 +108,12 @@ def open_run(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[Cycle], l
         first.close()
         raise
 
-    def all_cycles() -> Iterator[Cycle]:
+    def all_payloads() -> Iterator[bytes]:
         if head is not None:
             yield head
         yield from it  # closing this generator closes the file being read
 
-    return run, all_cycles(), notes
+    return run, all_payloads(), notes
 
 
 def iter_records(paths: Sequence[Path | str]) -> Iterator[CycleRecord]:
@@ -126,25 +140,25 @@ def _logged_run(first: LogScan, paths: list[Path], codecs: list[CycleCodec]) -> 
     return LoggedRun(paths, dict(first.metadata.get("run", {})), text, tree, codecs[0])
 
 
-def _cycle_values(first: LogScan, rest: Sequence[Path], notes: list[str],
-                  codecs: list[CycleCodec]) -> Iterator[Cycle]:
-    # the replay's hot path: logtools.cycle_dicts does the same walk, but its extra generator
-    # layer and time-range test cost ~2.5 us a cycle, 15 % of the replay
+def _cycle_payloads(first: LogScan, rest: Sequence[Path], notes: list[str],
+                    codecs: list[CycleCodec]) -> Iterator[bytes]:
+    # the replay's hot path: only the cycle channel's records become bytes, nothing else is
+    # built (a log over CAN holds about six /can/frames messages per cycle)
     for scan in (first, *(LogScan(p) for p in rest)):
         with scan:
-            cid = None
-            for m in scan.messages():
-                if cid is None:
-                    if scan.topic(m.channel_id) != CYCLE_TOPIC:
-                        continue
-                    codec, cid = codec_for(scan, m.channel_id), m.channel_id
-                    if codecs and codec.keys != codecs[0].keys:
-                        raise LogFormatError(f"{scan.path}: another cycle layout than "
-                                             f"{first.path}: not a part of the same run")
-                    codecs.append(codec)
-                    cycle = codec.cycle
-                if m.channel_id == cid:
-                    yield cycle(m.data)
+            payloads = scan.payloads(CYCLE_TOPIC)
+            head = next(payloads, None)
+            if head is not None:
+                cid = scan.channel_id(CYCLE_TOPIC)
+                codec = codec_for(scan, cid) if cid is not None else None
+                if codec is None:
+                    raise LogFormatError(f"{scan.path}: /agc/cycle has no channel")
+                if codecs and codec.keys != codecs[0].keys:
+                    raise LogFormatError(f"{scan.path}: another cycle layout than "
+                                         f"{first.path}: not a part of the same run")
+                codecs.append(codec)
+                yield head
+                yield from payloads
         note = damage_note(scan)
         if note:
             notes.append(f"{scan.path}: {note}")
@@ -170,24 +184,28 @@ def replay_config(tree: dict[str, Any], controller: str | None = None,
 
 # ---- the loop's collaborators ---------------------------------------------------------------------
 class _Feed:
-    """The logged cycle the loop is at (values and the loop's inputs), and a look-ahead."""
+    """The logged cycle the loop is at (its JSON object and the loop's inputs), and a look-ahead
+    (the next message's bytes)."""
 
-    def __init__(self, cycles: Iterator[Cycle], codec: CycleCodec) -> None:
-        self.it, self.inputs_of, self.codec = cycles, codec.inputs_of, codec
-        self.cur: Cycle | None = None
+    def __init__(self, payloads: Iterator[bytes], codec: CycleCodec) -> None:
+        self.it, self.loads, self.inputs_of, self.codec = (payloads, codec.loads,
+                                                           codec.inputs_of, codec)
+        self.cur: Cycle | None = None  #: as decoded: NaN is None, inf is "Infinity"
         self.tick: Tick | None = None
         self.meas: Measurement | None = None
         self.ref: Reference | None = None
-        self.nxt: Cycle | None = next(self.it, None)
+        self.nxt: bytes | None = next(self.it, None)
 
     def advance(self) -> Tick:
-        if self.nxt is None:
+        data = self.nxt
+        if data is None:
             raise LogFormatError("replay ran past the end of the log")
-        self.cur, self.nxt = self.nxt, next(self.it, None)
+        self.nxt = next(self.it, None)
+        self.cur = cur = self.loads(data)
         try:
-            self.tick, self.meas, self.ref = self.inputs_of(self.cur)
+            self.tick, self.meas, self.ref = self.inputs_of(cur)
         except (KeyError, TypeError, ValueError) as err:
-            raise bad_cycle(self.codec, self.cur, err) from None
+            raise bad_cycle(self.codec, cur, err) from None
         return self.tick
 
     @property
@@ -304,14 +322,26 @@ class CommandComparison:
         return d
 
 
+def _compute_time(v: Cycle) -> float:
+    """[s] a logged cycle's read + update + write time."""
+    t_read, t_update, t_write = v["t_read"], v["t_update"], v["t_write"]
+    if t_read.__class__ is float and t_update.__class__ is float and t_write.__class__ is float:
+        return t_read + t_update + t_write  # type: ignore[no-any-return]
+    return to_float(t_read) + to_float(t_update) + to_float(t_write)
+
+
 def _same_bits(a: Any, b: Any) -> Any:
     """Element-wise: identical bits, or both NaN."""
     return (a.view(np.int64) == b.view(np.int64)) | (np.isnan(a) & np.isnan(b))
 
 
 class ReplayComparison:
-    """The replay loop's sink: collects the replayed and the logged commands side by side and
-    compares them every ``BLOCK`` cycles with numpy (bounded memory, little work per cycle)."""
+    """The replay loop's sink: compares every replayed cycle with the logged one.
+
+    The common cycle, bit for bit the logged one, costs one comparison of two packed byte
+    strings (raw and applied command, enable, verdict and every diag value); only a cycle that
+    differs there (or holds a NaN, which the log keeps as null) is collected with its logged
+    values restored and compared every ``BLOCK`` cycles with numpy (bounded memory)."""
 
     BLOCK = 8192
 
@@ -322,8 +352,6 @@ class ReplayComparison:
         self.events: list[tuple[float, str, str]] = []
         self.keep = keep_series
         self._diag_keys = [f"diag_{k}" for k in codec.diag_fields]
-        self._diag_of = itemgetter(*self._diag_keys) if len(self._diag_keys) > 1 else (
-            lambda v: [v[k] for k in self._diag_keys])
         self._diag_same_keys: bool | None = None
         self._diag_keyset = set(codec.diag_fields)
         self.cols: dict[str, array] = {k: array("d") for k in  # type: ignore[type-arg]
@@ -333,6 +361,13 @@ class ReplayComparison:
         self.diag_new, self.diag_old = array("d"), array("d")
         self.series = {k: array("d") for k in ("t", "x", "ref_x", "logged_raw", "logged_applied",
                                                "raw", "applied")}
+        self._same = 0  #: cycles found bit for bit equal, not yet folded into ``cmp``
+        self._packed_diag = 0  #: diag values in the packed comparison (0: diag not compared)
+        heads = ("raw_omega", "applied_omega", "applied_enable", "verdict")
+        self._logged_heads = itemgetter(*heads)
+        self._logged_all = itemgetter(*heads, *self._diag_keys)
+        self._pack_heads = struct.Struct("<ddqq").pack
+        self._pack_all = struct.Struct("<ddqq" + "d" * len(self._diag_keys)).pack
 
     def put(self, rec: CycleRecord) -> None:
         try:
@@ -343,43 +378,80 @@ class ReplayComparison:
     def _put(self, rec: CycleRecord) -> None:
         v = self.feed.cur
         assert v is not None
+        if self._diag_same_keys is None:
+            self._diag_same_keys = tuple(rec.diag) == self.codec.diag_fields
+            self._packed_diag = len(self._diag_keys) if self._diag_same_keys else 0
+        raw, app = rec.raw, rec.applied
+        same = False
+        try:
+            if self._packed_diag and rec.diag.keys() == self._diag_keyset:
+                same = self._pack_all(*self._logged_all(v)) == self._pack_all(
+                    raw.omega, app.omega, app.enable, rec.verdict, *rec.diag.values())
+            elif not self._packed_diag:
+                same = self._pack_heads(*self._logged_heads(v)) == self._pack_heads(
+                    raw.omega, app.omega, app.enable, rec.verdict)
+        except struct.error:  # a logged null (NaN) or "Infinity": compared value by value
+            same = False
+        if same:
+            self._same += 1
+            if self.metrics is not None:  # the logged cycle is the replayed one, but its timing
+                f = self.feed
+                self.metrics.add_parts(f.tick, f.meas, f.ref.x, v["verdict"],  # type: ignore
+                                       v["reason"], _compute_time(v))
+            if self.keep:
+                self._keep(rec, raw.omega, app.omega)
+            return
+        self._collect(rec, v)
+
+    def _collect(self, rec: CycleRecord, v: Cycle) -> None:
+        """A cycle that is not bit for bit the logged one: kept for :meth:`compare_block`."""
         c, n = self.cols, self.ints
+        old_raw, old_applied = to_float(v["raw_omega"]), to_float(v["applied_omega"])
         c["raw"].append(rec.raw.omega)
         c["applied"].append(rec.applied.omega)
-        c["old_raw"].append(v["raw_omega"])
-        c["old_applied"].append(v["applied_omega"])
+        c["old_raw"].append(old_raw)
+        c["old_applied"].append(old_applied)
         n["enable"].append(rec.applied.enable)
         n["old_enable"].append(v["applied_enable"])
         n["verdict"].append(rec.verdict)
         n["old_verdict"].append(v["verdict"])
         n["seq"].append(rec.tick.seq)
-        if self._diag_keys:
-            if self._diag_same_keys is None:
-                self._diag_same_keys = tuple(rec.diag) == self.codec.diag_fields
-            if self._diag_same_keys:
-                if rec.diag.keys() == self._diag_keyset:
-                    self.diag_new.extend(rec.diag.values())
-                else:  # after a controller switch: the log's layout, NaN where a key is missing
-                    self.diag_new.extend([rec.diag.get(k, math.nan)  # type: ignore[misc]
-                                          for k in self.codec.diag_fields])
-                self.diag_old.extend(self._diag_of(v))
+        if self._diag_keys and self._diag_same_keys:
+            if rec.diag.keys() == self._diag_keyset:
+                self.diag_new.extend(rec.diag.values())
+            else:  # after a controller switch: the log's layout, NaN where a key is missing
+                self.diag_new.extend([rec.diag.get(k, math.nan)  # type: ignore[misc]
+                                      for k in self.codec.diag_fields])
+            self.diag_old.extend([to_float(v[k]) for k in self._diag_keys])
         if self.metrics is not None:  # the logged cycle, around the inputs the feed has built
             f = self.feed
             self.metrics.add(self.codec.unflatten_around(v, f.tick, f.meas, f.ref))
         if self.keep:
-            s = self.series
-            s["t"].append(rec.tick.t)
-            s["x"].append(rec.meas.x)
-            s["ref_x"].append(rec.ref.x)
-            s["logged_raw"].append(v["raw_omega"])
-            s["logged_applied"].append(v["applied_omega"])
-            s["raw"].append(rec.raw.omega)
-            s["applied"].append(rec.applied.omega)
+            self._keep(rec, old_raw, old_applied)
         if len(n["seq"]) >= self.BLOCK:
             self.compare_block()
 
+    def _keep(self, rec: CycleRecord, logged_raw: float, logged_applied: float) -> None:
+        s = self.series
+        s["t"].append(rec.tick.t)
+        s["x"].append(rec.meas.x)
+        s["ref_x"].append(rec.ref.x)
+        s["logged_raw"].append(logged_raw)
+        s["logged_applied"].append(logged_applied)
+        s["raw"].append(rec.raw.omega)
+        s["applied"].append(rec.applied.omega)
+
     def compare_block(self) -> None:
         """Fold the collected cycles into the comparison and start a new block."""
+        c = self.cmp
+        if self._same:  # every compared value identical
+            c.cycles += self._same
+            c.raw_equal += self._same
+            c.applied_equal += self._same
+            c.verdict_equal += self._same
+            if self._packed_diag:
+                c.diag_equal += self._same
+            self._same = 0
         seq = np.array(self.ints["seq"], dtype=np.int64)
         if not len(seq):
             return
@@ -387,7 +459,6 @@ class ReplayComparison:
         ints = {k: np.array(a, dtype=np.int64) for k, a in self.ints.items()}
         raw_ok = _same_bits(col["raw"], col["old_raw"])
         app_ok = _same_bits(col["applied"], col["old_applied"]) & (ints["enable"] == ints["old_enable"])
-        c = self.cmp
         c.cycles += len(seq)
         c.raw_equal += int(raw_ok.sum())
         c.applied_equal += int(app_ok.sum())
@@ -521,14 +592,14 @@ def replay(paths: Sequence[Path | str], *, controller: str | None = None,
     :raises LogFormatError: the file is not an agc_rt log.
     :raises ConfigError: the logged config or an override does not resolve.
     """
-    run, cycles, notes = open_run(paths)
+    run, cycles, notes = open_payloads(paths)
     try:
         return _replay(run, cycles, notes, controller, sets, keep_series, log_metrics)
     finally:
         cycles.close()  # type: ignore[attr-defined] - a generator: releases the open file
 
 
-def _replay(run: LoggedRun, cycles: Iterator[Cycle], notes: list[str],
+def _replay(run: LoggedRun, cycles: Iterator[bytes], notes: list[str],
             controller: str | None, sets: Sequence[str], keep_series: bool,
             log_metrics: bool) -> ReplayResult:
     cfg = replay_config(run.tree, controller, sets)
@@ -572,13 +643,12 @@ RUNTIME_EVENTS = (PARAM_EVENT, "controller")  #: the events a replay re-applies 
 
 
 def logged_events(paths: Sequence[Path]) -> list[Event]:
-    """Every readable event of a log, part after part (a pass over the events only)."""
+    """Every readable event of a log, part after part: a finished part is read only where its
+    summary's chunk index puts events, an unfinished one by a pass that skips everything else."""
     out: list[Event] = []
     for path in paths:
         with LogScan(path) as scan:
-            for m in scan.messages():
-                if scan.topic(m.channel_id) != EVENT_TOPIC:
-                    continue
+            for m in scan.indexed_messages((EVENT_TOPIC,)):
                 try:
                     out.append(decode_event(m.data))
                 except LogFormatError:

@@ -18,7 +18,10 @@ import math
 from typing import Any, Iterable
 
 from agc_rt.config import MetricsConfig
-from agc_rt.types import CycleRecord, Verdict
+from agc_rt.types import CycleRecord, Measurement, Tick, Verdict
+
+_TRIP, _HOLD = Verdict.TRIP, Verdict.HOLD  # an enum member read through its class costs ~0.2 us
+_isfinite, _log = math.isfinite, math.log
 
 
 class LogHistogram:
@@ -38,7 +41,7 @@ class LogHistogram:
         if value <= self.lo:
             self.counts[0] += 1
             return
-        self.counts[min(self.n_bins - 1, int(math.log(value / self.lo) / self.log_ratio) + 1)] += 1
+        self.counts[min(self.n_bins - 1, int(_log(value / self.lo) / self.log_ratio) + 1)] += 1
 
     def percentile(self, q: float) -> float | None:
         """The value below which a fraction ``q/100`` of the samples lie (bin upper edge)."""
@@ -84,20 +87,29 @@ class MetricsAccumulator:
         self.order_time = 0.0  #: [s] window time the sums cover
 
     def add(self, rec: CycleRecord) -> None:
-        tick, meas = rec.tick, rec.meas
+        self.add_parts(rec.tick, rec.meas, rec.ref.x, rec.verdict, rec.reason,
+                       rec.t_read + rec.t_update + rec.t_write)
+
+    def add_parts(self, tick: Tick, meas: Measurement, x_ref: float, verdict: int, reason: str,
+                  compute: float) -> None:
+        """:meth:`add` from a record's parts (a replay has them without building the record).
+
+        :param verdict: a :class:`Verdict` or its integer value.
+        :param compute: [s] the cycle's read + update + write time.
+        """
         t = tick.t
         self.cycles += 1
         self.missed += tick.missed
         self.t_end, self.dt = t, tick.dt
         self.late_hist.add(max(tick.lateness, 0.0))
-        self.compute_hist.add(rec.t_read + rec.t_update + rec.t_write)
-        if rec.verdict is Verdict.TRIP:
-            self.trips.append({"t": t, "reason": rec.reason})
-        elif rec.verdict is Verdict.HOLD:
+        self.compute_hist.add(compute)
+        if verdict == _TRIP:
+            self.trips.append({"t": t, "reason": reason})
+        elif verdict == _HOLD:
             self.holds += 1
-        x = meas.x_true if math.isfinite(meas.x_true) else meas.x
-        e = x - rec.ref.x
-        if not math.isfinite(e):
+        x = meas.x_true if _isfinite(meas.x_true) else meas.x
+        e = x - x_ref
+        if not _isfinite(e):
             return
         ae = abs(e)
         if t >= self.w_start and (self.w_end is None or t <= self.w_end):
@@ -106,11 +118,12 @@ class MetricsAccumulator:
             if ae > self.max_abs:
                 self.max_abs = ae
             self.err_hist.add(ae)
-        if t >= self.cfg.settle_from and ae > self.cfg.band:
+        cfg = self.cfg
+        if t >= cfg.settle_from and ae > cfg.band:
             self.last_violation = t
-        if self.cfg.motion is not None and self.cfg.motion[0] <= t <= self.cfg.motion[1]:
+        if cfg.motion is not None and cfg.motion[0] <= t <= cfg.motion[1]:
             self.max_tracking = max(self.max_tracking, ae)
-        if self.x_final is not None and self.cfg.step and self.cfg.step > 0:
+        if self.x_final is not None and cfg.step and cfg.step > 0:
             self.overshoot = max(self.overshoot, x - self.x_final)
         if self.edges:
             self._add_edges(t, ae)

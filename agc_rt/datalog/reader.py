@@ -15,13 +15,13 @@ import io
 import struct
 import zlib
 from pathlib import Path
-from typing import Any, Iterator, NamedTuple
+from typing import Any, Collection, Iterator, NamedTuple
 
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import (Attachment, Channel, Chunk, DataEnd, Footer, Header, Metadata, Schema,
-                          Statistics)
+from mcap.records import (Attachment, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header,
+                          Metadata, Schema, Statistics)
 
 from agc_rt.datalog import schema
 from agc_rt.datalog.logfile import CYCLE_TOPIC, EPOCH_KEY, EVENT_TOPIC, FRAME_TOPIC
@@ -31,7 +31,10 @@ from agc_rt.datalog.schema import CycleCodec, LogFormatError, to_float
 MAGIC = b"\x89MCAP0\r\n"
 _HEAD = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_CHANNEL_ID = struct.Struct("<H")  # a message record's first field
+_FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offset start, crc
 _OPCODES = {int(o) for o in Opcode}
+_MESSAGE = int(Opcode.MESSAGE)  # an IntEnum member read through its class costs ~0.5 us
 
 
 class RawMessage(NamedTuple):
@@ -99,6 +102,8 @@ class LogScan:
         self.data_end = False
         self.summary_records = 0
         self.end_offset = len(MAGIC)  #: where the last good record ended
+        self._topics: frozenset[str] | None = None  #: the topics a pass is limited to
+        self._wanted: set[int] = set()  #: their channel ids, as their channels are read
 
     def close(self) -> None:
         """Release the file (a pass that was not read to its end keeps it open until then)."""
@@ -135,8 +140,23 @@ class LogScan:
         return None
 
     # ---- the pass
-    def messages(self) -> Iterator[RawMessage]:
-        """Every readable message in file order. Damage becomes a :class:`Problem`."""
+    def messages(self, topics: Collection[str] | None = None) -> Iterator[RawMessage]:
+        """Every readable message in file order. Damage becomes a :class:`Problem`.
+
+        :param topics: only the messages of these topics; the others are skipped by their
+            channel id before anything is built from them.
+        """
+        return self._pass(topics, False)  # type: ignore[return-value]
+
+    def payloads(self, topic: str) -> Iterator[bytes]:
+        """The data of every readable message of ``topic``, in file order: the pass of
+        :meth:`messages` without a :class:`RawMessage` per message (the replay's hot path)."""
+        return self._pass((topic,), True)  # type: ignore[return-value]
+
+    def _pass(self, topics: Collection[str] | None, data_only: bool) -> Iterator[Any]:
+        self._topics = None if topics is None else frozenset(topics)
+        self._wanted = {cid for cid, ch in self.channels.items()
+                        if self._topics is not None and ch.topic in self._topics}
         f, size = self._f, self.size
         off = len(MAGIC)
         try:
@@ -158,11 +178,11 @@ class LogScan:
                     break
                 body = f.read(length)
                 if opcode == Opcode.CHUNK:
-                    yield from self._chunk(off, body)
+                    yield from self._chunk(off, body, data_only)
                 elif opcode == Opcode.MESSAGE:
                     m = self._message(off, body)
-                    if m is not None:
-                        yield m
+                    if m is not None and (self._topics is None or m.channel_id in self._wanted):
+                        yield m.data if data_only else m
                 elif opcode == Opcode.FOOTER:
                     self._record(off, opcode, body)
                     tail = f.read(len(MAGIC))
@@ -179,6 +199,74 @@ class LogScan:
                 self.end_offset = off
         finally:
             f.close()
+
+    def indexed_messages(self, topics: Collection[str]) -> Iterator[RawMessage]:
+        """The messages of ``topics`` of a finished file, read only from the chunks that its
+        summary's chunk indexes say hold them (a rare topic, such as the events, costs a few
+        chunks instead of the whole file). A file without a usable summary (unfinished, damaged
+        at its end, not chunked) gets the full pass of :meth:`messages`, limited to ``topics``.
+        Damaged chunks are skipped and noted in :attr:`problems`, as in a full pass."""
+        index = self._summary_chunks()
+        if index is None:
+            yield from self.messages(topics)
+            return
+        self._topics = frozenset(topics)
+        self._wanted = {cid for cid, ch in self.channels.items() if ch.topic in self._topics}
+        f = self._f
+        try:
+            for ci in index:
+                if self._wanted.isdisjoint(ci.message_index_offsets):
+                    continue
+                f.seek(ci.chunk_start_offset)
+                head = f.read(9)
+                opcode, length = _HEAD.unpack(head) if len(head) == 9 else (None, 0)
+                if opcode != Opcode.CHUNK or 9 + length != ci.chunk_length:  # with its head
+                    self._problem(ci.chunk_start_offset, "the summary's chunk index points at no "
+                                  "chunk: chunk skipped")
+                    continue
+                yield from self._chunk(ci.chunk_start_offset, f.read(length), False)
+        finally:
+            f.close()
+
+    def _summary_chunks(self) -> list[ChunkIndex] | None:
+        """The chunk indexes of the file's summary (its channels and schemas are read too), or
+        None: no footer, no summary, or a summary that does not check (CRC, records)."""
+        f, size = self._f, self.size
+        footer_at = size - len(MAGIC) - _FOOTER.size
+        if footer_at <= len(MAGIC):
+            return None
+        f.seek(footer_at)
+        tail = f.read(_FOOTER.size + len(MAGIC))
+        if tail[_FOOTER.size:] != MAGIC:
+            return None
+        opcode, length, start, _, crc = _FOOTER.unpack_from(tail)
+        if opcode != Opcode.FOOTER or length != 20 or not len(MAGIC) < start < footer_at:
+            return None
+        f.seek(start)
+        summary = f.read(footer_at - start)
+        if crc and zlib.crc32(tail[:_FOOTER.size - 4], zlib.crc32(summary)) != crc:
+            return None
+        out: list[ChunkIndex] = []
+        pos = 0
+        try:
+            while pos < len(summary):
+                opcode, length = _HEAD.unpack_from(summary, pos)
+                body = summary[pos + 9:pos + 9 + length]
+                pos += 9 + length
+                if len(body) != length:
+                    return None
+                stream = ReadDataStream(io.BytesIO(body))
+                if opcode == Opcode.CHUNK_INDEX:
+                    out.append(ChunkIndex.read(stream))
+                elif opcode == Opcode.CHANNEL:
+                    c = Channel.read(stream)
+                    self.channels[c.id] = c
+                elif opcode == Opcode.SCHEMA:
+                    sc = Schema.read(stream)
+                    self.schemas[sc.id] = sc
+        except Exception:  # noqa: BLE001 - a summary that does not parse is not used
+            return None
+        return sorted(out, key=lambda ci: ci.chunk_start_offset) or None
 
     def _problem(self, offset: int, text: str, fatal: bool = False) -> None:
         self.problems.append(Problem(offset, text, fatal))
@@ -199,6 +287,8 @@ class LogScan:
             elif opcode == Opcode.CHANNEL:
                 c = Channel.read(stream)
                 self.channels[c.id] = c
+                if self._topics is not None and c.topic in self._topics:
+                    self._wanted.add(c.id)
             elif opcode == Opcode.METADATA:
                 md = Metadata.read(stream)
                 self.metadata[md.name] = dict(md.metadata)
@@ -223,7 +313,7 @@ class LogScan:
         cid, seq, lt, pt = _MSG.unpack_from(body)
         return RawMessage(cid, seq, lt, pt, body[_MSG.size:], off)
 
-    def _chunk(self, off: int, body: bytes) -> Iterator[RawMessage]:
+    def _chunk(self, off: int, body: bytes, data_only: bool) -> Iterator[Any]:
         try:
             chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
             if chunk.compression == "zstd":
@@ -253,6 +343,7 @@ class LogScan:
         self.chunks.append(info)
         pos, end = 0, len(data)
         unpack_head, unpack_msg, msize = _HEAD.unpack_from, _MSG.unpack_from, _MSG.size
+        unpack_cid, wanted, every = _CHANNEL_ID.unpack_from, self._wanted, self._topics is None
         while pos < end:
             if end - pos < 9:
                 self._problem(off, "damaged chunk: it ends inside a record header")
@@ -263,10 +354,15 @@ class LogScan:
             if pos > end:
                 self._problem(off, f"damaged chunk: a {_name(opcode)} record runs past its end")
                 return
-            if opcode == Opcode.MESSAGE and length >= msize:
-                cid, seq, lt, pt = unpack_msg(data, start)
+            if opcode == _MESSAGE and length >= msize:
                 info.messages += 1
-                yield RawMessage(cid, seq, lt, pt, data[start + msize:pos], off)
+                if not (every or unpack_cid(data, start)[0] in wanted):
+                    continue  # another topic: skipped before anything is built
+                if data_only:
+                    yield data[start + msize:pos]
+                else:
+                    cid, seq, lt, pt = unpack_msg(data, start)
+                    yield RawMessage(cid, seq, lt, pt, data[start + msize:pos], off)
             else:
                 self._record(off, opcode, data[start:pos])
 

@@ -221,7 +221,8 @@ class CycleCodec:
         #: and the inputs the replay has already built are used as they are)
         self.unflatten_around: Callable[[dict[str, Any], Tick, Measurement, Reference],
                                         CycleRecord] = self._make_unflatten(False, around=True)
-        #: a :meth:`cycle` dict -> (Tick, Measurement, Reference): what a replay feeds the loop
+        #: a :meth:`cycle` dict, or the message's JSON object as it is (floats restored inline)
+        #: -> (Tick, Measurement, Reference): what a replay feeds the loop
         self.inputs_of: Callable[[dict[str, Any]], tuple[Tick, Measurement, Reference]] = (
             self._make_inputs_of())
 
@@ -304,13 +305,17 @@ class CycleCodec:
                     break  # a trailing field the log predates: the record's default
                 f = kinds[f"{prefix}_{sub.name}"]
                 v = f"d[{f.key!r}]"
-                out.append(f"{f.enum.__name__}[{v}]" if f.enum is not None else v)
+                if f.enum is not None:
+                    v = f"{f.enum.__name__}[{v}]"
+                elif f.kind is float:  # null and "Infinity" restored inline (as in unflatten)
+                    v = f"(v if (v := {v}).__class__ is float else F(v))"
+                out.append(v)
             return ", ".join(out)
 
         src = ("def inputs_of(d):\n    return (Tick(" + args("tick", Tick) + "), Measurement("
                + args("meas", Measurement) + "), Reference(" + args("ref", Reference) + "))\n")
         namespace: dict[str, Any] = {"Tick": Tick, "Measurement": Measurement,
-                                     "Reference": Reference, **_ENUMS}
+                                     "Reference": Reference, "F": to_float, **_ENUMS}
         exec(src, namespace)  # noqa: S102 - source built from dataclass field names only
         return namespace["inputs_of"]  # type: ignore[no-any-return]
 
