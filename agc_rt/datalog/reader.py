@@ -160,6 +160,7 @@ class LogScan:
         f, size = self._f, self.size
         off = len(MAGIC)
         try:
+            f.seek(off)  # (a look at the summary may have moved it)
             while True:
                 head = f.read(9)
                 if len(head) < 9:

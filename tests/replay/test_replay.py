@@ -106,6 +106,32 @@ def test_a_tampered_command_shows_only_at_its_cycle(tmp_path: Path) -> None:
     assert (c.cycles - c.raw_equal, c.first_mismatch_seq) == (1, 700)
 
 
+def test_a_diag_value_one_ulp_or_one_sign_bit_off_is_a_difference(tmp_path: Path) -> None:
+    """The fast comparison (packed bytes) sees the smallest changes: one ULP of u_i at seq 600,
+    and -0.0 for u_fric's 0.0 at seq 650 (equal as floats, not as bits); the commands stay equal."""
+    u_i = 6.7524276910729455  # the logged diag_u_i at seq 600
+    bad = rewrite(GOLDEN, tmp_path / "diag.mcap", patch={600: {"diag_u_i": math.nextafter(u_i, 9)},
+                                                        650: {"diag_u_fric": -0.0}})
+    c = replay([bad]).comparison
+    assert c.bit_exact and c.cycles == 1000 and c.diag_equal == 998
+
+
+def test_the_logged_metrics_are_those_of_the_logged_records() -> None:
+    """The replay's figures of the logged run (built from each cycle's parts on its fast path)
+    are the ones :func:`summarize` gives on the log's records decoded in full."""
+    from agc_rt.config import resolve
+    from agc_rt.cycle.metrics import summarize
+    from agc_rt.replay import _logged_metrics, iter_records, open_run
+
+    r = replay([GOLDEN])
+    run, cycles, _ = open_run([GOLDEN])
+    cycles.close()  # type: ignore[attr-defined]
+    acc = _logged_metrics(run)
+    want = summarize(iter_records([GOLDEN]), resolve(run.tree).metrics, acc.x_final)
+    assert r.log_metrics == want and want["cycles"] == 1000
+    assert want["compute_p50_us"] > 0 and want["max_abs_error_um"] > 0
+
+
 def test_another_gain_gives_a_comparison_summary(tmp_path: Path) -> None:
     summary, png = tmp_path / "s.json", tmp_path / "p.png"
     args = [str(GOLDEN), "--set", "controller.wc=20", "--summary", str(summary)]
