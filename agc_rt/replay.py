@@ -285,6 +285,13 @@ class LoggedSetpoint(SetpointReference):
     (hold the measured position), ``hold`` or move made again changes nothing the loop reads:
     the log holds the set-point they produced; only the move's timing is kept (``moving``)."""
 
+    def __init__(self, base: ReplayReference) -> None:
+        super().__init__(base)
+        self.feed = base.feed
+
+    def __call__(self, t: float) -> Reference:
+        return self.feed.ref  # type: ignore[return-value] - the segment is never set here
+
     def start(self, move: Move) -> None:
         self.move = move
 

@@ -60,6 +60,9 @@ _NO_COMMAND = Command(math.nan, enable=False)  #: "raw" of a cycle without a con
 _NAN = math.nan
 _READ, _REFERENCE, _CONTROLLER = Stage.READ, Stage.REFERENCE, Stage.CONTROLLER
 _SUPERVISOR, _WRITE = Stage.SUPERVISOR, Stage.WRITE
+# the members every cycle tests, read once: a member read through its Enum class costs ~0.2 us
+_ACTIVE, _STOPPING, _TRIPPED = State.ACTIVE, State.STOPPING, State.TRIPPED
+_OK, _TRIP = Verdict.OK, Verdict.TRIP
 
 
 @dataclass(frozen=True, slots=True)
@@ -250,7 +253,7 @@ class ControlLoop:
         if self._exit_after_stop and (state is State.CONFIGURED or (
                 state is State.TRIPPED and self._reaction_done())):
             return True  # the stop ramp is done (or a trip took over) and the drive is safe
-        if state is State.TRIPPED and not self.stay_tripped and self._reaction_done():
+        if state is _TRIPPED and not self.stay_tripped and self._reaction_done():
             result.stopped_by = "trip"
             return True
         if n_max is not None and tick.seq + 1 >= n_max:
@@ -278,16 +281,16 @@ class ControlLoop:
             t1 = perf()
             self.last_meas = meas
             state = self.lifecycle.state
-            if state is State.ACTIVE:
+            if state is _ACTIVE:
                 d = self._control(tick, meas)
-            elif state is State.STOPPING:
+            elif state is _STOPPING:
                 d = self._stopping(tick, meas)
             else:
                 d = self._idle(tick, meas)
             t2 = perf()
             self._stage = _WRITE
             self.hw.write(d.out, tick)
-            if d.verdict is Verdict.TRIP:
+            if d.verdict is _TRIP:
                 self._after_trip_write()
             elif d.stopped:
                 self._deactivate()
@@ -313,7 +316,7 @@ class ControlLoop:
                                                         self.last_applied, tick, self.counters,
                                                         ref.x)
         if finding is None:
-            out, verdict, reason = applied, Verdict.OK, ""
+            out, verdict, reason = applied, _OK, ""
             if self._controller_events is not None:
                 self._report_controller_events(self.ctrl_state, step.state)
             self.ctrl_state, self.last_applied = step.state, applied.omega
