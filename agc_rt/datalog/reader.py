@@ -20,8 +20,8 @@ from typing import Any, Collection, Iterator, NamedTuple
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import (Attachment, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header,
-                          Metadata, Schema, Statistics)
+from mcap.records import (Attachment, Channel, Chunk, DataEnd, Footer, Header, Metadata, Schema,
+                          Statistics)
 
 from agc_rt.datalog import schema
 from agc_rt.datalog.logfile import CYCLE_TOPIC, EPOCH_KEY, EVENT_TOPIC, FRAME_TOPIC
@@ -61,6 +61,43 @@ class ChunkInfo:
     messages: int
     start_ns: int
     end_ns: int
+
+
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end time, uncompressed size and crc, compression
+_U64 = struct.Struct("<Q")
+_INDEX_HEAD = struct.Struct("<QQQQI")  # start, end time, chunk offset, its length, offsets' length
+_INDEX_ENTRY = struct.Struct("<HQ")  # channel id, its message index's offset
+
+
+def _read_chunk(body: bytes) -> Chunk:
+    """A chunk record's body (what ``Chunk.read`` gives, without its stream per field).
+
+    :raises ValueError: it is shorter than its fields say (struct.error is one)."""
+    start, end, usize, crc, n = _CHUNK_HEAD.unpack_from(body)
+    pos = _CHUNK_HEAD.size + n
+    compression = body[_CHUNK_HEAD.size:pos].decode()
+    (length,) = _U64.unpack_from(body, pos)
+    data = body[pos + 8:pos + 8 + length]
+    if len(data) != length:
+        raise ValueError(f"the chunk's records run past its end ({len(data)} of {length} bytes)")
+    return Chunk(compression=compression, data=data, message_end_time=end,
+                 message_start_time=start, uncompressed_crc=crc, uncompressed_size=usize)
+
+
+class _IndexedChunk(NamedTuple):
+    offset: int  #: of the chunk record in the file
+    length: int  #: of the chunk record, with its opcode and length
+    channels: frozenset[int]  #: the channels with messages in it
+
+
+def _read_chunk_index(body: bytes) -> _IndexedChunk:
+    """What a chunk index record says the replay needs. :raises struct.error: too short."""
+    _, _, offset, length, n = _INDEX_HEAD.unpack_from(body)
+    pos = _INDEX_HEAD.size
+    if n % _INDEX_ENTRY.size or pos + n > len(body):
+        raise ValueError("damaged chunk index")
+    ids = frozenset(cid for cid, _ in _INDEX_ENTRY.iter_unpack(body[pos:pos + n]))
+    return _IndexedChunk(offset, length, ids)
 
 
 def _name(opcode: int) -> str:
@@ -104,6 +141,7 @@ class LogScan:
         self.end_offset = len(MAGIC)  #: where the last good record ended
         self._topics: frozenset[str] | None = None  #: the topics a pass is limited to
         self._wanted: set[int] = set()  #: their channel ids, as their channels are read
+        self._zstd: zstandard.ZstdDecompressor | None = None
 
     def close(self) -> None:
         """Release the file (a pass that was not read to its end keeps it open until then)."""
@@ -216,20 +254,20 @@ class LogScan:
         f = self._f
         try:
             for ci in index:
-                if self._wanted.isdisjoint(ci.message_index_offsets):
+                if self._wanted.isdisjoint(ci.channels):
                     continue
-                f.seek(ci.chunk_start_offset)
+                f.seek(ci.offset)
                 head = f.read(9)
                 opcode, length = _HEAD.unpack(head) if len(head) == 9 else (None, 0)
-                if opcode != Opcode.CHUNK or 9 + length != ci.chunk_length:  # with its head
-                    self._problem(ci.chunk_start_offset, "the summary's chunk index points at no "
-                                  "chunk: chunk skipped")
+                if opcode != Opcode.CHUNK or 9 + length != ci.length:  # with its head
+                    self._problem(ci.offset, "the summary's chunk index points at no chunk: "
+                                  "chunk skipped")
                     continue
-                yield from self._chunk(ci.chunk_start_offset, f.read(length), False)
+                yield from self._chunk(ci.offset, f.read(length), False)
         finally:
             f.close()
 
-    def _summary_chunks(self) -> list[ChunkIndex] | None:
+    def _summary_chunks(self) -> list[_IndexedChunk] | None:
         """The chunk indexes of the file's summary (its channels and schemas are read too), or
         None: no footer, no summary, or a summary that does not check (CRC, records)."""
         f, size = self._f, self.size
@@ -247,7 +285,7 @@ class LogScan:
         summary = f.read(footer_at - start)
         if crc and zlib.crc32(tail[:_FOOTER.size - 4], zlib.crc32(summary)) != crc:
             return None
-        out: list[ChunkIndex] = []
+        out: list[_IndexedChunk] = []
         pos = 0
         try:
             while pos < len(summary):
@@ -258,7 +296,7 @@ class LogScan:
                     return None
                 stream = ReadDataStream(io.BytesIO(body))
                 if opcode == Opcode.CHUNK_INDEX:
-                    out.append(ChunkIndex.read(stream))
+                    out.append(_read_chunk_index(body))
                 elif opcode == Opcode.CHANNEL:
                     c = Channel.read(stream)
                     self.channels[c.id] = c
@@ -267,7 +305,7 @@ class LogScan:
                     self.schemas[sc.id] = sc
         except Exception:  # noqa: BLE001 - a summary that does not parse is not used
             return None
-        return sorted(out, key=lambda ci: ci.chunk_start_offset) or None
+        return sorted(out) or None
 
     def _problem(self, offset: int, text: str, fatal: bool = False) -> None:
         self.problems.append(Problem(offset, text, fatal))
@@ -316,10 +354,11 @@ class LogScan:
 
     def _chunk(self, off: int, body: bytes, data_only: bool) -> Iterator[Any]:
         try:
-            chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+            chunk = _read_chunk(body)
             if chunk.compression == "zstd":
-                data = zstandard.ZstdDecompressor().decompress(
-                    chunk.data, max_output_size=chunk.uncompressed_size)
+                if self._zstd is None:
+                    self._zstd = zstandard.ZstdDecompressor()  # reused: one per chunk is slower
+                data = self._zstd.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
             elif chunk.compression == "lz4":
                 import lz4.frame  # an optional dependency of mcap
 
