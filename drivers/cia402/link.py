@@ -466,10 +466,11 @@ class CyclicLink:
             if not slot.fresh:
                 slot.missing += 1
                 self.stats.missing += 1
-                health |= slot.flags
-                a = t - slot.t_fresh
-                if a > age:
-                    age = a
+                if slot.flags:  # a TPDO of optional signals only (the roll speed) ages nothing
+                    health |= slot.flags
+                    a = t - slot.t_fresh
+                    if a > age:
+                        age = a
             elif slot.stamp > last:
                 last = slot.stamp
         if self.window_open and age == 0.0 and last > -math.inf:

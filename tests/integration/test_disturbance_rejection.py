@@ -266,3 +266,89 @@ def test_over_canopen_a_stopping_roll_switches_the_harmonic_part_off_with_an_eve
     assert 0.597 <= below <= 0.6  # 0.1 rad/s is reached 2.3 ms before the ramp's end
     assert notes == [(0.0, True), (round(below, 3), False)], notes
     assert all(r.diag["u_harm"] == 0.0 for r in memory.records if r.tick.t >= below)
+
+
+def _over_can(cfg: Any, on_first_cycle: Any = None) -> tuple[Any, Any, MemorySink]:
+    """``cfg`` over CANopen in lockstep (the CiA 402 driver, a SimulatedMill on the in-process
+    bus) through the real loop; ``on_first_cycle(mill)`` reaches into the mill once."""
+    from agc_rt.cycle.loop import ControlLoop
+    from agc_rt.cycle.timing import SteppedPacer
+    from drivers.cia402 import build_hardware
+
+    hw = build_hardware(cfg)
+    memory = MemorySink()
+
+    def on_tick(rec: Any) -> None:
+        if rec.tick.seq == 0 and on_first_cycle is not None:
+            on_first_cycle(hw.simulator)
+
+    loop = ControlLoop(hw, bringup.make_controller(cfg), bringup.make_reference(cfg), memory,
+                       SteppedPacer(cfg.loop.dt), cfg.limits, cfg.safety, on_tick=on_tick,
+                       controller_kind=cfg.kind("controller"))
+    return loop, loop.run(cfg.loop.duration), memory
+
+
+ROLL_FACTOR = 2.0 * math.pi / 60.0 / 1000.0  #: [rad/s] per 0.001 rpm, the scenario's scaling
+
+
+@pytest.mark.slow
+def test_over_canopen_a_roll_speed_scaled_10_percent_wrong_stays_bounded() -> None:
+    """A commissioning error on the wire: the roll speed's scaling in the layout 10 % high, so
+    every decoded speed is 1.1 times the plant's. The add-on's phasors slip and cannot lock; the
+    projection keeps each inside its disk (harm_max), nothing trips, and the error stays within
+    the bound of the in-process test of a wrong speed (3x the run without the harmonic part)."""
+    from agc_rt.cycle.metrics import summarize
+
+    _, ref, _ = run("eccentricity", "pid", OBSERVER, duration=2.0)
+    cfg = load([CONFIG_DIR / "controller" / "pid.yaml"],
+               ["controller.kind=pid", "loop.duration=2.0", "hardware.kind=cia402", OBSERVER,
+                HARMONIC, f"hardware.cia402.signals.roll_speed.factor={1.1 * ROLL_FACTOR!r}"],
+               "eccentricity")
+    loop, result, memory = _over_can(cfg)
+    assert result.trip is None and result.cycles == 2000
+    speed = cfg.plant.disturbance.roll_speed
+    ratios = [r.meas.roll_speed / speed(r.tick.t) for r in memory.records[1:]]
+    assert all(abs(q - 1.1) <= 1e-4 for q in ratios), (min(ratios), max(ratios))
+    assert all(r.diag["harm_active"] == 1.0 for r in memory.records)
+    c = loop.ctrl_state.c  # the fitted phasors at the end
+    assert len(c) == 5 and all(abs(ck) <= RejectionConfig().harm_max * (1 + 1e-12) for ck in c)
+    wrong = summarize(memory.records, cfg.metrics)["max_abs_error_um"]
+    print(f"BOUND eccentricity over CAN, roll speed 10 % high: max {wrong:.4g} um; in-process "
+          f"without the harmonic part {ref.summary['max_abs_error_um']:.4g} um")
+    assert wrong <= 3.0 * ref.summary["max_abs_error_um"]
+
+
+@pytest.mark.slow
+def test_over_canopen_a_missing_roll_speed_tpdo_switches_the_harmonic_part_off_and_on() -> None:
+    """The drive's TPDO2 (0x60E5:1, the roll speed alone) vanishes from the wire for 0.6-1.0 s:
+    the driver decodes no speed (NaN: the slot is not fresh), the add-on switches its harmonic
+    part off with an event at the first cycle without it and on again at the first cycle with
+    it; the rest of the drive's data keeps coming, so nothing is stale and nothing trips."""
+    cfg = load([], ["controller.kind=pid", "loop.duration=1.3", "hardware.kind=cia402",
+                    OBSERVER, HARMONIC], "eccentricity")
+    dropped: list[float] = []
+
+    def drop_tpdo2(mill: Any) -> None:
+        send = mill.transmit
+
+        def transmit(node: Any, kind: str, can_id: int, data: bytes) -> None:
+            if (kind == "tpdo" and node is not None and node.name == "drive"
+                    and can_id == 0x280 + node.node_id and 0.6 <= mill.now() < 1.0):
+                dropped.append(mill.now())
+                return  # the frame never reaches the bus
+            send(node, kind, can_id, data)
+
+        mill.transmit = transmit
+
+    _, result, memory = _over_can(cfg, drop_tpdo2)
+    assert result.trip is None and result.cycles == 1300
+    assert 390 <= len(dropped) <= 410  # one TPDO2 a SYNC for 0.4 s
+    gap = [r for r in memory.records if math.isnan(r.meas.roll_speed)]
+    t_off, t_on = gap[0].tick.t, gap[-1].tick.t + cfg.loop.dt
+    assert 0.599 <= t_off <= 0.602 and 0.999 <= t_on <= 1.002, (t_off, t_on)
+    assert len(gap) == round((t_on - t_off) / cfg.loop.dt)  # one gap, no stray NaN elsewhere
+    assert all(r.meas.health == 0 for r in memory.records[1:]), "the drive's other data is fresh"
+    notes = [(round(e.t, 3), e.message.endswith(" on")) for e in memory.events
+             if e.kind == "rejection"]
+    assert notes == [(0.0, True), (round(t_off, 3), False), (round(t_on, 3), True)], notes
+    assert all(r.diag["u_harm"] == 0.0 and r.diag["harm_active"] == 0.0 for r in gap)
