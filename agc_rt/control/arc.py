@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Literal, NamedTuple
 
 from agc_rt.control import lugre
-from agc_rt.control import estimator
+from agc_rt.control import estimator, harmonics
 from agc_rt.control.adaptation import clip, projected_step
 from agc_rt.control.filters import eso_gains
 from agc_rt.errors import ConfigError
@@ -49,7 +49,6 @@ from agc_rt.types import Command, Measurement, Reference
 _sqrt = math.sqrt
 _exp = math.exp
 _isfinite = math.isfinite
-_cos, _sin, _hypot = math.cos, math.sin, math.hypot
 _proj = projected_step
 _tuple_new = tuple.__new__  # a NamedTuple without its Python-level __new__: all fields given
 
@@ -294,6 +293,12 @@ class _ArcLaw:
         self._k2s1 = c.k2s1
         self._nk2s1 = -c.k2s1
         self._mk1 = m * k1
+        #: the harmonic regressor terms at the configured orders, straight-line code
+        #: (agc_rt.control.harmonics; docs/controllers.md 6.2); None without ``harmonics``
+        self._harmonic_force = self._harmonic_adapt = None
+        if c.harmonics:
+            self._harmonic_force = harmonics.arc_force(c.harmonics, c.roll_speed_min)
+            self._harmonic_adapt = harmonics.arc_adapt(c.harmonics, c.gamma_h, c.h_max)
         self.update = self._make_update()  # type: ignore[method-assign]
         if c.harmonics:  # only then does the loop ask for events (interfaces.ReportsEvents)
             self.events = self._events
@@ -579,44 +584,6 @@ class _ArcLaw:
             return _tuple_new(Step, (new, _command(u), diag))
 
         return update
-
-    # -- harmonic regressor terms (only with ``harmonics``; docs/controllers.md 6.2) -------------
-    def _harmonic_force(self, phi: float, hc: tuple[complex, ...], roll_speed: float,
-                        dt: float) -> tuple[float, list[tuple[float, float]] | None, float]:
-        """(angle, the phasors e^{j r_k phi} as (cos, sin), or None when the roll speed is not
-        usable, the modelled periodic force sum Re(c_k e^{j r_k phi}) [N])."""
-        if not (_isfinite(roll_speed) and roll_speed >= self.config.roll_speed_min):
-            return phi, None, 0.0
-        phi += roll_speed * dt
-        rots = []
-        f = 0.0
-        for r, c in zip(self.config.harmonics, hc):  # real arithmetic: ~2x cheaper than complex
-            ang = r * phi
-            co, si = _cos(ang), _sin(ang)
-            rots.append((co, si))
-            f += c.real * co - c.imag * si
-        return phi, rots, f
-
-    def _harmonic_adapt(self, hc: tuple[complex, ...], rots: list[tuple[float, float]],
-                        cc: float, dt: float, roll_speed: float) -> tuple[tuple[complex, ...], float]:
-        """One projected step of c_k' = -gamma_h c e^{-j r_k phi} (the gradient of the force model
-        Re(c e^{j theta}) times the adaptation signal, as for dn), kept in |c_k| <= h_max; and the
-        computable part of the model's rate, Re(c_k' e^{j theta}) + Re(j r_k w c_k e^{j theta}),
-        in real arithmetic."""
-        g = -self.config.gamma_h * cc * dt
-        h_max = self.config.h_max
-        out = []
-        rate = 0.0
-        for ck, (co, si), r in zip(hc, rots, self.config.harmonics):
-            cr, ci = ck.real, ck.imag
-            nr, ni = cr + g * co, ci - g * si
-            a = _hypot(nr, ni)
-            if a > h_max:  # projection onto the disk: keeps the phasor bounded whatever happens
-                a = h_max / a
-                nr, ni = nr * a, ni * a
-            rate += ((nr - cr) * co - (ni - ci) * si) / dt - r * roll_speed * (cr * si + ci * co)
-            out.append(complex(nr, ni))
-        return tuple(out), rate
 
     def _events(self, old: ArcState, new: ArcState) -> list[tuple[str, str]]:
         """The harmonic terms switching on or off (``interfaces.ReportsEvents``)."""

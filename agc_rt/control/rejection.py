@@ -40,13 +40,13 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple
 
+from agc_rt.control import harmonics
 from agc_rt.errors import ConfigError
 from agc_rt.interfaces import Step
 from agc_rt.model import CylinderParams
 from agc_rt.types import Command, Measurement, Reference
 
 _isfinite = math.isfinite
-_hypot = math.hypot
 _ON_VALVE = 0.0  #: [Pa] chamber 2 at or below the accumulator pressure is on its check valve
 
 #: diag keys the wrapper adds to its controller's
@@ -141,6 +141,13 @@ class Rejecting:
         if config.harmonic and not config.harmonics:
             raise ConfigError("controller.rejection.harmonics: the harmonic compensation needs the "
                               "components' turns per work-roll turn (the stand's geometry)")
+        #: the harmonic part at the configured orders, straight-line code (control.harmonics):
+        #: ``views(w_roll)`` and the fit (None without orders)
+        self._views = self._fit = None
+        if self._orders:
+            c = config
+            self._views = harmonics.addon_views(self._orders, c.obs_omega, c.harm_lead)
+            self._fit = harmonics.addon_fit(self._orders, 2.0 * c.harm_rate, c.harm_max)
         self.update = self._make_update()  # type: ignore[method-assign]
 
     def _f_raw(self, meas: Measurement) -> float:
@@ -189,23 +196,13 @@ class Rejecting:
         obs_lead, db, obs_gain, observer = cfg.obs_lead, cfg.obs_deadband, cfg.obs_gain, \
             cfg.observer
         orders = self._orders
-        two_rate, hmax, lead_t = 2.0 * cfg.harm_rate, cfg.harm_max, cfg.harm_lead
         w_min, w_max = cfg.roll_speed_min, cfg.roll_speed_max
         has_orders = bool(orders)
         nan_fields = dict.fromkeys(REJECTION_FIELDS, math.nan)
-        cos, sin, exp = math.cos, math.sin, math.exp
+        exp = math.exp
         tnew = tuple.__new__
 
-        def views(w_roll: float) -> tuple[tuple[float, float, float, float], ...]:
-            """Per component: wk, Z = lead/Q(j wk) = e^{j wk tau} (1 + j wk/w_o)^2, |1/Q|."""
-            out = []
-            for ratio in orders:
-                wk = ratio * w_roll
-                A = wk / w_o
-                qr, qi = 1.0 - A * A, 2.0 * A  # 1/Q(j wk): the observer's view undone
-                cl, sl = cos(wk * lead_t), sin(wk * lead_t)
-                out.append((wk, qr * cl - qi * sl, qr * sl + qi * cl, 1.0 + A * A))
-            return tuple(out)
+        views, fit = self._views, self._fit
 
         cache: list[Any] = [math.nan, ()]
 
@@ -252,36 +249,10 @@ class Rejecting:
                 # in real arithmetic (the readable form's complex algebra, ~3x dearer):
                 # rot = e^{j r phi} = co + j si, P = c rot, 1/Q(j wk) = (1 + j wk/w_o)^2, lead
                 # e^{j wk tau}, Re(j wk P) = -wk Im P, Re(j wk P lead/Q) = -wk Im(P Z)
-                phi = phi + w_roll * dt
-                y = bias
-                rots = []
-                for ratio, c in zip(orders, cs):
-                    ang = ratio * phi
-                    co, si = cos(ang), sin(ang)
-                    rots.append((co, si))
-                    y += c.real * co - c.imag * si
-                err = f_d - y
-                g = two_rate * dt
-                bias += 0.5 * g * err
-                ge = g * err
                 if w_roll != cache[0]:  # a pure function of the roll speed: one-entry memo
                     cache[0], cache[1] = w_roll, views(w_roll)
-                new_c = []
-                for c, (co, si), (wk, zr, zi, gain) in zip(cs, rots, cache[1]):
-                    cr, ci = c.real + ge * co, c.imag - ge * si
-                    a = _hypot(cr, ci)
-                    if a > hmax:  # projection onto the disk |c| <= harm_max
-                        s = hmax / a
-                        cr, ci = cr * s, ci * s
-                        a = _hypot(cr, ci)  # hmax (NaN after an infinite step)
-                    new_c.append(complex(cr, ci))
-                    pr, pi = cr * co - ci * si, cr * si + ci * co
-                    h_rate_q -= wk * pi
-                    h_rate -= wk * (pr * zi + pi * zr)
-                    a *= gain  # |c / Q|
-                    if a > amp:
-                        amp = a
-                cs = tuple(new_c)
+                phi, cs, bias, h_rate_q, h_rate, amp = fit(phi, cs, bias, w_roll, dt, f_d,
+                                                           cache[1])
             # the rate, led by the loop's delay, through the flow equation
             rate = r + obs_lead * r_dot - h_rate_q
             rate -= db if rate > db else -db if rate < -db else rate  # the part beyond it

@@ -1,0 +1,144 @@
+"""Straight-line code for the harmonic terms at the configured roll orders.
+
+ARC's regressor harmonics (``controller.harmonics``, docs/controllers.md 6.2) and the rejection
+add-on's harmonic fit (``controller.rejection``) each do, per order, a handful of float operations
+and two or three math calls. Written as a loop over the orders, CPython spends most of the time on
+the loop itself: ``zip``, tuple packing and unpacking, list appends. The functions here are
+generated for one tuple of orders, with the orders as literals and every per-order step written
+out, and do the loop form's operations in its order, so each result is the same to the last bit
+(tests/unit/control/test_harmonics.py holds them against the loop forms, frozen in
+tests/unit/control/harmonics_reference.py).
+
+The phasors ``e^{j r phi}`` are taken from cos and sin of the angle each cycle, not advanced by a
+recursion (one complex multiply per order): in CPython a math call costs about what the multiply
+costs, the recursion would need re-normalising, and it would change every logged value.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Sequence
+
+_NAMESPACE = {"_cos": math.cos, "_sin": math.sin, "_hypot": math.hypot,
+              "_isfinite": math.isfinite}
+
+
+def _build(name: str, lines: list[str], **constants: float) -> Callable[..., Any]:
+    namespace: dict[str, Any] = {**_NAMESPACE, **constants}
+    exec("\n".join(lines) + "\n", namespace)  # noqa: S102 - source built from float literals
+    return namespace[name]  # type: ignore[no-any-return]
+
+
+def _names(prefix: str, n: int) -> str:
+    return "".join(f"{prefix}{k}, " for k in range(n))
+
+
+def arc_force(orders: Sequence[float], roll_speed_min: float) -> Callable[..., Any]:
+    """``(phi, hc, roll_speed, dt) -> (phi, rots, f)``: the angle advanced by the roll speed, the
+    phasors ``(cos, sin)`` of each order as one flat tuple (None when the roll speed is not
+    usable), and the modelled periodic force ``sum Re(c_k e^{j r_k phi})`` [N]."""
+    n = len(orders)
+    src = ["def arc_force(phi, hc, roll_speed, dt):",
+           "    if not (_isfinite(roll_speed) and roll_speed >= W_MIN):",
+           "        return phi, None, 0.0",
+           "    phi += roll_speed * dt",
+           f"    ({_names('c', n)}) = hc",
+           "    f = 0.0"]
+    for k, r in enumerate(orders):
+        src += [f"    ang = {float(r)!r} * phi",
+                f"    co{k} = _cos(ang)",
+                f"    si{k} = _sin(ang)",
+                f"    f += c{k}.real * co{k} - c{k}.imag * si{k}"]
+    src.append(f"    return phi, ({''.join(f'co{k}, si{k}, ' for k in range(n))}), f")
+    return _build("arc_force", src, W_MIN=float(roll_speed_min))
+
+
+def arc_adapt(orders: Sequence[float], gamma_h: float, h_max: float) -> Callable[..., Any]:
+    """``(hc, rots, cc, dt, roll_speed) -> (hc, rate)``: one projected step of
+    ``c_k' = -gamma_h c e^{-j r_k phi}``, each phasor kept in ``|c_k| <= h_max``, and the model's
+    computable rate ``Re(c_k' e^{j theta}) + Re(j r_k w c_k e^{j theta})``."""
+    n = len(orders)
+    src = ["def arc_adapt(hc, rots, cc, dt, roll_speed):",
+           "    g = NEG_GAMMA * cc * dt",
+           f"    ({_names('c', n)}) = hc",
+           f"    ({''.join(f'co{k}, si{k}, ' for k in range(n))}) = rots",
+           "    rate = 0.0"]
+    for k, r in enumerate(orders):
+        src += [f"    cr = c{k}.real",
+                f"    ci = c{k}.imag",
+                f"    nr = cr + g * co{k}",
+                f"    ni = ci - g * si{k}",
+                "    a = _hypot(nr, ni)",
+                "    if a > H_MAX:  # projection onto the disk",
+                "        a = H_MAX / a",
+                "        nr = nr * a",
+                "        ni = ni * a",
+                f"    rate += ((nr - cr) * co{k} - (ni - ci) * si{k}) / dt - {float(r)!r} * "
+                f"roll_speed * (cr * si{k} + ci * co{k})",
+                f"    n{k} = complex(nr, ni)"]
+    src.append(f"    return ({_names('n', n)}), rate")
+    return _build("arc_adapt", src, NEG_GAMMA=-float(gamma_h), H_MAX=float(h_max))
+
+
+def addon_views(orders: Sequence[float], w_o: float, lead: float) -> Callable[..., Any]:
+    """``w_roll -> views``: per order, as one flat tuple, ``wk``, ``Z = e^{j wk lead} / Q(j wk)``
+    (real, imaginary) with ``1/Q(j wk) = (1 + j wk/w_o)^2``, and ``|1/Q|``."""
+    src = ["def addon_views(w_roll):"]
+    for k, r in enumerate(orders):
+        src += [f"    wk{k} = {float(r)!r} * w_roll",
+                f"    A = wk{k} / W_O",
+                "    qr = 1.0 - A * A",
+                "    qi = 2.0 * A",
+                f"    cl = _cos(wk{k} * LEAD)",
+                f"    sl = _sin(wk{k} * LEAD)",
+                f"    zr{k} = qr * cl - qi * sl",
+                f"    zi{k} = qr * sl + qi * cl",
+                f"    g{k} = 1.0 + A * A"]
+    src.append(f"    return ({''.join(f'wk{k}, zr{k}, zi{k}, g{k}, ' for k in range(len(orders)))})")
+    return _build("addon_views", src, W_O=float(w_o), LEAD=float(lead))
+
+
+def addon_fit(orders: Sequence[float], two_rate: float, h_max: float) -> Callable[..., Any]:
+    """``(phi, cs, bias, w_roll, dt, f_d, views) -> (phi, cs, bias, h_rate_q, h_rate, amp)``:
+    the add-on's LMS fit of the force estimate ``f_d`` by ``bias + sum Re(c_k e^{j r_k phi})``
+    with each phasor projected onto ``|c_k| <= h_max``; the rate of the fitted components as the
+    observer sees them (``h_rate_q``) and as the plant feels them, led (``h_rate``), and the
+    largest fitted amplitude ``|c_k / Q|`` (``views``: :func:`addon_views` of the roll speed)."""
+    n = len(orders)
+    src = ["def addon_fit(phi, cs, bias, w_roll, dt, f_d, views):",
+           "    phi = phi + w_roll * dt",
+           f"    ({_names('c', n)}) = cs",
+           "    y = bias"]
+    for k, r in enumerate(orders):
+        src += [f"    ang = {float(r)!r} * phi",
+                f"    co{k} = _cos(ang)",
+                f"    si{k} = _sin(ang)",
+                f"    y += c{k}.real * co{k} - c{k}.imag * si{k}"]
+    src += ["    err = f_d - y",
+            "    g = TWO_RATE * dt",
+            "    bias += 0.5 * g * err",
+            "    ge = g * err",
+            f"    ({''.join(f'wk{k}, zr{k}, zi{k}, g{k}, ' for k in range(n))}) = views",
+            "    h_rate_q = h_rate = amp = 0.0"]
+    for k in range(n):
+        src += [f"    cr = c{k}.real + ge * co{k}",
+                f"    ci = c{k}.imag - ge * si{k}",
+                "    a = _hypot(cr, ci)",
+                "    if a > H_MAX:  # projection onto the disk",
+                "        s = H_MAX / a",
+                "        cr = cr * s",
+                "        ci = ci * s",
+                "        a = _hypot(cr, ci)",
+                f"    n{k} = complex(cr, ci)",
+                f"    pr = cr * co{k} - ci * si{k}",
+                f"    pi = cr * si{k} + ci * co{k}",
+                f"    h_rate_q -= wk{k} * pi",
+                f"    h_rate -= wk{k} * (pr * zi{k} + pi * zr{k})",
+                f"    a *= g{k}",
+                "    if a > amp:",
+                "        amp = a"]
+    src.append(f"    return phi, ({_names('n', n)}), bias, h_rate_q, h_rate, amp")
+    return _build("addon_fit", src, TWO_RATE=float(two_rate), H_MAX=float(h_max))
+
+
+__all__ = ["arc_force", "arc_adapt", "addon_views", "addon_fit"]
