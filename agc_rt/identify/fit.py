@@ -210,7 +210,7 @@ def stribeck(v: np.ndarray, Fc: float, Fs: float, vs: float, s2: float, delta: f
 #: a sweep level's motor speed RMS about its mean above both of these is a loop limit cycle
 #: (the speed's noise at a level is ~0.3 rad/s)
 SWING_MIN = 1.0  #: [rad/s]
-SWING_REL = 0.15  #: [-] of the level's mean speed
+SWING_REL = 0.15  #: [-] as piston velocity (x Dp / A1), of the level's velocity
 
 
 def level_points(log: ExperimentLog) -> tuple[np.ndarray, int]:
@@ -220,10 +220,12 @@ def level_points(log: ExperimentLog) -> tuple[np.ndarray, int]:
     reversal) is not used; the level's velocity is its displacement over the rest divided by the
     time (the position averaged over 11 samples at both ends); a level whose velocity is off the
     commanded one by more than 3 %, or with a cycle not under control, is dropped (stick-slip,
-    lost track); so is a level whose motor speed swings (RMS about its mean above 1 rad/s and
-    15 % of the mean): a limit cycle of the tracking loop (measured: ~45 Hz on the steep drop of
-    a low-vs curve), over which the mean force is not the steady curve's (off by 7-8 standard
-    errors on one plant, docs/commissioning.md 5.1).
+    lost track); so is a level whose motor speed swings (RMS about its mean above 1 rad/s and,
+    as piston velocity Dp/A1 x RMS, above 15 % of the level's velocity): a limit cycle of the
+    tracking loop (measured: 17-48 Hz on the steep drop of low-vs curves), over which the mean
+    force is not the steady curve's (off by up to 9 standard errors, docs/commissioning.md 5.1).
+    The swing is compared with the velocity, not the mean speed: in preset R the pump's mean
+    speed while retracting is mostly the flow it pushes against the accumulator.
     """
     F = log.force
     pts, dropped = [], 0
@@ -243,7 +245,7 @@ def level_points(log: ExperimentLog) -> tuple[np.ndarray, int]:
             continue
         w = log.w[a:j]
         swing = float(w.std())
-        if swing > SWING_MIN and swing > SWING_REL * abs(float(w.mean())):
+        if swing > SWING_MIN and swing * log.known["Dp"] / log.known["A1"] > SWING_REL * abs(v):
             dropped += 1
             continue
         f = F[a:j]

@@ -159,6 +159,7 @@ def test_a_sweep_level_on_which_the_loop_oscillates_is_dropped() -> None:
         w = (w_mean + rng.normal(0.0, 0.3, len(t))
              + swing * w_mean * math.sqrt(2.0) * np.sin(2.0 * math.pi * 45.0 * t))
         log = SimpleNamespace(t=t, x=0.08 + v * t, ok=np.ones(len(t), bool), w=w,
+                              known={"A1": 0.0616, "Dp": 16e-6 / (2.0 * math.pi)},
                               force=rng.normal(2e4, 750.0, len(t)),
                               program=SimpleNamespace(segments=[
                                   Segment(0.0, T, 0.08, v, tag="level", skip=0.1)]))
