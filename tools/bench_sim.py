@@ -57,6 +57,7 @@ def burst_us(ctrl: Any, inputs: list[tuple[Any, Any, float]], bursts: int) -> fl
 def arc_before_after(args: argparse.Namespace) -> None:
     from agc_rt import replay as replay_mod
     from tests.unit.control.arc_reference import reference_of
+    from tests.unit.control.harmonics_reference import addon_with_loop_forms, arc_with_loop_forms
     from tests.unit.control.rejection_reference import reference_of as rejection_reference_of
 
     def closed_loop(kind: str, extra: Sequence[str] = ()) -> tuple[Any, list[Any]]:
@@ -79,10 +80,16 @@ def arc_before_after(args: argparse.Namespace) -> None:
     # and ARC's own regressor form of the harmonics (controller.harmonics)
     rej_old = rejection_reference_of(rej)
     regr, regr_in = closed_loop("arc_lugre", ("controller.harmonics=[0.5625,1.125,1.0,2.0,3.0]",))
+    # ... and both with the harmonic terms as loops over the orders, as they were before the
+    # generated straight-line code (tests/unit/control/harmonics_reference.py)
+    rej_loops = addon_with_loop_forms(rej)
+    regr_loops = arc_with_loop_forms(regr)
     args.scenario = scenario
     forms = {"ARC before": (old, arc_in), "ARC after": (arc, arc_in), "PID": (pid, pid_in),
              "ARC after + rejection as it was (eccentricity)": (rej_old, rej_in),
+             "ARC after + rejection, its fit as loops (eccentricity)": (rej_loops, rej_in),
              "ARC after + rejection (eccentricity)": (rej, rej_in),
+             "ARC after + regressor harmonics as loops (eccentricity)": (regr_loops, regr_in),
              "ARC after + regressor harmonics (eccentricity)": (regr, regr_in)}
     us: dict[str, list[float]] = {name: [] for name in forms}
     for _ in range(args.bursts // 10):  # interleaved, so all of them see the same host
@@ -106,6 +113,8 @@ def arc_before_after(args: argparse.Namespace) -> None:
         speeds: dict[str, list[tuple[float, float]]] = {"ARC before": [], "ARC after": [],
                                                          "PID": []}
         try:
+            parts = {"ARC after": replay_parts(logs["arc_lugre"], args.repeat),
+                     "PID": replay_parts(logs["pid"], args.repeat)}
             for _ in range(args.repeat):
                 for name, log in (("ARC before", logs["arc_lugre"]),
                                   ("ARC after", logs["arc_lugre"]), ("PID", logs["pid"])):
@@ -120,12 +129,58 @@ def arc_before_after(args: argparse.Namespace) -> None:
         finally:
             bringup.make_controller = real_make  # type: ignore[assignment]
     pid_wall, pid_cpu = (max(v[i] for v in speeds["PID"]) for i in (0, 1))
+    names = list(parts)
+    table(f"the replay's cost per cycle in us, each part alone (best of {args.repeat}); the loop, "
+          f"supervisor, comparison and metrics are the rest of the whole replay's loop",
+          ("part", *names), [(part, *(f"{parts[n][part]:.2f}" for n in names))
+                             for part in parts[names[0]]])
     table(f"replay of a {args.seconds:g} s lockstep log of {args.scenario} (each bit for bit), best "
           f"of {args.repeat}; CPU: log seconds per CPU second of the whole replay() call",
           ("replay", "x real time (wall)", "vs PID", "x real time (CPU)", "vs PID"),
           [(name, f"{max(w for w, _ in v):.1f}", f"{max(w for w, _ in v) / pid_wall:.2f}",
             f"{max(c for _, c in v):.1f}", f"{max(c for _, c in v) / pid_cpu:.2f}")
            for name, v in speeds.items()])
+
+
+def replay_parts(log: Path, repeat: int) -> dict[str, float]:
+    """[us per cycle] the replay of ``log`` in parts, each timed alone (best of ``repeat``)."""
+    from agc_rt.datalog.logfile import CYCLE_TOPIC
+    from agc_rt.datalog.reader import LogScan
+    from agc_rt.replay import logged_events, open_payloads, replay, replay_config
+
+    run, payloads, _ = open_payloads([log])
+    data = list(payloads)
+    n, codec = len(data), run.codec
+    dicts = [codec.loads(d) for d in data]
+    inputs = [codec.inputs_of(d) for d in dicts]
+    ctrl = bringup.make_controller(replay_config(run.tree))
+
+    def controller_alone() -> None:
+        state = ctrl.reset(inputs[0][1], inputs[0][2])
+        for tick, meas, ref in inputs:
+            state = ctrl.update(state, meas, ref, tick.dt).state
+
+    def best(fn: Any) -> float:
+        out = math.inf
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            fn()
+            out = min(out, time.perf_counter() - t0)
+        return out / n * 1e6
+
+    out = {"events (summary's chunk index)": best(lambda: logged_events([log])),
+           "read the cycle messages": best(lambda: sum(1 for _ in LogScan(log).payloads(
+               CYCLE_TOPIC))),
+           "JSON decode": best(lambda: [codec.loads(d) for d in data]),
+           "the loop's inputs (Tick, Measurement, Reference)": best(
+               lambda: [codec.inputs_of(d) for d in dicts]),
+           "controller update": best(controller_alone)}
+    whole = min(replay([log]).elapsed_s for _ in range(repeat)) / n * 1e6
+    loop = whole - sum(v for k, v in out.items() if not k.startswith("events"))
+    out["loop, limits, supervisor, comparison, metrics (the rest)"] = loop
+    out["whole replay loop"] = whole
+    out["x real time"] = 1e3 / whole  # a 1 ms period
+    return out
 
 
 def table(title: str, header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:

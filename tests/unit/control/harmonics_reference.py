@@ -90,3 +90,34 @@ def addon_fit(orders: Sequence[float], two_rate: float, hmax: float, phi: float,
         if a > amp:
             amp = a
     return phi, tuple(new_c), bias, h_rate_q, h_rate, amp
+
+
+def _flat(rots: Any) -> Any:
+    return None if rots is None else tuple(x for pair in rots for x in pair)
+
+
+def arc_with_loop_forms(ctrl: Any) -> Any:
+    """An ARC controller of ``ctrl``'s class and config whose harmonic regressor terms are the
+    loop forms above (the update as it was before the generated code)."""
+    twin = type(ctrl)(ctrl.config, ctrl.model, ctrl.dt)
+    c = ctrl.config
+
+    def force(phi: float, hc: Any, w: float, dt: float) -> Any:
+        phi, rots, f = arc_force(c.harmonics, c.roll_speed_min, phi, hc, w, dt)
+        return phi, _flat(rots), f
+
+    twin._harmonic_force = force
+    twin._harmonic_adapt = lambda hc, rots, cc, dt, w: arc_adapt(
+        c.harmonics, c.gamma_h, c.h_max, hc, list(zip(rots[::2], rots[1::2])), cc, dt, w)
+    twin.update = twin._make_update()
+    return twin
+
+
+def addon_with_loop_forms(ctrl: Any) -> Any:
+    """The same add-on (and inner controller) with the loop form of its harmonic fit."""
+    twin = type(ctrl)(ctrl.inner, ctrl.config, ctrl.model, ctrl.dt)
+    c, orders = ctrl.config, ctrl.config.harmonics
+    twin._views = lambda w: addon_views(orders, c.obs_omega, c.harm_lead, w)
+    twin._fit = lambda *a: addon_fit(orders, 2.0 * c.harm_rate, c.harm_max, *a)
+    twin.update = twin._make_update()
+    return twin

@@ -90,23 +90,6 @@ def _same(a: float, b: float) -> bool:
     return struct.pack("<d", a) == struct.pack("<d", b) or (a != a and b != b)
 
 
-def _loop_forms(ctrl: Any) -> Any:
-    """The same controller class and config with the loop forms of the harmonic terms."""
-    twin = type(ctrl)(ctrl.config, ctrl.model, ctrl.dt)
-    c = ctrl.config
-    twin._harmonic_force = lambda phi, hc, w, dt: _pairs(ref.arc_force(
-        c.harmonics, c.roll_speed_min, phi, hc, w, dt))
-    twin._harmonic_adapt = lambda hc, rots, cc, dt, w: ref.arc_adapt(
-        c.harmonics, c.gamma_h, c.h_max, hc, list(zip(rots[::2], rots[1::2])), cc, dt, w)
-    twin.update = twin._make_update()
-    return twin
-
-
-def _pairs(out: Any) -> Any:
-    phi, rots, f = out
-    return phi, flat(rots), f
-
-
 def test_arc_closed_loop_on_eccentricity_matches_the_loop_form_bit_for_bit(
         monkeypatch: pytest.MonkeyPatch) -> None:
     cfg = load([], ["controller.kind=arc_lugre", "loop.duration=0.4", "hardware.kind=sim",
@@ -116,7 +99,7 @@ def test_arc_closed_loop_on_eccentricity_matches_the_loop_form_bit_for_bit(
 
     def make(c: Any) -> Any:
         fast = real(c)
-        twins.append(Twin(fast, _loop_forms(fast), _differences))
+        twins.append(Twin(fast, ref.arc_with_loop_forms(fast), _differences))
         return twins[-1]
 
     monkeypatch.setattr(bringup, "make_controller", make)
@@ -132,16 +115,6 @@ def _differences(fast: Step[Any], slow: Step[Any]) -> list[str]:
     if bits(fast.state.hc) != bits(slow.state.hc):
         out.append(f"hc {fast.state.hc} vs {slow.state.hc}")
     return out
-
-
-def _addon_loop_forms(ctrl: Any) -> Any:
-    """The same add-on (and inner controller) with the loop forms of its harmonic fit."""
-    twin = type(ctrl)(ctrl.inner, ctrl.config, ctrl.model, ctrl.dt)
-    c, orders = ctrl.config, ctrl.config.harmonics
-    twin._views = lambda w: ref.addon_views(orders, c.obs_omega, c.harm_lead, w)
-    twin._fit = lambda *a: ref.addon_fit(orders, 2.0 * c.harm_rate, c.harm_max, *a)
-    twin.update = twin._make_update()
-    return twin
 
 
 def _addon_differences(fast: Step[Any], slow: Step[Any]) -> list[str]:
@@ -162,7 +135,7 @@ def test_addon_closed_loop_on_eccentricity_matches_the_loop_form_bit_for_bit(
 
     def make(c: Any) -> Any:
         fast = real(c)
-        twins.append(Twin(fast, _addon_loop_forms(fast), _addon_differences))
+        twins.append(Twin(fast, ref.addon_with_loop_forms(fast), _addon_differences))
         return twins[-1]
 
     monkeypatch.setattr(bringup, "make_controller", make)
