@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import dataclasses
+import gc
 import math
 import re
 import struct
@@ -633,7 +634,8 @@ def _replay(run: LoggedRun, cycles: Iterator[bytes], notes: list[str],
         loop.on_tick = _apply_changes(loop, RuntimeParams(loop, cfg) if same else None,
                                       changes, actions, notes)
     t0 = time.perf_counter()
-    result = loop.run(None)  # closes the sink: the last block is compared
+    with _young_garbage_only():
+        result = loop.run(None)  # closes the sink: the last block is compared
     elapsed = time.perf_counter() - t0
     last = feed.tick
     duration = (last.t + last.dt) if last is not None else 0.0
@@ -788,6 +790,22 @@ def _apply_changes(loop: ControlLoop, params: RuntimeParams | None,
                              f"again: {err}")
 
     return on_tick
+
+
+@contextlib.contextmanager
+def _young_garbage_only() -> Iterator[None]:
+    """The objects that exist before the loop (config, modules, the metrics' tables) frozen out of
+    the collector's passes while it runs: every cycle makes and drops dozens of objects, and each
+    older-generation pass would walk all of those again (about 15 % of an ARC replay). Only when
+    nothing is frozen yet (the daemon freezes its own at start, and keeps them frozen)."""
+    mine = gc.get_freeze_count() == 0
+    if mine:
+        gc.freeze()
+    try:
+        yield
+    finally:
+        if mine:
+            gc.unfreeze()
 
 
 def _count(it: Iterator[Any]) -> int:
