@@ -168,12 +168,17 @@ def replay_parts(log: Path, repeat: int) -> dict[str, float]:
             out = min(out, time.perf_counter() - t0)
         return out / n * 1e6
 
+    def each(fn: Any, items: list[Any]) -> Any:
+        def run() -> None:
+            for item in items:  # each result dropped at once, as in the replay
+                fn(item)
+        return run
+
     out = {"events (summary's chunk index)": best(lambda: logged_events([log])),
            "read the cycle messages": best(lambda: sum(1 for _ in LogScan(log).payloads(
                CYCLE_TOPIC))),
-           "JSON decode": best(lambda: [codec.loads(d) for d in data]),
-           "the loop's inputs (Tick, Measurement, Reference)": best(
-               lambda: [codec.inputs_of(d) for d in dicts]),
+           "JSON decode": best(each(codec.loads, data)),
+           "the loop's inputs (Tick, Measurement, Reference)": best(each(codec.inputs_of, dicts)),
            "controller update": best(controller_alone)}
     whole = min(replay([log]).elapsed_s for _ in range(repeat)) / n * 1e6
     loop = whole - sum(v for k, v in out.items() if not k.startswith("events"))
