@@ -132,7 +132,11 @@ class TeeSink:
 
     def frame_tap(self) -> FrameTap | None:
         """The hardware's frame tap: None when no sink records frames (the driver then does no
-        per-frame bookkeeping for the record)."""
+        per-frame bookkeeping for the record); an in-memory sink's own ``put_frame`` when it is
+        the only one (a lockstep run's: several frames a cycle; a file sink rebinds its
+        ``put_frame`` when it closes, so it is always called through the tee)."""
+        if len(self.frame_sinks) == 1 and isinstance(self.frame_sinks[0], MemorySink):
+            return self.frame_sinks[0].put_frame
         return self.put_frame if self.frame_sinks else None
 
     def close(self) -> None:

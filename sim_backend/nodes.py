@@ -82,15 +82,17 @@ def clamp_int(value: float, fmt: str) -> int:
 
 
 def _clamp_to(fmt: str) -> Callable[[float], int]:
-    """``clamp_int(value, fmt)`` with the range bound once (several calls per SYNC): floor
-    raises on NaN and infinity, the rare cases, which then take clamp_int's answer."""
+    """``clamp_int(value, fmt)`` with the range bound once (several calls per SYNC); floor
+    raises on infinity, the rare case."""
     lo, hi = _INT_RANGE[fmt]
 
     def clamp(value: float) -> int:
+        if value != value:
+            return 0  # NaN (e.g. no roll speed): common enough not to go through the exception
         try:
             r = _floor(value + 0.5)
-        except (ValueError, OverflowError):
-            return clamp_int(value, fmt)
+        except OverflowError:
+            return hi if value > 0 else lo
         return lo if r < lo else (hi if r > hi else r)
     return clamp
 
