@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -243,6 +244,18 @@ def run(cfg: AppConfig, *, sinks: list[CycleSink] | None = None, log_path: Path 
 
 
 def run_lockstep(cfg: AppConfig, *, sinks: list[CycleSink] | None = None) -> RunOutcome:
-    """Run ``cfg`` in virtual time with an in-memory sink (tools, tests, tuning)."""
+    """Run ``cfg`` in virtual time with an in-memory sink (tools, tests, tuning).
+
+    The objects that exist before the run are frozen for the cyclic garbage collector during
+    it (``gc.freeze``; unfrozen after): the run keeps every record, so the collector's full
+    passes come every few thousand cycles, and each would otherwise walk the whole process
+    (modules, object dictionaries, earlier runs' results) again. Objects made during the run
+    are collected as usual."""
     lockstep = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, clock="lockstep"))
-    return run(lockstep, sinks=[MemorySink(), *(sinks or [])])
+    caller_froze = gc.get_freeze_count() > 0  # (then the caller's policy stays as it was)
+    gc.freeze()
+    try:
+        return run(lockstep, sinks=[MemorySink(), *(sinks or [])])
+    finally:
+        if not caller_froze:
+            gc.unfreeze()

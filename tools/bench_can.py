@@ -1,16 +1,18 @@
 """CAN link benchmark: frames, bytes and bus load per cycle; the driver's CPU cost per cycle.
 
-    python tools/bench_can.py [--cycles 5000] [--hil SECONDS] [--sync SECONDS [--rate HZ]]
+    python tools/bench_can.py [--cycles 5000] [--parts] [--hil SECONDS] [--sync SECONDS [--rate HZ]]
 
 1. Traffic: a lockstep run of the driver against SimulatedMill on the virtual bus, every frame
    counted by a listening handle. Bus load at 1 Mbit/s from the classic 11-bit frame length:
    47 + 8n bits nominal, plus floor((34 + 8n - 1) / 4) stuff bits worst case (n data bytes).
 2. Driver cost: read() + write() on a null bus (sends dropped, the TPDOs of each SYNC handed back
-   pre-built), so only the driver's encode, decode and bookkeeping are timed. Target: <= 50 us.
+   pre-built, taken from its queue without python-can's generic recv), so only the driver's
+   encode, decode and bookkeeping are timed. Target: <= 50 us.
 3. Alternatives, as ratios in the same run: the precompiled struct codec against canopen's PdoMap
    decoding of the same TPDO; the whole lockstep cycle (driver + mill + plant + virtual bus)
    against real time.
-4. Lockstep speed of the whole loop (``agc-run --clock lockstep``'s loop: controller, supervisor,
+4. Lockstep speed of the whole loop (with ``--parts``: the zero-copy cycle over CAN split into
+   the loop, plant, sensors, the mill's nodes per SYNC and per RPDO, the driver, and the rest) (``agc-run --clock lockstep``'s loop: controller, supervisor,
    metrics, driver, mill, plant; no log) on step-10um, per controller: in process without CAN
    (``hardware.kind: sim``, the ceiling), over CAN on python-can's ``VirtualBus``
    (``hardware.zero_copy=false``, before) and on the zero-copy channel (after). CPU time of this
@@ -76,6 +78,11 @@ class NullBus(can.BusABC):
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         return (self._q.popleft() if self._q else None), True
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        # straight from the queue, as the in-process channels do: python-can's generic
+        # BusABC.recv (filter check, debug log call) is the bus's cost, not the driver's
+        return self._q.popleft() if self._q else None
 
 
 def traffic(cycles: int) -> dict[str, Any]:
@@ -160,23 +167,28 @@ def codec_ratio(n: int = 20000) -> tuple[float, float]:
     return t_struct, t_canopen
 
 
-#: (label, config files, --set) of the lockstep speed comparison
-SPEED_VARIANTS = (("in process, no CAN (ceiling)", [], ["hardware.kind=sim"]),
-                  ("over CAN, python-can VirtualBus (before)", ["configs/site/simulated-can.yaml"],
-                   ["hardware.zero_copy=false"]),
-                  ("over CAN, zero-copy channel (after)", ["configs/site/simulated-can.yaml"], []))
+_CAN_SITE = ["configs/site/simulated-can.yaml"]
+#: (label, config files, --set, with an in-memory sink) of the lockstep speed comparison
+SPEED_VARIANTS = (("in process, no CAN (ceiling)", [], ["hardware.kind=sim"], False),
+                  ("over CAN, python-can VirtualBus (before)", _CAN_SITE,
+                   ["hardware.zero_copy=false"], False),
+                  ("over CAN, zero-copy channel (after)", _CAN_SITE, [], False),
+                  ("over CAN, zero-copy, in-memory sink", _CAN_SITE, [], True))
 
 
 def lockstep_speed(controller: str, seconds: float, repeats: int) -> list[float]:
-    """[us] CPU per cycle of each of :data:`SPEED_VARIANTS` (best of ``repeats``, interleaved)."""
+    """[us] CPU per cycle of each of :data:`SPEED_VARIANTS` (best of ``repeats``, interleaved).
+    The in-memory sink is what ``bringup.run_lockstep`` adds (HIL tests, tools, studies): every
+    cycle record and every frame kept."""
     from agc_rt import bringup
+    from agc_rt.datalog.memory_sink import MemorySink
 
     best = [float("inf")] * len(SPEED_VARIANTS)
     for _ in range(repeats):
-        for i, (_, files, sets) in enumerate(SPEED_VARIANTS):
+        for i, (_, files, sets, memory) in enumerate(SPEED_VARIANTS):
             cfg = load(files, ["loop.clock=lockstep", "log.enabled=false", f"loop.duration={seconds}",
                                f"controller.kind={controller}", *sets], "step-10um")
-            parts = bringup.assemble(cfg, sinks=[])
+            parts = bringup.assemble(cfg, sinks=[MemorySink()] if memory else [])
             t0 = time.process_time()
             result = parts.loop.run(cfg.loop.duration)
             cpu = time.process_time() - t0
@@ -184,6 +196,71 @@ def lockstep_speed(controller: str, seconds: float, repeats: int) -> list[float]
                 sink.close()
             best[i] = min(best[i], cpu / max(1, result.cycles) * 1e6)
     return best
+
+
+def mill_parts(cycles: int = 2000, repeats: int = 5) -> dict[str, float]:
+    """[us] CPU of the simulated mill's work alone, best of ``repeats``: one SYNC (``_on_sync``,
+    its TPDOs dropped from the driver's queue), the same without the plant step and without the
+    sensor sample, and one RPDO frame (``on_frame``), after a short lockstep run has brought
+    the drive to OPERATION ENABLED."""
+    cfg = load(_CAN_SITE, ["loop.clock=lockstep", "log.enabled=false", "hardware.bus.channel=parts"])
+    hw = build_hardware(cfg)
+    hw.configure()
+    hw.activate()
+    try:
+        for k in range(300):
+            tick = Tick(k, k * DT, DT)
+            hw.read(tick)
+            hw.write(Command(4.0), tick)
+        mill, queue = hw.simulator, hw.link.bus.queue.items
+        rpdo = can.Message(arbitration_id=0x205, data=bytes.fromhex("0f00a08601"), is_extended_id=False)
+        rpdo.data = bytearray(hw._rpdo.encode([0x0F, 100_000]))  # noqa: SLF001 -- the RPDO as sent
+
+        def best(f: Any) -> float:
+            b = float("inf")
+            for _ in range(repeats):
+                t0 = time.process_time()
+                for _ in range(cycles):
+                    f()
+                b = min(b, (time.process_time() - t0) / cycles * 1e6)
+            return b
+
+        def sync() -> None:
+            mill._on_sync()  # noqa: SLF001
+            queue.clear()
+
+        out = {"sync": best(sync), "rpdo": best(lambda: mill.on_frame(rpdo))}
+        step, sample = mill.plant.step, mill.sensors.sample
+        mill.plant.step = lambda u, dt: None
+        out["sync_no_plant"] = best(sync)
+        mill.sensors.sample = lambda state: (0.08, 1e7, 1e7, 0.0)
+        out["sync_no_plant_sensors"] = best(sync)
+        mill.plant.step, mill.sensors.sample = step, sample
+        return out
+    finally:
+        hw.close()
+
+
+def print_parts(controller: str, in_process: float, over_can: float, repeats: int) -> None:
+    """Where the zero-copy lockstep cycle over CAN goes: each part measured alone (CPU, best of
+    ``repeats``), the loop's own part as the in-process cycle less the plant and sensors, and
+    what is left (transport: frames built, delivered, received; the parts' cache effects)."""
+    mill = mill_parts(repeats=repeats)
+    driver = min((driver_cost(3000) for _ in range(repeats)), key=lambda c: c["total_p50"])
+    plant = mill["sync"] - mill["sync_no_plant"]
+    sensors = mill["sync_no_plant"] - mill["sync_no_plant_sensors"]
+    loop = in_process - plant - sensors
+    rows = [("loop: controller, supervisor, metrics, setpoint (in process less plant, sensors)", loop),
+            ("plant step", plant), ("sensor sample", sensors),
+            ("mill per SYNC: nodes, RPDO apply, TPDOs and heartbeats sent", mill["sync_no_plant_sensors"]),
+            ("mill per RPDO frame", mill["rpdo"]),
+            ("driver read + write on a null bus (median cycle)", driver["total_p50"])]
+    rest = over_can - sum(u for _, u in rows)
+    rows.append(("rest: transport (frames built, queued, received), cache effects", rest))
+    print(f"  {controller} over CAN, {over_can:.1f} us per cycle, by part (each alone):")
+    for label, u in rows:
+        print(f"    {label:84s} {u:6.1f} us  {100 * u / over_can:4.0f} %")
+    print(f"    {'15x real time needs':84s} {1000 / 15:6.1f} us")
 
 
 # ---- the link across processes --------------------------------------------------------------------
@@ -362,6 +439,8 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3, help="lockstep speed runs per variant")
     ap.add_argument("--controllers", default="arc_lugre,pid",
                     help="controllers of the lockstep speed comparison (comma-separated)")
+    ap.add_argument("--parts", action="store_true",
+                    help="also split the zero-copy lockstep cycle over CAN into its parts")
     ap.add_argument("--hil", type=float, default=0.0, metavar="S",
                     help="also run S seconds in real time in process and across processes "
                          "(udp_multicast in a private network namespace; needs root)")
@@ -407,10 +486,12 @@ def main() -> int:
           f"{args.seconds:g} s; real-time factor = 1000 us / CPU per cycle):")
     for controller in filter(None, args.controllers.split(",")):
         us = lockstep_speed(controller, args.seconds, args.repeats)
-        for (label, _, _), u in zip(SPEED_VARIANTS, us):
+        for (label, *_), u in zip(SPEED_VARIANTS, us):
             print(f"  {controller:9s} {label:42s} {u:6.1f} us  = {1000.0 / u:5.1f}x real time")
         print(f"  {controller:9s} zero-copy vs VirtualBus: {us[1] / us[2]:.2f}x faster; "
               f"over CAN at {100.0 * us[0] / us[2]:.0f} % of the in-process speed")
+        if args.parts:
+            print_parts(controller, us[0], us[2], args.repeats)
     if args.hil > 0:
         if not in_netns("--_inside", "239.74.200.1", str(args.hil)):
             print("across processes: not measured (no private network namespace: needs root "
