@@ -2,6 +2,7 @@
 
     python tools/identify_acid.py --plants 5 --markdown out/identify/acid.md
     python tools/identify_acid.py --preset R --plants 5 --from out/identify --seeds 3
+    python tools/identify_acid.py --restricted --plants 5 --from out/identify-restricted --seeds 3
 
 For each randomized plant (seeds 1..N, preset S or R; sim_backend.randomize): identify it with the
 default agc-identify sequence (in-process mill, lockstep, nominal sensors), then run the four
@@ -40,9 +41,9 @@ from agc_rt import bringup  # noqa: E402
 from agc_rt.config import load  # noqa: E402
 from agc_rt.identify.overlay import consistent_friction  # noqa: E402
 from agc_rt.model import CylinderParams, preset  # noqa: E402
-from sim_backend.randomize import DRAWN, plant_overrides, random_plant  # noqa: E402
+from sim_backend.randomize import DRAWN, plant_overrides  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from identify_study import SENSORS, one  # noqa: E402
+from identify_study import SENSORS, one, truth_of  # noqa: E402
 
 SCENARIOS = ("paper-sine", "step-100um", "step-50um", "step-10um")
 MODEL_KEYS = DRAWN  # the numbers the controller's model can differ in
@@ -76,6 +77,8 @@ def main() -> int:
     ap.add_argument("--plants", type=int, default=5)
     ap.add_argument("--first", type=int, default=1)
     ap.add_argument("--preset", default="S", choices=("S", "R"))
+    ap.add_argument("--restricted", action="store_true",
+                    help="the plants of identify_study --restricted (friction where identifiable)")
     ap.add_argument("--seeds", type=int, default=1, help="sensor-noise seeds per run (median)")
     ap.add_argument("--markdown", type=Path, default=None)
     ap.add_argument("--from", dest="source", type=Path, default=None,
@@ -90,10 +93,10 @@ def main() -> int:
     print(lines[1])
     with tempfile.TemporaryDirectory() as tmp:
         for seed in range(args.first, args.first + args.plants):
-            truth = random_plant(seed, args.preset)
+            truth = truth_of(seed, args.preset, args.restricted)
             where = (args.source or Path(tmp)) / f"{args.preset}{seed}"
             if args.source is None:
-                one(seed, args.preset, False, where)
+                one(seed, args.preset, False, where, restricted=args.restricted)
             ident = yaml.safe_load((where / "overlay.yaml").read_text())["plant"]
             identified = over_site(ident, default)
             models = {"true": {}, "identified": mismatch(identified, truth),
