@@ -642,8 +642,13 @@ def _replay(run: LoggedRun, cycles: Iterator[bytes], notes: list[str],
     stopped = "end of log" if feed.at_end and (same or result.trip is None) \
         else result.stopped_by
     logged = sink.cmp.cycles + (0 if feed.at_end else _count(cycles) + 1)
-    lifecycles = _lifecycles(events, sink.events)
-    if lifecycles[0] is not None and not run_ended(lifecycles[0]):
+    t_end = last.t + 0.5 * last.dt if last is not None else -math.inf
+    lifecycles = _lifecycles(events, sink.events, t_end)
+    beyond = len(lifecycle_record([(e.t, e.kind, e.message) for e in events if e.t > t_end]))
+    if beyond:  # the events are written ahead of the cycles: a cut file can keep them
+        notes.append(f"{beyond} logged transition(s) after the last readable cycle "
+                     f"(t={last.t:.6f} s) not compared: the cycles after it are lost")
+    elif lifecycles[0] is not None and not run_ended(lifecycles[0]):
         notes.append("the log ends before its run did (no finish logged: the daemon was "
                      "killed, or the file cut); compared up to its last cycle")
     return ReplayResult(run, cfg.kind("controller"), same, sink.cmp, logged, stopped,
@@ -734,12 +739,14 @@ def lifecycle_record(events: Sequence[tuple[float, str, str]]) -> list[tuple[flo
             if kind == "trip" or (kind == "lifecycle" and _TRANSITION.match(message))]
 
 
-def _lifecycles(logged: Sequence[Event], replayed: Sequence[tuple[float, str, str]]
+def _lifecycles(logged: Sequence[Event], replayed: Sequence[tuple[float, str, str]],
+                t_end: float = math.inf
                 ) -> tuple[list[tuple[float, str]] | None, list[tuple[float, str]]]:
-    """The logged and the replayed :func:`lifecycle_record`; logs written before the loop
-    logged its ``configure`` transition are compared without it, logs written before it logged
-    transitions at all (``lifecycle active``) not (None)."""
-    old = lifecycle_record([(e.t, e.kind, e.message) for e in logged])
+    """The logged and the replayed :func:`lifecycle_record`, the logged one up to ``t_end``
+    (the last readable cycle); logs written before the loop logged its ``configure``
+    transition are compared without it, logs written before it logged transitions at all
+    (``lifecycle active``) not (None)."""
+    old = lifecycle_record([(e.t, e.kind, e.message) for e in logged if e.t <= t_end])
     new = lifecycle_record(replayed)
     if not any(_TRANSITION.match(m) for _, m in old):
         return None, new

@@ -183,20 +183,28 @@ def _replay_when_finished(path: Path, timeout: float = 10.0) -> Any:
         time.sleep(0.2)
 
 
-def test_a_log_cut_short_by_a_killed_writer_replays_up_to_its_last_cycle(tmp_path: Path) -> None:
-    """A log whose writer died (here: the file cut at two thirds) holds no end of its run. The
-    replay runs out of cycles there; that is no 'finish' the run made, so the lifecycle still
-    compares equal (a replay that counted it reported LIFECYCLE MISMATCH and exit 1)."""
+@pytest.mark.parametrize("writer", ["thread", "process"])
+def test_a_log_cut_short_by_a_killed_writer_replays_up_to_its_last_cycle(tmp_path: Path,
+                                                                         writer: str) -> None:
+    """A log whose writer died (here: the file cut at two thirds) holds the run only up to a
+    cycle. The replay runs out of cycles there; that is no 'finish' the run made, and a logged
+    finish that survived the cut (the process writer puts events ahead of the cycles) is past
+    the last readable cycle: the lifecycle still compares equal up to it (a replay that
+    compared either reported LIFECYCLE MISMATCH and exit 1)."""
     path = tmp_path / "run.mcap"
     outcome, _ = _serve(path, {200: lambda op: op.handle({"cmd": "stop"}),
-                               300: lambda op: op.handle({"cmd": "start"})}, "loop.duration=1.5")
+                               300: lambda op: op.handle({"cmd": "start"})}, "loop.duration=1.5",
+                        f"log.writer={writer}")
     whole = replay([path])
     assert whole.lifecycle_equal and whole.lifecycle_replayed[-1][1].endswith("(finish)")
+    assert whole.damage == []
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(path.read_bytes()[: path.stat().st_size * 2 // 3])
     r = replay([cut])
     assert any("truncated" in d for d in r.damage), r.damage
-    assert any("ends before its run did" in d for d in r.damage), r.damage
+    notes = [d for d in r.damage if "ends before its run did" in d or
+             "after the last readable cycle" in d]
+    assert len(notes) == 1, r.damage
     assert 300 < r.comparison.cycles < outcome.result.cycles
     assert r.comparison.bit_exact, r.text()
     assert r.lifecycle_equal, r.lifecycle_difference()
