@@ -30,7 +30,7 @@ import time
 from array import array
 from operator import itemgetter
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Generator, Iterator, Sequence
 
 import numpy as np
 
@@ -91,25 +91,26 @@ def open_run(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[Cycle], l
     return run, all_cycles(), notes
 
 
-def open_payloads(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[bytes], list[str]]:
+def open_payloads(paths: Sequence[Path | str]) -> tuple[LoggedRun, Generator[bytes, None, None],
+                                                      list[str]]:
     """As :func:`open_run`, with the cycle messages' bytes as they are in the log (the replay
     decodes them itself: :meth:`CycleCodec.loads`, then :attr:`CycleCodec.inputs_of`)."""
     if not paths:
         raise LogFormatError("no log file given")
-    paths = [Path(p) for p in paths]
-    first = LogScan(paths[0])
+    parts = [Path(p) for p in paths]
+    first = LogScan(parts[0])
     notes: list[str] = []
     codecs: list[CycleCodec] = []
-    it = _cycle_payloads(first, paths[1:], notes, codecs)
+    it = _cycle_payloads(first, parts[1:], notes, codecs)
     try:
         head = next(it, None)  # metadata precedes the first cycle message
-        run = _logged_run(first, paths, codecs)
+        run = _logged_run(first, parts, codecs)
     except BaseException:
         it.close()
         first.close()
         raise
 
-    def all_payloads() -> Iterator[bytes]:
+    def all_payloads() -> Generator[bytes, None, None]:
         if head is not None:
             yield head
         yield from it  # closing this generator closes the file being read
@@ -142,7 +143,7 @@ def _logged_run(first: LogScan, paths: list[Path], codecs: list[CycleCodec]) -> 
 
 
 def _cycle_payloads(first: LogScan, rest: Sequence[Path], notes: list[str],
-                    codecs: list[CycleCodec]) -> Iterator[bytes]:
+                    codecs: list[CycleCodec]) -> Generator[bytes, None, None]:
     # the replay's hot path: only the cycle channel's records become bytes, nothing else is
     # built (a log over CAN holds about six /can/frames messages per cycle)
     for scan in (first, *(LogScan(p) for p in rest)):
@@ -291,7 +292,7 @@ class LoggedSetpoint(SetpointReference):
         self.feed = base.feed
 
     def __call__(self, t: float) -> Reference:
-        return self.feed.ref  # type: ignore[return-value] - the segment is never set here
+        return self.feed.ref  # type: ignore[return-value]  # (the segment is never set)
 
     def start(self, move: Move) -> None:
         self.move = move
@@ -404,8 +405,8 @@ class ReplayComparison:
             self._same += 1
             if self.metrics is not None:  # the logged cycle is the replayed one, but its timing
                 f = self.feed
-                self.metrics.add_parts(f.tick, f.meas, f.ref.x, v["verdict"],  # type: ignore
-                                       v["reason"], _compute_time(v))
+                self.metrics.add_parts(f.tick, f.meas, f.ref.x,  # type: ignore[arg-type,union-attr]
+                                       v["verdict"], v["reason"], _compute_time(v))
             if self.keep:
                 self._keep(rec, raw.omega, app.omega)
             return
@@ -618,12 +619,13 @@ def _replay(run: LoggedRun, cycles: Iterator[bytes], notes: list[str],
     sink = ReplayComparison(feed, run.codec, keep_series, metrics)
     # the logged controller follows the logged lifecycle to the end of the log, through trips
     # and resets; another one ends at its first trip (its commands drive nothing)
-    loop = ControlLoop(ReplayHardware(feed), ctrl, ReplayReference(feed), sink,
+    reference = ReplayReference(feed)
+    loop = ControlLoop(ReplayHardware(feed), ctrl, reference, sink,
                        ReplayPacer(feed, cfg.loop.dt), cfg.limits, cfg.safety,
                        should_stop=lambda: feed.at_end, controller_kind=cfg.kind("controller"),
                        controller_factory=bringup.controller_factory(cfg),
                        stay_tripped=same, autostart=cfg.control.autostart)
-    loop.setpoint = LoggedSetpoint(loop.reference)
+    loop.setpoint = LoggedSetpoint(reference)
     events = logged_events(run.paths)
     changes = runtime_changes(run.paths)
     actions = lifecycle_actions(events, cfg.control.autostart)

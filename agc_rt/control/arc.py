@@ -35,7 +35,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Literal, NamedTuple
+from typing import Any, Callable, Literal, NamedTuple, cast
 
 from agc_rt.control import lugre
 from agc_rt.control import estimator, harmonics
@@ -295,7 +295,8 @@ class _ArcLaw:
         self._mk1 = m * k1
         #: the harmonic regressor terms at the configured orders, straight-line code
         #: (agc_rt.control.harmonics; docs/controllers.md 6.2); None without ``harmonics``
-        self._harmonic_force = self._harmonic_adapt = None
+        self._harmonic_force: Callable[..., Any] | None = None
+        self._harmonic_adapt: Callable[..., Any] | None = None
         if c.harmonics:
             self._harmonic_force = harmonics.arc_force(c.harmonics, c.roll_speed_min)
             self._harmonic_adapt = harmonics.arc_adapt(c.harmonics, c.gamma_h, c.h_max)
@@ -351,7 +352,9 @@ class _ArcLaw:
         lin_k, k2s1, nk2s1, mk1 = self._lin_k, self._k2s1, self._nk2s1, self._mk1
         nzm, nu_max = -zm, -u_max
         orders = self.config.harmonics
-        harmonic_force, harmonic_adapt = self._harmonic_force, self._harmonic_adapt
+        # (None without orders: then never called)
+        harmonic_force = cast(Callable[..., Any], self._harmonic_force)
+        harmonic_adapt = cast(Callable[..., Any], self._harmonic_adapt)
         diag_template = dict.fromkeys(self.diag_fields, math.nan)
         dt_nominal, diag_fields, lg, smooth_gains = self.dt, self.diag_fields, self._lg, \
             self._smooth_gains

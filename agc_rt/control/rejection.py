@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable, NamedTuple, cast
 
 from agc_rt.control import harmonics
 from agc_rt.errors import ConfigError
@@ -143,7 +143,8 @@ class Rejecting:
                               "components' turns per work-roll turn (the stand's geometry)")
         #: the harmonic part at the configured orders, straight-line code (control.harmonics):
         #: ``views(w_roll)`` and the fit (None without orders)
-        self._views = self._fit = None
+        self._views: Callable[..., Any] | None = None
+        self._fit: Callable[..., Any] | None = None
         if self._orders:
             c = config
             self._views = harmonics.addon_views(self._orders, c.obs_omega, c.harm_lead)
@@ -202,7 +203,8 @@ class Rejecting:
         exp = math.exp
         tnew = tuple.__new__
 
-        views, fit = self._views, self._fit
+        # (None without orders: then never called)
+        views, fit = cast(Callable[..., Any], self._views), cast(Callable[..., Any], self._fit)
 
         cache: list[Any] = [math.nan, ()]
 
