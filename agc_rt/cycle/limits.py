@@ -22,16 +22,22 @@ class Clip(enum.IntFlag):
 def shape(cmd: Command, last_omega: float, dt: float, cfg: LimitsConfig) -> tuple[Command, int]:
     """Saturate and rate-limit ``cmd`` relative to the last applied speed ``last_omega``."""
     omega = cmd.omega
-    if not math.isfinite(omega):
-        return Command(0.0, enable=False), int(Clip.NONFINITE)
+    if not _isfinite(omega):
+        return Command(0.0, enable=False), _NONFINITE
     flags = 0
-    if omega > cfg.omega_max:
-        omega, flags = cfg.omega_max, flags | Clip.SPEED
-    elif omega < -cfg.omega_max:
-        omega, flags = -cfg.omega_max, flags | Clip.SPEED
+    w_max = cfg.omega_max
+    if omega > w_max:
+        omega, flags = w_max, _SPEED
+    elif omega < -w_max:
+        omega, flags = -w_max, _SPEED
     step = cfg.slew_max * dt
     if omega > last_omega + step:
-        omega, flags = last_omega + step, flags | Clip.SLEW
+        omega, flags = last_omega + step, flags | _SLEW
     elif omega < last_omega - step:
-        omega, flags = last_omega - step, flags | Clip.SLEW
-    return Command(omega, cmd.enable), int(flags)
+        omega, flags = last_omega - step, flags | _SLEW
+    return Command(omega, cmd.enable), flags
+
+
+# the flags as plain ints, read once: an IntFlag's | costs ~1.7 us, a member read ~0.2 us
+_SPEED, _SLEW, _NONFINITE = int(Clip.SPEED), int(Clip.SLEW), int(Clip.NONFINITE)
+_isfinite = math.isfinite
