@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -132,7 +133,11 @@ class TeeSink:
 
     def frame_tap(self) -> FrameTap | None:
         """The hardware's frame tap: None when no sink records frames (the driver then does no
-        per-frame bookkeeping for the record)."""
+        per-frame bookkeeping for the record); an in-memory sink's own ``put_frame`` when it is
+        the only one (a lockstep run's: several frames a cycle; a file sink rebinds its
+        ``put_frame`` when it closes, so it is always called through the tee)."""
+        if len(self.frame_sinks) == 1 and isinstance(self.frame_sinks[0], MemorySink):
+            return self.frame_sinks[0].put_frame
         return self.put_frame if self.frame_sinks else None
 
     def close(self) -> None:
@@ -239,6 +244,18 @@ def run(cfg: AppConfig, *, sinks: list[CycleSink] | None = None, log_path: Path 
 
 
 def run_lockstep(cfg: AppConfig, *, sinks: list[CycleSink] | None = None) -> RunOutcome:
-    """Run ``cfg`` in virtual time with an in-memory sink (tools, tests, tuning)."""
+    """Run ``cfg`` in virtual time with an in-memory sink (tools, tests, tuning).
+
+    The objects that exist before the run are frozen for the cyclic garbage collector during
+    it (``gc.freeze``; unfrozen after): the run keeps every record, so the collector's full
+    passes come every few thousand cycles, and each would otherwise walk the whole process
+    (modules, object dictionaries, earlier runs' results) again. Objects made during the run
+    are collected as usual."""
     lockstep = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, clock="lockstep"))
-    return run(lockstep, sinks=[MemorySink(), *(sinks or [])])
+    caller_froze = gc.get_freeze_count() > 0  # (then the caller's policy stays as it was)
+    gc.freeze()
+    try:
+        return run(lockstep, sinks=[MemorySink(), *(sinks or [])])
+    finally:
+        if not caller_froze:
+            gc.unfreeze()
