@@ -41,7 +41,7 @@ def _slot_init(cls: type[_T]) -> type[_T]:
     init = namespace["__init__"]
     init.__qualname__ = f"{cls.__qualname__}.__init__"
     init.__doc__ = cls.__init__.__doc__
-    setattr(cls, "__init__", init)  # noqa: B010 - a class attribute replaced on purpose
+    cls.__init__ = init  # type: ignore[method-assign]  # replaced on purpose
     return cls
 
 
