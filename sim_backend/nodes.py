@@ -183,7 +183,9 @@ class SimNode:
         self.local.add_read_callback(self._on_sdo_read)
         self.local.add_write_callback(self._on_sdo_write)
         self.nmt = _INITIALISING
-        self._cache: dict[tuple[int, int], Any] = {}
+        self._cache: dict[int, Any] = {}  #: index << 8 | subindex -> value (no tuple per lookup)
+        #: values computed from parameters (asked every SYNC), forgotten whenever one changes
+        self._derived: dict[str, Any] = {}
         self.tpdos: list[_Tpdo] = []
         self._sync_tpdos: list[_Tpdo] = []  #: transmission types 0-240
         self._event_tpdos: list[_Tpdo] = []  #: 254, 255
@@ -205,7 +207,7 @@ class SimNode:
 
     def param(self, index: int, subindex: int = 0) -> Any:
         """A parameter's current value (what the master wrote, else the EDS default)."""
-        key = (index, subindex)
+        key = index << 8 | subindex
         try:
             return self._cache[key]
         except KeyError:
@@ -249,7 +251,8 @@ class SimNode:
         return self.value(index, subindex)
 
     def _on_sdo_write(self, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
-        self._cache.pop((index, subindex), None)
+        self._cache.pop(index << 8 | subindex, None)
+        self._derived.clear()
         if 0x1400 <= index < 0x1C00:
             if self.nmt is _OPERATIONAL and not self._mapping_change_allowed(index, subindex, data):
                 raise SdoAbortedError(ABORT_NOT_IN_STATE)
@@ -268,6 +271,7 @@ class SimNode:
         self.local.data_store.clear()
         self.local.data_store.update(keep)
         self._cache.clear()
+        self._derived.clear()
         self._pdo_stale = True
         self.hb_next = -math.inf
         if reset_application:
@@ -523,7 +527,11 @@ class DriveNode(SimNode):
 
     def speed_limit(self) -> float:
         """[rad/s] from 0x6080 (rpm) and 0x607F (velocity units)."""
-        return min(self.param(0x6080, 0) * _TWO_PI / 60.0, self.param(0x607F, 0) * self.velocity_factor)
+        limit = self._derived.get("speed_limit")
+        if limit is None:
+            limit = self._derived["speed_limit"] = min(self.param(0x6080, 0) * _TWO_PI / 60.0,
+                                                       self.param(0x607F, 0) * self.velocity_factor)
+        return limit  # type: ignore[no-any-return]
 
     # ---- process image ----------------------------------------------------------------------------
     def statusword(self) -> int:
