@@ -89,8 +89,9 @@ def test_randomized_plant_in_process(seed: int, preset: str, v_max: float,
 
 #: the steady curve where the Cramer-Rao bound allows the issue's targets (Fc, Fs 5 %, vs 20 %,
 #: sigma2 15 %; docs/commissioning.md 5.1, tools/identify_study.py --restricted): about twice
-#: the worst of the 20 restricted draws, capped at the target where twice the worst exceeds it
-RESTRICTED_BOUNDS = {"Fc": 0.05, "Fs": 0.05, "vs": 0.20, "sigma2": 0.15}
+#: the worst of the 20 restricted draws where trusted (Fs 0.6 %, 1.0 % over CAN; vs 6.2 %),
+#: the target where twice the worst exceeds it (Fc 3.1 %, sigma2 14.1 %)
+RESTRICTED_BOUNDS = {"Fc": 0.05, "Fs": 0.015, "vs": 0.13, "sigma2": 0.15}
 
 
 @pytest.mark.slow
