@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Literal, NamedTuple, cast
 
@@ -297,8 +298,13 @@ class _ArcLaw:
         #: (agc_rt.control.harmonics; docs/controllers.md 6.2); None without ``harmonics``
         self._harmonic_force: Callable[..., Any] | None = None
         self._harmonic_adapt: Callable[..., Any] | None = None
+        #: [rad/s] above it the highest order would pass half the Nyquist frequency: off
+        self._roll_speed_top = math.inf
         if c.harmonics:
-            self._harmonic_force = harmonics.arc_force(c.harmonics, c.roll_speed_min)
+            self._roll_speed_top = harmonics.top_roll_speed(
+                c.harmonics, dt, sys.float_info.max, c.roll_speed_min, "controller.harmonics")
+            self._harmonic_force = harmonics.arc_force(c.harmonics, c.roll_speed_min,
+                                                       self._roll_speed_top)
             self._harmonic_adapt = harmonics.arc_adapt(c.harmonics, c.gamma_h, c.h_max)
         self.update = self._make_update()  # type: ignore[method-assign]
         if c.harmonics:  # only then does the loop ask for events (interfaces.ReportsEvents)
@@ -594,8 +600,9 @@ class _ArcLaw:
             return []
         if new.h_on:
             return [("controller", "roll speed usable: harmonic regressor on")]
-        return [("controller", f"roll speed missing or below {self.config.roll_speed_min} rad/s: "
-                               "harmonic regressor off")]
+        return [("controller", f"roll speed missing or outside [{self.config.roll_speed_min}, "
+                               f"{self._roll_speed_top:.4g}] rad/s (the top: the highest order "
+                               "at half the Nyquist frequency): harmonic regressor off")]
 
     def _smooth_gains(self, s: float, x2: float) -> tuple[float, float]:
         """h^2/(4 eps) robust gains (docs/controllers.md 2.5), using |z~| <= 2 z_max."""

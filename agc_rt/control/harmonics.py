@@ -17,8 +17,10 @@ costs, the recursion would need re-normalising, and it would change every logged
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any, Callable, Sequence
 
+_LARGEST = sys.float_info.max  #: the largest finite float: no bound, yet inf is never usable
 _NAMESPACE = {"_cos": math.cos, "_sin": math.sin, "_hypot": math.hypot,
               "_isfinite": math.isfinite}
 
@@ -33,13 +35,42 @@ def _names(prefix: str, n: int) -> str:
     return "".join(f"{prefix}{k}, " for k in range(n))
 
 
-def arc_force(orders: Sequence[float], roll_speed_min: float) -> Callable[..., Any]:
+#: [-] the highest component frequency a harmonic term follows, as a fraction of the Nyquist
+#: frequency: above half of it the phasor turns by over a quarter turn a sample, and a component
+#: near or past Nyquist aliases, so the fit would drive the loop at another frequency (measured on
+#: the eccentricity scenario with the add-on on PID: orders 1, 2, 1000 gave 77 um max error
+#: against 0.08 um; an order of 1e9 tripped on following error)
+BAND = 0.5
+
+
+def top_roll_speed(orders: Sequence[float], dt: float, roll_speed_max: float,
+                   roll_speed_min: float, key: str) -> float:
+    """[rad/s] the largest usable roll speed: ``roll_speed_max``, or lower where the highest
+    order would pass :data:`BAND` x the Nyquist frequency ``pi / dt``.
+
+    :raises ConfigError: not even ``roll_speed_min`` keeps the highest order below that.
+    """
+    from agc_rt.errors import ConfigError
+
+    r = max(orders)
+    top = min(roll_speed_max, BAND * math.pi / dt / r)
+    if not top > roll_speed_min:
+        raise ConfigError(f"{key}: order {r:g} passes {BAND:g} x the Nyquist frequency "
+                          f"({BAND * 0.5 / dt:g} Hz at this loop rate) above a roll speed of "
+                          f"{top:.3g} rad/s, below roll_speed_min ({roll_speed_min:g}): no roll "
+                          f"speed could use it")
+    return top
+
+
+def arc_force(orders: Sequence[float], roll_speed_min: float,
+              roll_speed_max: float = _LARGEST) -> Callable[..., Any]:
     """``(phi, hc, roll_speed, dt) -> (phi, rots, f)``: the angle advanced by the roll speed, the
     phasors ``(cos, sin)`` of each order as one flat tuple (None when the roll speed is not
-    usable), and the modelled periodic force ``sum Re(c_k e^{j r_k phi})`` [N]."""
+    usable: NaN, or outside [``roll_speed_min``, ``roll_speed_max``]), and the modelled periodic
+    force ``sum Re(c_k e^{j r_k phi})`` [N]."""
     n = len(orders)
     src = ["def arc_force(phi, hc, roll_speed, dt):",
-           "    if not (_isfinite(roll_speed) and roll_speed >= W_MIN):",
+           "    if not (W_MIN <= roll_speed <= W_MAX):  # False for NaN",
            "        return phi, None, 0.0",
            "    phi += roll_speed * dt",
            f"    ({_names('c', n)}) = hc",
@@ -50,7 +81,7 @@ def arc_force(orders: Sequence[float], roll_speed_min: float) -> Callable[..., A
                 f"    si{k} = _sin(ang)",
                 f"    f += c{k}.real * co{k} - c{k}.imag * si{k}"]
     src.append(f"    return phi, ({''.join(f'co{k}, si{k}, ' for k in range(n))}), f")
-    return _build("arc_force", src, W_MIN=float(roll_speed_min))
+    return _build("arc_force", src, W_MIN=float(roll_speed_min), W_MAX=float(roll_speed_max))
 
 
 def arc_adapt(orders: Sequence[float], gamma_h: float, h_max: float) -> Callable[..., Any]:

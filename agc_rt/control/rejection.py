@@ -29,7 +29,8 @@ and its projection onto the disk |c_k| <= ``harm_max`` keeps it bounded whatever
 says. The fitted phasors describe Q F_d; divided by Q(j w_k) and advanced by the loop's delay
 (one period plus the motor lag) they predict the true periodic force, whose rate feeds forward
 through the same flow equation (replacing the observer's lagged view of that part). Without a
-usable roll speed (NaN, or outside [``roll_speed_min``, ``roll_speed_max``]) the harmonic part switches itself off, keeps
+usable roll speed (NaN, or outside [``roll_speed_min``, ``roll_speed_max``], or so fast that the highest
+order would pass half the Nyquist frequency) the harmonic part switches itself off, keeps
 its phasors, and the loop reports the change as an event; it switches back on when the speed
 returns.
 """
@@ -145,8 +146,14 @@ class Rejecting:
         #: ``views(w_roll)`` and the fit (None without orders)
         self._views: Callable[..., Any] | None = None
         self._fit: Callable[..., Any] | None = None
+        #: [rad/s] the largest usable roll speed: roll_speed_max, or where the highest order
+        #: would pass half the Nyquist frequency
+        self._roll_speed_top = config.roll_speed_max
         if self._orders:
             c = config
+            self._roll_speed_top = harmonics.top_roll_speed(
+                self._orders, dt, c.roll_speed_max, c.roll_speed_min,
+                "controller.rejection.harmonics")
             self._views = harmonics.addon_views(self._orders, c.obs_omega, c.harm_lead)
             self._fit = harmonics.addon_fit(self._orders, 2.0 * c.harm_rate, c.harm_max)
         self.update = self._make_update()  # type: ignore[method-assign]
@@ -197,7 +204,7 @@ class Rejecting:
         obs_lead, db, obs_gain, observer = cfg.obs_lead, cfg.obs_deadband, cfg.obs_gain, \
             cfg.observer
         orders = self._orders
-        w_min, w_max = cfg.roll_speed_min, cfg.roll_speed_max
+        w_min, w_max = cfg.roll_speed_min, self._roll_speed_top
         has_orders = bool(orders)
         nan_fields = dict.fromkeys(REJECTION_FIELDS, math.nan)
         exp = math.exp
@@ -276,5 +283,6 @@ class Rejecting:
         if new.harm_active:
             return [("rejection", "roll speed usable: harmonic compensation on")]
         return [("rejection", "roll speed missing or outside "
-                              f"[{self.config.roll_speed_min}, {self.config.roll_speed_max}] rad/s:"
-                              " harmonic compensation off")]
+                              f"[{self.config.roll_speed_min}, {self._roll_speed_top:.4g}] rad/s"
+                              " (the top: roll_speed_max, or the highest order at half the "
+                              "Nyquist frequency): harmonic compensation off")]

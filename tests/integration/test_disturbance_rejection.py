@@ -194,6 +194,28 @@ def test_a_wrong_roll_speed_stays_bounded_and_a_missing_one_switches_off_with_an
     assert missing.summary["max_abs_error_um"] <= 3.0 * ref.summary["max_abs_error_um"]
 
 
+def test_an_order_past_half_the_nyquist_frequency_keeps_the_harmonic_part_off() -> None:
+    """An order the loop cannot follow at the roll's speed (1000 turns per work-roll turn at
+    ~5 rad/s: 800 Hz, past the 500 Hz Nyquist frequency, so it aliases) leaves the harmonic
+    part off instead of fitting an aliased force into the loop. Before: 77 um max error (PID)
+    against 0.06 um; measured now 0.061 um. An order no roll speed could use is refused."""
+    from agc_rt.errors import ConfigError
+
+    base = ("loop.duration=3.0", "controller.rejection.harmonics=[1.0, 2.0, 1000.0]")
+    _, out, memory = run("eccentricity", "pid", OBSERVER, HARMONIC, *base)
+    assert not out.summary["trips"]
+    assert out.summary["max_abs_error_um"] <= 0.13  # the eccentricity bound without the add-on
+    assert all(r.diag["harm_active"] == 0.0 and r.diag["u_harm"] == 0.0 for r in memory.records)
+    _, arc, memory = run("eccentricity", "arc_lugre", "loop.duration=3.0",
+                         "controller.harmonics=[1.0, 2.0, 1000.0]")
+    assert not arc.summary["trips"] and arc.summary["max_abs_error_um"] <= 0.17
+    assert not any(e.message.endswith("harmonic regressor on") for e in memory.events)
+    for key in ("controller.rejection.harmonics", "controller.harmonics"):
+        with pytest.raises(ConfigError, match=f"{key}: order 1e\\+09 passes 0.5 x the Nyquist"):
+            run("eccentricity", "pid" if "rejection" in key else "arc_lugre", HARMONIC,
+                f"{key}=[1e9]", "loop.duration=0.01")
+
+
 def test_a_run_with_the_rejection_logs_the_roll_speed_and_replays_bit_for_bit(
         tmp_path: Any) -> None:
     from agc_rt.replay import iter_records, replay
