@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Literal, NamedTuple, cast
 
@@ -302,7 +301,7 @@ class _ArcLaw:
         self._roll_speed_top = math.inf
         if c.harmonics:
             self._roll_speed_top = harmonics.top_roll_speed(
-                c.harmonics, dt, sys.float_info.max, c.roll_speed_min, "controller.harmonics")
+                c.harmonics, dt, harmonics.LARGEST, c.roll_speed_min, "controller.harmonics")
             self._harmonic_force = harmonics.arc_force(c.harmonics, c.roll_speed_min,
                                                        self._roll_speed_top)
             self._harmonic_adapt = harmonics.arc_adapt(c.harmonics, c.gamma_h, c.h_max)

@@ -17,10 +17,12 @@ costs, the recursion would need re-normalising, and it would change every logged
 from __future__ import annotations
 
 import math
-import sys
 from typing import Any, Callable, Sequence
 
-_LARGEST = sys.float_info.max  #: the largest finite float: no bound, yet inf is never usable
+from agc_rt.errors import ConfigError
+
+#: the largest finite float: no upper bound, yet an infinite roll speed is never usable
+LARGEST = float.fromhex("0x1.fffffffffffffp+1023")
 _NAMESPACE = {"_cos": math.cos, "_sin": math.sin, "_hypot": math.hypot,
               "_isfinite": math.isfinite}
 
@@ -50,8 +52,6 @@ def top_roll_speed(orders: Sequence[float], dt: float, roll_speed_max: float,
 
     :raises ConfigError: not even ``roll_speed_min`` keeps the highest order below that.
     """
-    from agc_rt.errors import ConfigError
-
     r = max(orders)
     top = min(roll_speed_max, BAND * math.pi / dt / r)
     if not top > roll_speed_min:
@@ -63,7 +63,7 @@ def top_roll_speed(orders: Sequence[float], dt: float, roll_speed_max: float,
 
 
 def arc_force(orders: Sequence[float], roll_speed_min: float,
-              roll_speed_max: float = _LARGEST) -> Callable[..., Any]:
+              roll_speed_max: float = LARGEST) -> Callable[..., Any]:
     """``(phi, hc, roll_speed, dt) -> (phi, rots, f)``: the angle advanced by the roll speed, the
     phasors ``(cos, sin)`` of each order as one flat tuple (None when the roll speed is not
     usable: NaN, or outside [``roll_speed_min``, ``roll_speed_max``]), and the modelled periodic
