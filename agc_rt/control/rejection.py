@@ -55,12 +55,18 @@ REJECTION_FIELDS: tuple[str, ...] = ("F_d_hat", "dF_d_hat", "u_obs", "u_harm", "
                                      "harm_amp", "u_inner")
 
 
-def _num(name: str, v: object, lo: float, strict: bool = False) -> None:
+def _num(name: str, v: object, lo: float, strict: bool = False, hi: float = math.inf) -> None:
     ok = isinstance(v, (int, float)) and not isinstance(v, bool) and _isfinite(v) and (
-        v > lo if strict else v >= lo)
+        v > lo if strict else v >= lo) and v <= hi
     if not ok:
+        top = f" and <= {hi}" if hi < math.inf else ""
         raise ConfigError(f"controller.rejection.{name}: must be a finite number "
-                          f"{'>' if strict else '>='} {lo}, got {v!r}")
+                          f"{'>' if strict else '>='} {lo}{top}, got {v!r}")
+
+
+#: [s] the largest phase lead: the loop's delay is milliseconds; a lead of seconds predicts the
+#: force from its curvature far ahead and drove the loop off (obs_lead 1e9: following-error trip)
+MAX_LEAD = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,13 +100,13 @@ class RejectionConfig:
     def __post_init__(self) -> None:
         _num("obs_omega", self.obs_omega, 0.0, strict=True)
         _num("obs_gain", self.obs_gain, 0.0)
-        _num("obs_lead", self.obs_lead, 0.0)
+        _num("obs_lead", self.obs_lead, 0.0, hi=MAX_LEAD)
         _num("obs_deadband", self.obs_deadband, 0.0)
         _num("harm_rate", self.harm_rate, 0.0, strict=True)
         _num("harm_max", self.harm_max, 0.0, strict=True)
         _num("roll_speed_min", self.roll_speed_min, 0.0)
         _num("roll_speed_max", self.roll_speed_max, self.roll_speed_min, strict=True)
-        _num("harm_lead", self.harm_lead, 0.0)
+        _num("harm_lead", self.harm_lead, 0.0, hi=MAX_LEAD)
         for j, r in enumerate(self.harmonics):
             _num(f"harmonics[{j}]", r, 0.0, strict=True)
 
@@ -134,6 +140,16 @@ class Rejecting:
         if not (_isfinite(dt) and dt > 0.0):
             raise ConfigError(f"loop.rate_hz: the control period must be > 0 s, got {dt!r}")
         self.inner, self.config, self.model, self.dt = inner, config, model, dt
+        # the sampled loop bounds the rates: a filter past the Nyquist frequency, or an LMS step
+        # 2 gamma T of 1 or more, make the first command NaN (1e308: a non-finite-command trip)
+        if config.obs_omega * dt > math.pi:
+            raise ConfigError(f"controller.rejection.obs_omega: {config.obs_omega:g} rad/s is "
+                              f"past the loop's Nyquist frequency pi/T = {math.pi / dt:.4g} rad/s")
+        if 2.0 * config.harm_rate * dt >= 1.0:
+            raise ConfigError(f"controller.rejection.harm_rate: {config.harm_rate:g} 1/s makes "
+                              f"the fit's step 2 x harm_rate x T >= 1 at this loop rate (below "
+                              f"{0.5 / dt:.4g} 1/s; it must stay well below the orders' "
+                              f"separation anyway)")
         self.diag_fields = tuple(inner.diag_fields) + REJECTION_FIELDS
         p = model
         self._preset_r = p.preset == "R"

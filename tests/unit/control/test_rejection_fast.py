@@ -170,3 +170,30 @@ def test_random_inputs_reach_the_projection_and_the_deadband() -> None:
     jump = obs.update(obs.reset(before, Reference(x)), after, Reference(x), DT)
     assert abs(jump.diag["dF_d_hat"]) > obs.config.obs_deadband  # beyond the deadband
     assert jump.diag["u_obs"] != 0.0
+
+
+@pytest.mark.parametrize("field, value, says", [
+    ("obs_omega", 3200.0, "past the loop's Nyquist frequency pi/T = 3142 rad/s"),
+    ("harm_rate", 500.0, "2 x harm_rate x T >= 1"),
+])
+def test_rates_the_sampled_loop_cannot_take_are_refused(field: str, value: float,
+                                                       says: str) -> None:
+    """At 1 kHz an observer past Nyquist or an LMS step of 1 made the first command NaN (a
+    non-finite-command trip at t = 0); just below each limit the add-on is built."""
+    from agc_rt.errors import ConfigError
+
+    model = CylinderParams()
+    pid = PidController(PidConfig(), model, 1e-3)
+    base = {"observer": True, "harmonic": True, "harmonics": (1.0,)}
+    Rejecting(pid, RejectionConfig(**base, **{field: value * 0.98}), model, 1e-3)
+    with pytest.raises(ConfigError, match=f"controller.rejection.{field}: .*{says}"):
+        Rejecting(pid, RejectionConfig(**base, **{field: value}), model, 1e-3)
+
+
+def test_a_lead_of_more_than_a_second_is_refused() -> None:
+    from agc_rt.errors import ConfigError
+
+    for field in ("obs_lead", "harm_lead"):
+        RejectionConfig(**{field: 1.0})
+        with pytest.raises(ConfigError, match=f"{field}: must be a finite number >= 0.0 and <= 1.0"):
+            RejectionConfig(**{field: 1.0001})
