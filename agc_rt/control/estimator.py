@@ -147,3 +147,6 @@ def attach(law: Any) -> None:
         return step._replace(state=EstimatedState(new, rls, state.k + 1))
 
     law.reset, law.update = reset, update
+    if c.harmonics:  # the harmonic terms' on/off events (law._events) read the ARC's own state
+        arc_events = law._events
+        law.events = lambda old, new: arc_events(old.arc, new.arc)

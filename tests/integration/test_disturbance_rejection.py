@@ -194,6 +194,22 @@ def test_a_wrong_roll_speed_stays_bounded_and_a_missing_one_switches_off_with_an
     assert missing.summary["max_abs_error_um"] <= 3.0 * ref.summary["max_abs_error_um"]
 
 
+@pytest.mark.parametrize("estimator", ["rls", "composite"])
+def test_arc_harmonic_regressor_with_an_on_line_estimator_reports_its_events(
+        estimator: str) -> None:
+    """The estimator wraps the ARC's state; the harmonic terms' events read the ARC's own part
+    of it (before: an AttributeError in the first cycle, a trip at t = 0)."""
+    fault = "hardware.sensor_faults=[{signal: roll_speed, value: nan, start: 1.0, end: 1.5}]"
+    _, out, memory = run("eccentricity", "arc_lugre", "loop.duration=2.0", fault,
+                         "controller.harmonics=[0.5625, 1.125, 1.0, 2.0, 3.0]",
+                         f"controller.estimator={estimator}")
+    assert not out.summary["trips"], out.summary["trips"]
+    notes = [(round(e.t, 2), e.message.endswith(" on")) for e in memory.events
+             if "harmonic regressor" in e.message]
+    assert notes == [(0.0, True), (1.0, False), (1.5, True)], notes
+    assert out.summary["max_abs_error_um"] <= 0.17  # the eccentricity bound of arc_lugre
+
+
 def test_an_order_past_half_the_nyquist_frequency_keeps_the_harmonic_part_off() -> None:
     """An order the loop cannot follow at the roll's speed (1000 turns per work-roll turn at
     ~5 rad/s: 800 Hz, past the 500 Hz Nyquist frequency, so it aliases) leaves the harmonic
