@@ -83,6 +83,12 @@ def experiment_tree(tree: Mapping[str, Any], name: str, window: Window,
                           f"choose from {list(EXPERIMENTS)}")
     base = resolve(tree)
     x0 = base.run.x0
+    lo, hi = base.safety.x_min + window.margin, base.safety.x_max - window.margin
+    if window.x_lo < lo or window.x_hi > hi:  # else a traverse planned to its edge is refused
+        raise ConfigError(f"identify.window: [{window.x_lo * 1e3:.3f}, {window.x_hi * 1e3:.3f}] "
+                          f"mm reaches past the cylinder's travel limits (safety.x_min/x_max) "
+                          f"less the {window.margin * 1e3:g} mm margin: [{lo * 1e3:.3f}, "
+                          f"{hi * 1e3:.3f}] mm")
     if not window.x_lo <= x0 <= window.x_hi:
         raise ConfigError(f"run.x0: the start position {x0 * 1e3:.3f} mm is outside the stroke "
                           f"window [{window.x_lo * 1e3:.3f}, {window.x_hi * 1e3:.3f}] mm")

@@ -162,6 +162,12 @@ def test_bad_window_and_values_are_usage_or_startup_errors(tmp_path: Path) -> No
     assert code == 2
     code, _, stderr = identify("run", "--window", "78mm", "82mm", *sim_sets())
     assert code == 3 and "needs" in one_error_line(stderr)
+    # past the cylinder's travel: refused before any experiment moves it (before: the motor
+    # test ran, then the sweep's traverse to the clipped edge was refused, exit 3 mid-sequence)
+    out = tmp_path / "wide"
+    code, _, stderr = identify("run", "--window", "-1mm", "200mm", "--out", str(out), *sim_sets())
+    assert code == 3 and "reaches past the cylinder's travel limits" in one_error_line(stderr)
+    assert not out.exists() or not any(out.iterdir())
 
 
 def test_version_and_the_console_wrapper(capsys: pytest.CaptureFixture[str]) -> None:
