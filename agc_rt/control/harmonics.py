@@ -33,6 +33,18 @@ def _build(name: str, lines: list[str], **constants: float) -> Callable[..., Any
     return namespace[name]  # type: ignore[no-any-return]
 
 
+def _phasor_sum(orders: Sequence[float], total: str) -> list[str]:
+    """Source lines: per order the phasor ``co_k, si_k`` of ``r_k phi``, and
+    ``Re(c_k e^{j r_k phi})`` added to ``total``."""
+    lines: list[str] = []
+    for k, r in enumerate(orders):
+        lines += [f"    ang = {float(r)!r} * phi",
+                  f"    co{k} = _cos(ang)",
+                  f"    si{k} = _sin(ang)",
+                  f"    {total} += c{k}.real * co{k} - c{k}.imag * si{k}"]
+    return lines
+
+
 def _names(prefix: str, n: int) -> str:
     return "".join(f"{prefix}{k}, " for k in range(n))
 
@@ -75,11 +87,7 @@ def arc_force(orders: Sequence[float], roll_speed_min: float,
            "    phi += roll_speed * dt",
            f"    ({_names('c', n)}) = hc",
            "    f = 0.0"]
-    for k, r in enumerate(orders):
-        src += [f"    ang = {float(r)!r} * phi",
-                f"    co{k} = _cos(ang)",
-                f"    si{k} = _sin(ang)",
-                f"    f += c{k}.real * co{k} - c{k}.imag * si{k}"]
+    src += _phasor_sum(orders, "f")
     src.append(f"    return phi, ({''.join(f'co{k}, si{k}, ' for k in range(n))}), f")
     return _build("arc_force", src, W_MIN=float(roll_speed_min), W_MAX=float(roll_speed_max))
 
@@ -140,11 +148,7 @@ def addon_fit(orders: Sequence[float], two_rate: float, h_max: float) -> Callabl
            "    phi = phi + w_roll * dt",
            f"    ({_names('c', n)}) = cs",
            "    y = bias"]
-    for k, r in enumerate(orders):
-        src += [f"    ang = {float(r)!r} * phi",
-                f"    co{k} = _cos(ang)",
-                f"    si{k} = _sin(ang)",
-                f"    y += c{k}.real * co{k} - c{k}.imag * si{k}"]
+    src += _phasor_sum(orders, "y")
     src += ["    err = f_d - y",
             "    g = TWO_RATE * dt",
             "    bias += 0.5 * g * err",
