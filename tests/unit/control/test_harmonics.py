@@ -90,20 +90,27 @@ def _same(a: float, b: float) -> bool:
     return struct.pack("<d", a) == struct.pack("<d", b) or (a != a and b != b)
 
 
-def test_arc_closed_loop_on_eccentricity_matches_the_loop_form_bit_for_bit(
-        monkeypatch: pytest.MonkeyPatch) -> None:
-    cfg = load([], ["controller.kind=arc_lugre", "loop.duration=0.4", "hardware.kind=sim",
-                    "controller.harmonics=[0.5625,1.125,1.0,2.0,3.0]"], "eccentricity")
+def _twin_run(monkeypatch: pytest.MonkeyPatch, cfg: Any, slow_of: Any,
+              differences: Any) -> tuple[list[Twin], Any]:
+    """A lockstep run whose controller is a Twin: the fast one drives, ``slow_of(fast)`` (the
+    loop forms) runs beside it on its own state, every step compared by ``differences``."""
     twins: list[Twin] = []
     real = bringup.make_controller
 
     def make(c: Any) -> Any:
         fast = real(c)
-        twins.append(Twin(fast, ref.arc_with_loop_forms(fast), _differences))
+        twins.append(Twin(fast, slow_of(fast), differences))
         return twins[-1]
 
     monkeypatch.setattr(bringup, "make_controller", make)
-    outcome = bringup.run_lockstep(cfg)
+    return twins, bringup.run_lockstep(cfg)
+
+
+def test_arc_closed_loop_on_eccentricity_matches_the_loop_form_bit_for_bit(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    cfg = load([], ["controller.kind=arc_lugre", "loop.duration=0.4", "hardware.kind=sim",
+                    "controller.harmonics=[0.5625,1.125,1.0,2.0,3.0]"], "eccentricity")
+    twins, outcome = _twin_run(monkeypatch, cfg, ref.arc_with_loop_forms, _differences)
     assert outcome.result.trip is None and twins[0].cycles == 400
     assert twins[0].mismatches == []
     assert all(r.diag["alpha2a"] == r.diag["alpha2a"] for r in outcome.records)
@@ -130,16 +137,7 @@ def test_addon_closed_loop_on_eccentricity_matches_the_loop_form_bit_for_bit(
     cfg = load([], [f"controller.kind={kind}", "loop.duration=0.4", "hardware.kind=sim",
                     "controller.rejection.observer=true", "controller.rejection.harmonic=true",
                     "controller.rejection.harm_rate=20.0"], "eccentricity")
-    twins: list[Twin] = []
-    real = bringup.make_controller
-
-    def make(c: Any) -> Any:
-        fast = real(c)
-        twins.append(Twin(fast, ref.addon_with_loop_forms(fast), _addon_differences))
-        return twins[-1]
-
-    monkeypatch.setattr(bringup, "make_controller", make)
-    outcome = bringup.run_lockstep(cfg)
+    twins, outcome = _twin_run(monkeypatch, cfg, ref.addon_with_loop_forms, _addon_differences)
     assert outcome.result.trip is None and twins[0].cycles == 400
     assert twins[0].mismatches == []
     assert max(abs(r.diag["u_harm"]) for r in outcome.records) > 1e-3  # the fit was acting
