@@ -23,6 +23,15 @@ Fuzzy scheduling of lambda (Sugeno, every sample): inputs E = clip(|e|/e_N, 0, 1
 R = clip(e e'/(e_N ed_N), -1, 1) (e' from an ESO on the measured position); five triangular sets
 on E, three on R, product t-norm, weighted average of the singleton table ``kappa``;
 lambda = lambda0 kappa, then a first-order filter and a rate limit.
+
+The schedule is bounded by the pump's authority: the proportional command Kd0(lambda) e may
+neither exceed the speed limit nor change faster than the motor can accelerate,
+Kd0 |e| <= u_max and Kd0 |e'| <= a_max, i.e. lambda >= sqrt(3 tau_m |e| / (Kq u_max)) and
+lambda >= sqrt(3 tau_m |e'| / (Kq a_max)) (then clipped to the table's range as before). Below
+that bound the rules' "faster for large errors" asks for a loop the pump cannot run: after a
+strip entry or exit it held the loop in a limit cycle at the command and acceleration limits
+that it never left (docs/controllers.md sec. 6.3). For the errors of the paper's cases (a few
+um, a few mm/s) the bound is not reached.
 """
 
 from __future__ import annotations
@@ -67,6 +76,8 @@ class FuzzyImcConfig:
     v_eps: float = 2.0e-4  #: [m/s] tanh smoothing of sgn(x_d')
     fuzzy: bool = True  #: schedule lambda (False: fixed lambda0, plain IMC)
     u_max: float = 300.0  #: [rad/s] saturation for anti-windup
+    #: bound lambda below by the pump's authority (False: the table alone, as before issue 15)
+    authority_bound: bool = True
 
     def __post_init__(self) -> None:
         for name in ("lambda0", "e_norm", "ed_norm", "lambda_tau", "lambda_rate", "eso_omega",
@@ -146,6 +157,11 @@ class FuzzyImcController:
         self._eso = eso_gains(config.eso_omega, dt)
         self._lam_min = config.lambda0 * min(config.kappa)
         self._lam_max = config.lambda0 * max(config.kappa)
+        # the pump's authority: lambda^2 >= _auth_e |e| <=> Kd0(lambda) |e| <= u_max, and
+        # lambda^2 >= _auth_rate |e'| <=> Kd0(lambda) |e'| <= a_max (Kd0 = 3 tau_m/(Kq lambda^2))
+        on = 3.0 * self.tau / self.kq if config.authority_bound else 0.0
+        self._auth_e = on / config.u_max
+        self._auth_rate = on / model.a_max
 
     def gains(self, lam: float) -> tuple[float, float, float]:
         """(Ki, Kd0, Kf) of C(s) = Ki/s + Kd0 + Kf/(lambda s + 3) at this lambda."""
@@ -187,6 +203,9 @@ class FuzzyImcController:
         R = -1.0 if R < -1.0 else (1.0 if R > 1.0 else R)
         kappa = kappa_of(E, R, c.kappa) if c.fuzzy else 1.0
         target = c.lambda0 * kappa
+        bound = max(self._auth_e * abs(e), self._auth_rate * abs(e_dot))
+        if bound > target * target:
+            target = math.sqrt(bound)  # no faster than the pump can follow
         lam = target + (state.lam - target) * _exp(-dt / c.lambda_tau)
         step = c.lambda_rate * dt
         lam = min(max(lam, state.lam - step), state.lam + step)

@@ -40,10 +40,12 @@ def run(scenario: str, kind: str, *sets: str, duration: float | None = None) -> 
 # the exit at 3 s, the others 3 s; docs/controllers.md sec. 6 has the full-length figures)
 SHORT = {"strip-entry": 3.5, "eccentricity": 3.0, "force-variation": 3.0}
 BOUNDS: dict[tuple[str, str, tuple[str, ...]], tuple[str, float]] = {
-    # measured 162.6 um / 139 ms, 162.0 um / never back inside 1 um, 160.8 um / 179 ms; the
-    # pump's limit is 121 um and 71 ms for any controller (tools/disturbance_table.py limits)
+    # measured 162.6 um / 139 ms, 162.0 um / 140 ms, 160.8 um / 179 ms; the pump's limit is
+    # 121 um and 71 ms for any controller (tools/disturbance_table.py limits)
     ("strip-entry", "pid", (OBSERVER,)): ("entry", 330.0),
     ("strip-entry", "fuzzy_imc", (OBSERVER,)): ("entry", 330.0),
+    # 164.0 um / 141 ms: without the observer the exit's limit cycle was the acceleration's
+    ("strip-entry", "fuzzy_imc", ()): ("entry", 330.0),
     ("strip-entry", "arc_lugre", (OBSERVER,)): ("entry", 330.0),
     ("eccentricity", "pid", ()): ("max", 0.13),  # measured 0.0648 um
     ("eccentricity", "fuzzy_imc", ()): ("max", 0.15),  # 0.0749
@@ -53,9 +55,11 @@ BOUNDS: dict[tuple[str, str, tuple[str, ...]], tuple[str, float]] = {
     ("force-variation", "fuzzy_imc", (OBSERVER,)): ("max", 0.25),  # 0.123
     ("force-variation", "arc_lugre", (OBSERVER,)): ("max", 0.27),  # 0.134
 }
-#: [s] recovery to +-1 um after the entry, about twice the measured (fuzzy IMC: not asserted,
-#: the entry drives it into a +-45 um oscillation it does not leave; docs/controllers.md sec. 6)
-RECOVERY = {"pid": 0.28, "arc_lugre": 0.36}
+#: [s] recovery to +-1 um after the entry and after the exit, about twice the measured (entry
+#: 139, 140, 179 ms; exit 94, 117, 121 ms). Without its authority bound the fuzzy IMC recovered
+#: from neither: the edges drove it into a +-45 um limit cycle at the pump's command and
+#: acceleration limits that it did not leave (docs/controllers.md sec. 6.3)
+RECOVERY = {"pid": (0.28, 0.19), "fuzzy_imc": (0.28, 0.24), "arc_lugre": (0.36, 0.24)}
 
 
 @pytest.mark.slow
@@ -68,12 +72,13 @@ def test_closed_loop_bounds(scenario: str, kind: str, sets: tuple[str, ...]) -> 
     assert not s["trips"]
     what, bound = BOUNDS[(scenario, kind, sets)]
     if what == "entry":
-        entry = s["edges"][0]
+        entry, exit_ = s["edges"][:2]
         print(f"BOUND {scenario} {kind} {sets} entry {entry['peak_deviation_um']:.4g} "
-              f"recovery {entry['recovery_s']}")
+              f"recovery {entry['recovery_s']} exit {exit_['peak_deviation_um']:.4g} "
+              f"recovery {exit_['recovery_s']}")
         assert entry["peak_deviation_um"] <= bound
-        if kind in RECOVERY:
-            assert entry["recovery_s"] is not None and entry["recovery_s"] <= RECOVERY[kind]
+        for edge, limit in zip((entry, exit_), RECOVERY[kind]):
+            assert edge["recovery_s"] is not None and edge["recovery_s"] <= limit, edge
     else:
         print(f"BOUND {scenario} {kind} {sets} max {s['max_abs_error_um']:.4g}")
         assert s["max_abs_error_um"] <= bound

@@ -114,6 +114,45 @@ def test_start_is_bumpless_and_lambda_moves_no_state() -> None:
     assert s.lam < cfg.lambda0
 
 
+def _settled_lambda(cfg: FuzzyImcConfig, e: float, e_dot: float) -> float:
+    """lambda after 300 cycles at a constant error e and error rate e' (the position held, the
+    reference moving at e' from x0 + e: the ESO's velocity stays 0, so e' = ref.v)."""
+    ctrl = FuzzyImcController(cfg, P, DT)
+    x0 = 0.082
+    m = Measurement(0.0, x0, 1.0e6, 1.0e6, 0.0)
+    ref = Reference(x0 + e, e_dot)
+    state = ctrl.reset(m, ref)
+    for _ in range(300):
+        state = ctrl.update(state, m, ref, DT).state
+    return state.lam
+
+
+@pytest.mark.parametrize(("e", "e_dot", "limit"), [(30e-6, 0.0, "speed"), (1e-6, 3e-3, "rate")])
+def test_lambda_is_bounded_by_the_pumps_authority(e: float, e_dot: float, limit: str) -> None:
+    """The proportional command Kd0 = 3 tau_m/(Kq lambda^2) times the error may not exceed the
+    speed limit, nor times the error rate the motor's acceleration limit: at 30 um (the table
+    alone: kappa 0.6, lambda 1.8 ms, Kd0 |e| = 5.6 u_max) and at 3 mm/s (table 3.1 ms,
+    Kd0 |e'| = 2.8 a_max) lambda settles where the product is the limit."""
+    table = _settled_lambda(FuzzyImcConfig(authority_bound=False), e, e_dot)
+    lam = _settled_lambda(FuzzyImcConfig(), e, e_dot)
+    kd0 = 3.0 * TAU / (KQ * lam * lam)
+    if limit == "speed":
+        assert 3.0 * TAU / (KQ * table**2) * e > 5.0 * 300.0
+        assert kd0 * e == pytest.approx(300.0, rel=1e-3)
+    else:
+        assert 3.0 * TAU / (KQ * table**2) * e_dot > 2.5 * P.a_max
+        assert kd0 * e_dot == pytest.approx(P.a_max, rel=1e-3)
+    assert FuzzyImcConfig().lambda0 * 0.5 < lam < FuzzyImcConfig().lambda0 * 2.0
+
+
+def test_the_authority_bound_leaves_small_errors_alone() -> None:
+    """At the paper cases' errors (<= 2 um, <= 0.5 mm/s) the schedule is the table's, bit for
+    bit."""
+    for e, e_dot in ((2e-6, 0.0), (0.5e-6, 5e-4), (-2e-6, -3e-4)):
+        assert _settled_lambda(FuzzyImcConfig(), e, e_dot) == \
+            _settled_lambda(FuzzyImcConfig(authority_bound=False), e, e_dot)
+
+
 def test_saturation_stops_the_integral_and_nan_asks_for_a_trip() -> None:
     ctrl = FuzzyImcController(FuzzyImcConfig(), P, DT)
     m = Measurement(0.0, 0.080, 1.0e6, 1.0e6, 0.0)
