@@ -156,6 +156,10 @@ class FuzzyImcController:
         self.tau = model.tau_m
         self._eso = eso_gains(config.eso_omega, dt)
         self._lam_min = config.lambda0 * min(config.kappa)
+        if self._lam_min < dt:  # a filter faster than the sampling (and 1/lambda^2 overflows)
+            raise ConfigError(f"controller.lambda0: the fastest scheduled lambda, lambda0 x "
+                              f"min(kappa) = {self._lam_min:.3g} s, is below the control period "
+                              f"{dt:.3g} s")
         self._lam_max = config.lambda0 * max(config.kappa)
         # the pump's authority: lambda^2 >= _auth_e |e| <=> Kd0(lambda) |e| <= u_max, and
         # lambda^2 >= _auth_rate |e'| <=> Kd0(lambda) |e'| <= a_max (Kd0 = 3 tau_m/(Kq lambda^2))

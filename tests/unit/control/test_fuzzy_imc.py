@@ -170,3 +170,12 @@ def test_saturation_stops_the_integral_and_nan_asks_for_a_trip() -> None:
 def test_bad_config_names_the_key(kwargs: dict, key: str) -> None:
     with pytest.raises(ConfigError, match=key):
         FuzzyImcConfig(**kwargs)
+
+
+@pytest.mark.parametrize("lambda0", [1e-300, 1.9e-3])
+def test_a_lambda_below_the_control_period_is_refused(lambda0: float) -> None:
+    """lambda0 x min(kappa) (0.5) below the 1 ms period: refused at start-up (1e-300 made the
+    first update divide by an underflowed 0)."""
+    with pytest.raises(ConfigError, match="controller.lambda0.*below the control period"):
+        FuzzyImcController(FuzzyImcConfig(lambda0=lambda0), P, DT)
+    FuzzyImcController(FuzzyImcConfig(lambda0=2e-3), P, DT)
