@@ -4,6 +4,7 @@
     python tools/tune.py --controller arc_lugre --write      # ... and write configs/controller/arc_lugre.yaml
     python tools/tune.py --controller pid --grid wc=150,200,250 --grid ki=1e4,2e4
     python tools/tune.py --controller pid --addon rejection   # the add-on's settings, on the mill's disturbances
+    python tools/tune.py --controller pid --addon rejection --write   # ... into the kind's overlay
 
 Procedure: coordinate search. Start from the controller's current defaults (its overlay file, if
 any); for each parameter in turn, run every listed value with the others held at the best so
@@ -20,8 +21,11 @@ settings (``controller.rejection.*``, agc_rt.control.rejection) of a controller 
 overlay, on the mill's disturbances instead of the paper's cases: strip-entry and force-variation
 with the observer, eccentricity with observer + harmonic, nominal and experiment-like. Its cost is
 the mean over those runs of (max |e| + rms e) relative to the same run without the add-on (1 =
-the add-on changes nothing; the strip entry's 160 um would otherwise drown the rest). It prints
-the best settings; the robustness check does not apply (the add-on adds no model of its own).
+the add-on changes nothing; the strip entry's 160 um would otherwise drown the rest). It starts
+from the kind's overlay's ``controller.rejection`` settings (else the add-on's defaults) and prints
+the best; with ``--write`` the settings that differ from the add-on's defaults go into the overlay
+as ``controller.rejection`` (the kind's own tuned settings and comments are kept). The robustness
+check does not apply (the add-on adds no model of its own).
 """
 
 from __future__ import annotations
@@ -140,8 +144,9 @@ def addon_jobs(kind: str, params: dict[str, Any] | None) -> list[Job]:
 
 
 def tune_addon(kind: str, addon: str, grid: dict[str, list[Any]], passes: int,
-               workers: int) -> dict[str, Any]:
-    """Coordinate search of an add-on's settings; cost relative to the runs without it."""
+               workers: int, start: dict[str, Any]) -> tuple[dict[str, Any], float]:
+    """Coordinate search of an add-on's settings from ``start``; cost relative to the runs
+    without it. Returns the best settings and their cost."""
     plain = [_figure(r) for r in run_matrix(addon_jobs(kind, None), workers=workers, show=False)]
 
     def relative(params: dict[str, Any]) -> tuple[float, list[dict[str, Any]]]:
@@ -152,9 +157,10 @@ def tune_addon(kind: str, addon: str, grid: dict[str, list[Any]], passes: int,
     from agc_rt import registry
 
     defaults = registry.load("addon", addon).Config()
-    best: dict[str, Any] = {}
+    best: dict[str, Any] = dict(start)
     best_cost, _ = relative(best)
-    print(f"{addon} on {kind}, defaults: cost {best_cost:.4f} (1 = as without it)", flush=True)
+    print(f"{addon} on {kind}, start {best or 'the defaults'}: cost {best_cost:.4f} "
+          f"(1 = as without it)", flush=True)
     for p in range(passes):
         for key, values in grid.items():
             for value in values:
@@ -171,7 +177,29 @@ def tune_addon(kind: str, addon: str, grid: dict[str, list[Any]], passes: int,
     for r, p0 in zip(results, plain):
         print(f"  {r['job'].scenario:15s} {r['job'].condition:10s} max + rms {_figure(r):.4g} um "
               f"(without it {p0:.4g})")
-    return best
+    return {k: v for k, v in best.items() if getattr(defaults, k) != v}, c
+
+
+def _overlay_text(kind: str, comments: list[str], settings: dict[str, Any]) -> str:
+    """The overlay file: its comment lines, then ``controller:`` with ``settings`` (a dict value
+    is written as a nested block)."""
+    lines = [*comments, "controller:", f"  kind: {kind}"]
+    for k, v in settings.items():
+        if isinstance(v, dict):
+            if v:
+                lines.append(f"  {k}:")
+                lines += [f"    {kk}: {_yaml_value(vv)}" for kk, vv in v.items()]
+        else:
+            lines.append(f"  {k}: {_yaml_value(v)}")
+    return "\n".join(lines) + "\n"
+
+
+def _comments(path: Path, drop_prefix: str) -> list[str]:
+    """The overlay's comment lines, without those starting with ``drop_prefix``."""
+    if not path.exists():
+        return []
+    return [ln for ln in path.read_text().splitlines()
+            if ln.startswith("#") and not ln.startswith(drop_prefix)]
 
 
 def robustness(kind: str, params: dict[str, Any], workers: int) -> tuple[float, str]:
@@ -214,14 +242,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         for g in args.grid:
             key, _, values = g.partition("=")
             grid[key] = [yaml_load(v) for v in values.split(",")]
-    if args.addon:
-        if args.write:
-            ap.error("--write does not apply to --addon (the settings are printed)")
-        tune_addon(kind, args.addon, grid, args.passes, args.jobs)
-        return 0
     overlay = CONFIG_DIR / "controller" / f"{kind}.yaml"
     start = read_yaml(overlay).get("controller", {}) if overlay.exists() else {}
-    best = {k: v for k, v in start.items() if k != "kind"}
+    addon_settings = {a: dict(start.get(a) or {}) for a in ADDON_GRIDS}
+    if args.addon:
+        best_addon, c = tune_addon(kind, args.addon, grid, args.passes, args.jobs,
+                                   addon_settings[args.addon])
+        if args.write:
+            mark = f"# {args.addon}: "
+            kept = {k: v for k, v in start.items() if k not in ("kind", args.addon)}
+            note = [f"{mark}tuned by tools/tune.py --controller {kind} --addon {args.addon} "
+                    f"--passes {args.passes} (cost {c:.4f}",
+                    f"{mark}relative to the runs without it); other settings: the add-on's defaults."]
+            overlay.parent.mkdir(parents=True, exist_ok=True)
+            overlay.write_text(_overlay_text(kind, _comments(overlay, mark) + note,
+                                             {**kept, args.addon: best_addon}))
+            print(f"wrote {overlay}")
+        return 0
+    best = {k: v for k, v in start.items() if k != "kind" and k not in ADDON_GRIDS}
     best_cost, _ = evaluate(kind, best, args.jobs)
     print(f"start {best}: cost {best_cost:.4f}")
     for p in range(args.passes):
@@ -245,13 +283,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     flag = "OK" if worst <= args.robust_limit else "FLAGGED"
     print(f"robustness (+-30 % per model parameter): worst max |e| {worst:.3f} um ({where}) {flag}")
     if args.write:
-        lines = [f"# Tuned by tools/tune.py --controller {kind} (cost {best_cost:.4f}: mean of max + rms",
-                 "# steady-state error in um over 4 scenarios x {nominal, experiment});",
-                 f"# robustness: worst max |e| {worst:.3f} um under +-30 % model errors.",
-                 "controller:", f"  kind: {kind}"]
-        lines += [f"  {k}: {_yaml_value(v)}" for k, v in best.items()]
+        comments = [f"# Tuned by tools/tune.py --controller {kind} (cost {best_cost:.4f}: mean of max + rms",
+                    "# steady-state error in um over 4 scenarios x {nominal, experiment});",
+                    f"# robustness: worst max |e| {worst:.3f} um under +-30 % model errors."]
+        # an add-on's tuned settings (and their comment lines) stay as they were
+        comments += [ln for ln in _comments(overlay, "# Tuned by")
+                     if any(ln.startswith(f"# {a}: ") for a in ADDON_GRIDS)]
         overlay.parent.mkdir(parents=True, exist_ok=True)
-        overlay.write_text("\n".join(lines) + "\n")
+        overlay.write_text(_overlay_text(kind, comments, {**best, **addon_settings}))
         print(f"wrote {overlay}")
     return 0
 
