@@ -207,6 +207,13 @@ def validate(layout: Layout) -> None:
                         raise ConfigError(f"{where}: signal {e.signal!r} is already mapped in "
                                           f"{seen[e.signal]}")
                     seen[e.signal] = where
+    for s in layout.signals:  # a misspelt signal's scaling would be silently ignored
+        if s not in READ_SIGNALS and s not in WRITE_SIGNALS:
+            raise ConfigError(f"hardware.signals.{s}: unknown signal (known: "
+                              f"{', '.join(sorted(set(READ_SIGNALS) | set(WRITE_SIGNALS)))})")
+        if s in _RAW_SIGNALS:
+            raise ConfigError(f"hardware.signals.{s}: {s} is carried as a raw integer and "
+                              "takes no scaling")
     missing = [s for s in REQUIRED if s not in seen]
     if missing:
         raise ConfigError(f"hardware.nodes: signals {missing} are not mapped in any PDO")

@@ -30,6 +30,11 @@ def build(cls: type, data: Any, path: str) -> Any:
     unknown = sorted(set(data) - set(known))
     if unknown:
         raise ConfigError(f"{_join(path, unknown[0])}: unknown key (known: {', '.join(sorted(known))})")
+    missing = [name for name, f in known.items() if name not in data
+               and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    if missing:  # a new entry of a keyed mapping (e.g. a node) that names too little
+        raise ConfigError(f"{path}: missing required key{'s' if len(missing) > 1 else ''} "
+                          f"{', '.join(missing)}")
     kwargs = {name: _coerce(hints[name], data[name], _join(path, name)) for name in data}
     try:
         return cls(**kwargs)
