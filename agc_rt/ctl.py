@@ -212,13 +212,20 @@ def get(ctx: click.Context, name: str | None) -> None:
     _finish(ctx, reply)
 
 
-@main.command(name="set")
+# ignore_unknown_options: a negative value (``safety.x_min -0.001``) is a value, not an option
+@main.command(name="set", context_settings={"ignore_unknown_options": True})
 @click.argument("name")
-@click.argument("value", type=console.FiniteFloat())
+@click.argument("value", required=False)
 @click.pass_context
-def set_param(ctx: click.Context, name: str, value: float) -> None:
-    """Set a run-time parameter from the next cycle (e.g. agc-ctl set controller.kp_flow 250)."""
-    _finish(ctx, _send(ctx, {"cmd": "set", "name": name, "value": value}))
+def set_param(ctx: click.Context, name: str, value: str | None) -> None:
+    """Set a run-time parameter from the next cycle (e.g. agc-ctl set controller.kp_flow 250, or
+    controller.kp_flow=250 as agc-run's --set writes it)."""
+    if value is None and "=" in name:
+        name, _, value = name.partition("=")
+    if value is None:
+        raise click.UsageError("Missing argument 'VALUE'.")
+    number = console.FiniteFloat().convert(value, None, ctx)
+    _finish(ctx, _send(ctx, {"cmd": "set", "name": name, "value": number}))
 
 
 def console_main() -> None:

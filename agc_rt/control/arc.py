@@ -552,8 +552,6 @@ class _ArcLaw:
                 u_a = (f3 + alpha2c_dot) / g3
                 u = u_a + u_s1 + u_s2 + u_flow
                 u = u_max if u > u_max else (-u_max if u < -u_max else u)
-                if u != u:
-                    u = 0.0
 
             new = _tuple_new(ArcState, (xh, vh, ah, th1n, th2n, th3n, th4n, z1n, z2n, ie1n, saturated,
                                         omega if omega_ok else n_prev, vbw, phi, hc, h_on))

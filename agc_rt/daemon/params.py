@@ -146,9 +146,29 @@ class RuntimeParams:
         state = loop.ctrl_state
         if state is not None and isinstance(new, Retunable):
             state = new.retuned(loop.controller, state)
+        why = self._unusable(new, state)
+        if why:
+            raise Refused(f"controller.{field} = {value:g} refused: {why}")
         loop.retune(new, state)
         self._options[kind] = options
         self._built[kind] = None
+
+    def _unusable(self, controller: Any, state: Any) -> str:
+        """Why ``controller`` cannot take over: its next command, from ``state`` on the last
+        measurement (a dry run: updates are pure), is not a finite number. A gain the config's
+        ranges allow can still overflow the law (k1 = 1e308); caught here, it never reaches the
+        drive, instead of tripping the loop (or worse, a law that maps its NaN to a quiet zero)."""
+        loop, meas = self.loop, self.loop.last_meas
+        if state is None or meas is None:
+            return ""  # not running: a non-finite first command trips at the start, saying so
+        try:
+            step = controller.update(state, meas, loop.setpoint(loop.t), loop.pacer_dt())
+            omega = step.command.omega
+        except Exception as err:  # a law that raises would trip the loop on its next cycle
+            return f"the controller fails on the current measurement ({type(err).__name__}: {err})"
+        if not math.isfinite(omega):
+            return f"the controller's next command would be {omega} rad/s on the current measurement"
+        return ""
 
     def _set_supervisor(self, section: str, field: str, value: float) -> None:
         loop = self.loop

@@ -34,6 +34,10 @@ REFUSED: list[tuple[int, dict[str, Any], str]] = [
      "controller.kp: must be >= 0, got -5.0"),
     (200, {"cmd": "set", "name": "controller.kp", "value": float("inf")},
      "bad request: set.value must be a finite number"),
+    # within the config's ranges, but the law overflows (kp, ki ~ 1e308): the dry run catches
+    # it before the drive sees a NaN
+    (200, {"cmd": "set", "name": "controller.wc", "value": 1.0e308},
+     "controller.wc = 1e+308 refused: the controller's next command would be nan rad/s"),
     (200, {"cmd": "set", "name": "safety.x_max", "value": 0.080},
      "safety.x_max = 0.08 refused: the set-point 82.0600 mm would be outside the allowed range"),
     (200, {"cmd": "set", "name": "safety.p_max", "value": 1.0e5},
@@ -173,5 +177,9 @@ def test_agc_ctl_get_and_set_over_the_socket(cfg_factory: Callable[..., AppConfi
         assert code == 0 and out.strip() == "50"
         code, _, err = ctl(sock, "set", "safety.x_min", "0.09")
         assert code == 1 and "refused: safety.x_min = 0.09 refused: the set-point" in err
+        code, out, err = ctl(sock, "set", "controller.wc=60")  # agc-run's --set form
+        assert code == 0 and out.startswith("controller.wc = 60 from the next cycle"), err
+        code, out, err = ctl(sock, "set", "safety.x_min", "-0.001")  # a value, not an option
+        assert code == 0 and out.startswith("safety.x_min = -0.001 from the next cycle"), err
         code, _, err = ctl(sock, "get", "controller.k1")
         assert code == 1 and "'controller.k1' cannot be set at run time" in err

@@ -212,8 +212,6 @@ class _ReferenceLaw:
             u_a = (f3 + alpha2c_dot) / g3
             u = u_a + u_s1 + u_s2 + u_flow
             u = c.u_max if u > c.u_max else (-c.u_max if u < -c.u_max else u)
-            if u != u:
-                u = 0.0
 
         new = ArcStateV0(xh, vh, ah, th1n, th2n, th3n, th4n, z1n, z2n, ie1n, saturated,
                        meas.omega if _isfinite(meas.omega) else state.n_prev, vbw)

@@ -217,6 +217,18 @@ def test_non_finite_input_keeps_the_memory_and_asks_for_a_trip() -> None:
     assert math.isfinite(ctrl.update(state, m, Reference(X0), -1.0).command.omega)
 
 
+@pytest.mark.parametrize("cls", [ArcLugreController, ArcLugrePaperController])
+def test_a_law_that_overflows_asks_for_a_trip_never_a_quiet_zero(cls: type) -> None:
+    # k1 = 1e308 is a finite config value; on a 1 um error the law's products overflow to
+    # inf - inf. The command must be NaN (the supervisor trips at once, saying why), not the
+    # 0 rad/s a saturation clip once turned it into while the gap sagged for seconds.
+    ctrl = cls(dataclasses.replace(cls.Config(), k1=1e308), LOADED, DT)
+    m = rest_measurement(LOADED)
+    state = ctrl.reset(m, Reference(X0))
+    step = ctrl.update(state, m, Reference(X0 + 1e-6), DT)
+    assert math.isnan(step.command.omega)
+
+
 def test_smooth_robust_terms_are_dissipative() -> None:
     p = OPEN
     ctrl = ArcLugrePaperController(ArcConfig(robust="smooth"), p, DT)
