@@ -73,6 +73,10 @@ _NO_BITRATE: Final = frozenset({"virtual", "socketcan", "udp_multicast"})
 _handles = itertools.count(1)
 
 
+#: what to install when python-can says an interface's package is "not installed"
+_MISSING_PACKAGE = {"udp_multicast": " (pip install 'agc_rt[hil]', or 'python-can[multicast]')"}
+
+
 def open_bus(cfg: BusConfig, can_ids: Sequence[int] | None = None) -> can.BusABC:
     """A new handle on the configured bus, receiving only ``can_ids`` (all if None). On an
     interface that echoes a sender's frames back to it, the handle drops its own (:class:`NoEcho`).
@@ -88,8 +92,9 @@ def open_bus(cfg: BusConfig, can_ids: Sequence[int] | None = None) -> can.BusABC
         bus = can.Bus(interface=cfg.interface, channel=cfg.channel, ignore_config=True,
                       can_filters=filters, **kwargs)
     except (can.CanError, OSError, ValueError, ImportError, TypeError, NotImplementedError) as err:
+        hint = _MISSING_PACKAGE.get(cfg.interface, "") if "not installed" in str(err) else ""
         raise HardwareError(f"hardware.bus: cannot open {cfg.interface} channel {cfg.channel!r}: "
-                            f"{err}") from err
+                            f"{err}{hint}") from err
     return NoEcho(bus, can_ids) if echoing else bus
 
 
