@@ -646,11 +646,14 @@ def _replay(run: LoggedRun, cycles: Iterator[bytes], notes: list[str],
     logged = sink.cmp.cycles + (0 if feed.at_end else _count(cycles) + 1)
     t_end = last.t + 0.5 * last.dt if last is not None else -math.inf
     lifecycles = _lifecycles(events, sink.events, t_end)
-    beyond = len(lifecycle_record([(e.t, e.kind, e.message) for e in events if e.t > t_end]))
+    # only where the log's cycles ran out: a replay that ended at its own trip (another
+    # controller, an override) has the rest of the log unread, not lost
+    beyond = len(lifecycle_record([(e.t, e.kind, e.message) for e in events if e.t > t_end])) \
+        if feed.at_end else 0
     if beyond:  # the events are written ahead of the cycles: a cut file can keep them
         notes.append(f"{beyond} logged transition(s) after the last readable cycle "
                      f"(t={last.t:.6f} s) not compared: the cycles after it are lost")
-    elif lifecycles[0] is not None and not run_ended(lifecycles[0]):
+    elif feed.at_end and lifecycles[0] is not None and not run_ended(lifecycles[0]):
         notes.append("the log ends before its run did (no finish logged: the daemon was "
                      "killed, or the file cut); compared up to its last cycle")
     return ReplayResult(run, cfg.kind("controller"), same, sink.cmp, logged, stopped,

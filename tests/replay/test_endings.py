@@ -209,3 +209,15 @@ def test_a_log_cut_short_by_a_killed_writer_replays_up_to_its_last_cycle(tmp_pat
     assert r.comparison.bit_exact, r.text()
     assert r.lifecycle_equal, r.lifecycle_difference()
     assert [m for _, m in r.lifecycle_replayed][-1] == "configured -> active (start)"
+
+
+def test_a_what_if_replay_that_trips_early_says_nothing_of_lost_cycles(tmp_path: Path) -> None:
+    """An override that trips the replay in its first cycle ends it there, with the rest of a
+    whole log unread: no warning that cycles after it are lost or that the log ends early (the
+    cut-log notes once said so of every early trip)."""
+    path = tmp_path / "run.mcap"
+    outcome, _ = _serve(path, {}, "loop.duration=0.5")
+    r = replay([path], sets=["controller.wc=1e308"])  # kp, ki ~ 1e308: NaN at t = 0
+    assert r.trip is not None and r.trip.startswith("non-finite controller output"), r.trip
+    assert r.comparison.cycles == 1 and r.logged_cycles == outcome.result.cycles == 500
+    assert r.damage == [], r.damage
