@@ -24,6 +24,10 @@ from agc_rt.config.files import deep_merge, tuned_overlay
 from agc_rt.interfaces import Controller
 
 
+#: [Hz] the loop rate the shipped overlays (configs/controller/*.yaml) and the Config defaults
+#: were tuned at; another rate wants a retune (docs/controllers.md 4 has the figures)
+TUNED_RATE_HZ = 1000.0
+
 def controller_class(kind: str) -> Any:
     """The class registered for ``kind``. :raises ConfigError: unknown kind."""
     return registry.load("controller", kind)

@@ -27,7 +27,7 @@ from typing import IO, Any, Callable, Mapping
 
 from agc_rt import bringup, journal, registry
 from agc_rt.bringup import Assembly, RunOutcome
-from agc_rt.config import AppConfig, ConfigError
+from agc_rt.config import AppConfig, ConfigError, controllers
 from agc_rt.cycle.lifecycle import StopLatch
 from agc_rt.cycle.loop import ControlLoop
 from agc_rt.daemon import rt
@@ -348,6 +348,10 @@ def _ready(cfg: AppConfig, loop: ControlLoop, server: ControlServer | None,
     journal.say(out, logging.INFO, f"{loop.state.value}: {cfg.kind('hardware')} at "
                 f"{cfg.loop.rate_hz:g} Hz ({cfg.loop.clock}), controller "
                 f"{loop.controller_kind}{where}{logged}")
+    if cfg.loop.rate_hz != controllers.TUNED_RATE_HZ:
+        journal.say(out, logging.WARNING, f"the controllers are tuned for "
+                    f"{controllers.TUNED_RATE_HZ:g} Hz, this loop runs at {cfg.loop.rate_hz:g} Hz: "
+                    "retune before production (docs/controllers.md 4)")
     notifier.ready(f"{loop.state.value}, {cfg.loop.rate_hz:g} Hz")
 
 

@@ -429,6 +429,19 @@ def test_serve_notifies_systemd_and_pets_the_watchdog_from_the_loop(
         "agc-run: active: sim at 1000 Hz (lockstep), controller pid, no log"
 
 
+@pytest.mark.parametrize("rate", [500.0, 1000.0])
+def test_a_loop_rate_other_than_the_tunings_is_warned_of(cfg_factory: Callable[..., AppConfig],
+                                                         rate: float) -> None:
+    # the tuned ARC rings at 234 Hz when run at 500 Hz (docs/controllers.md 4)
+    cfg = cfg_factory(None, "loop.duration=0.02", "loop.status_every=0", f"loop.rate_hz={rate}")
+    out = io.StringIO()
+    daemon.serve(cfg, out=out)
+    warned = [line for line in out.getvalue().splitlines() if "tuned for" in line]
+    assert warned == ([] if rate == 1000.0 else [
+        "agc-run: warning: the controllers are tuned for 1000 Hz, this loop runs at 500 Hz: "
+        "retune before production (docs/controllers.md 4)"])
+
+
 def test_a_loop_that_cannot_keep_its_rate_stops_petting(cfg_factory: Callable[..., AppConfig]) -> None:
     notifier = RecordingNotifier({"NOTIFY_SOCKET": "@agc-test", "WATCHDOG_USEC": "200000"})
     cfg = cfg_factory(None, "loop.status_every=0", "controller.kind=pid",
