@@ -36,12 +36,18 @@ def _fmt(value: Any, unit: str = "", digits: int = 3) -> str:
 
 def format_summary(s: dict[str, Any]) -> str:
     """The one-screen summary printed at the end of a run."""
+    w0, w1 = s["window_s"]
+    if w0 < w1:
+        window = (f"  steady-state window {w0:.2f}-{w1:.2f} s: "
+                  f"max |e| {_fmt(s['max_abs_error_um'], ' um')}   "
+                  f"rms {_fmt(s['rms_error_um'], ' um')}   "
+                  f"p99.7 {_fmt(s['p99_7_abs_error_um'], ' um')}")
+    else:  # a run shorter than the scenario's settling time (--duration, a trip)
+        window = f"  steady-state window from {w0:.2f} s: not reached (the run ended at {w1:.2f} s)"
     lines = [
         f"scenario {s['scenario']}  controller {s['controller']}  hardware {s['hardware']}  "
         f"clock {s['clock']}  {s['duration_s']:.3f} s  ({s['stopped_by'] or 'startup failure'})",
-        f"  steady-state window {s['window_s'][0]:.2f}-{s['window_s'][1]:.2f} s: "
-        f"max |e| {_fmt(s['max_abs_error_um'], ' um')}   rms {_fmt(s['rms_error_um'], ' um')}   "
-        f"p99.7 {_fmt(s['p99_7_abs_error_um'], ' um')}",
+        window,
         f"  settling to +/-{_fmt(s['settling_band_um'], ' um')}: {_fmt(s['settling_time_s'], ' s')}   "
         f"overshoot {_fmt(s['overshoot_um'], ' um')}   max tracking error "
         f"{_fmt(s['max_tracking_error_um'], ' um')}",
