@@ -1,12 +1,13 @@
 """The disturbance comparison (issue 15): every controller with and without each rejection feature
 on the strip-entry, eccentricity and force-variation scenarios, nominal and experiment-like.
 
-    python tools/disturbance_table.py --seeds 3 --markdown out/disturb/table.md   # ~15 min, 1 core
+    python tools/disturbance_table.py --seeds 3 --markdown out/disturb/table.md   # ~4 min, 1 core
     python tools/disturbance_table.py --quick                                     # nominal, 1 seed
 
 Each controller runs with its tuned overlay configs/controller/<kind>.yaml (tools/tune.py, the
-same procedure for all); the rejection features (agc_rt.control.rejection) use the same settings
-for every kind: ``observer`` (load-force observer fed forward through the flow equation) and, on
+same procedure for all; an overlay may carry the kind's own ``controller.rejection`` settings from
+tools/tune.py --addon rejection --write). The rejection features (agc_rt.control.rejection):
+``observer`` (load-force observer fed forward through the flow equation) and, on
 the eccentricity scenario, ``harmonic`` (adaptive harmonic compensation at the stand's roll
 orders). Seeds 1..N vary the sensor noise and the force variation's draw; cells give the mean
 over seeds and the range. Beside the measured figures: the targets of the issue and, where a
