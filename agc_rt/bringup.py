@@ -95,9 +95,20 @@ def make_pacer(cfg: AppConfig, hw: Hardware | None = None) -> Pacer:
 def make_sink(cfg: AppConfig, log_path: Path | None) -> CycleSink | None:
     """The log sink when logging is on (``log.enabled`` or an explicit path), else None."""
     if log_path is None and not cfg.log.get("enabled", False):
+        check_log_off(cfg)
         return None
     factory = registry.load("sink", "mcap")
     return factory(cfg, log_path)  # type: ignore[no-any-return]
+
+
+def check_log_off(cfg: AppConfig) -> None:
+    """With logging off, the ``log`` section is still checked (a typo is an error, not ignored),
+    and a live view, which the log writer serves, is refused. :raises ConfigError:"""
+    from agc_rt.datalog.options import LogConfig
+
+    if build(LogConfig, dict(cfg.log), "log").live:
+        raise ConfigError("log.live: the live view is served by the log writer, and this run "
+                          "writes no log (--no-log or log.enabled: false)")
 
 
 def validate(cfg: AppConfig) -> None:

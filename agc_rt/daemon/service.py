@@ -235,6 +235,8 @@ def preflight(cfg: AppConfig, log_path: Path | None = None) -> list[str]:
         folder = target.parent if target is not None else Path(opts.dir)
         _writable_folder(folder if str(folder) else Path("."), "log.dir")
         done.append(f"log folder {folder}")
+    else:
+        bringup.check_log_off(cfg)
     return done
 
 
