@@ -97,9 +97,9 @@ def open_payloads(paths: Sequence[Path | str]) -> tuple[LoggedRun, Generator[byt
     decodes them itself: :meth:`CycleCodec.loads`, then :attr:`CycleCodec.inputs_of`)."""
     if not paths:
         raise LogFormatError("no log file given")
-    parts = [Path(p) for p in paths]
-    first = LogScan(parts[0])
     notes: list[str] = []
+    parts = in_part_order([Path(p) for p in paths], notes)
+    first = LogScan(parts[0])
     codecs: list[CycleCodec] = []
     it = _cycle_payloads(first, parts[1:], notes, codecs)
     try:
@@ -116,6 +116,40 @@ def open_payloads(paths: Sequence[Path | str]) -> tuple[LoggedRun, Generator[byt
         yield from it  # closing this generator closes the file being read
 
     return run, all_payloads(), notes
+
+
+def in_part_order(parts: list[Path], notes: list[str]) -> list[Path]:
+    """The parts of one rotated run in the order they were written (each part's metadata
+    ``run.part``), in whatever order they were given: a shell glob puts ``run.1.mcap`` before
+    ``run.mcap``. Files that are not parts of one run stay as given (the cycle layout check then
+    says so); a part missing in between is noted."""
+    if len(parts) < 2:
+        return parts
+    keys = [_run_part(p) for p in parts]
+    if any(k is None for k in keys) or len({k[0] for k in keys if k}) != 1:
+        return parts
+    index = [k[1] for k in keys if k]
+    order = sorted(range(len(parts)), key=index.__getitem__)
+    if order != list(range(len(parts))):
+        notes.append("parts given out of order; replayed in the order written: "
+                     + ", ".join(parts[i].name for i in order))
+    have = sorted(index)
+    missing = sorted(set(range(have[0], have[-1] + 1)) - set(have))
+    if missing:
+        notes.append(f"part(s) {', '.join(map(str, missing))} of the run not given: the "
+                     "replay jumps over their cycles")
+    return [parts[i] for i in order]
+
+
+def _run_part(path: Path) -> tuple[str, int] | None:
+    """(the first part's name, this part's index) from the metadata ``run``; None without."""
+    with LogScan(path) as scan:
+        next(scan.payloads(CYCLE_TOPIC), None)  # the metadata precede the first chunk
+        run = scan.metadata.get("run", {})
+    try:
+        return str(run["first_part"]), int(run["part"])
+    except (KeyError, ValueError):
+        return None
 
 
 def iter_records(paths: Sequence[Path | str]) -> Iterator[CycleRecord]:

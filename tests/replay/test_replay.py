@@ -197,6 +197,16 @@ def test_the_parts_of_a_rotated_log_replay_as_one_run(tmp_path: Path) -> None:
     assert whole.comparison.cycles == 1000 and whole.comparison.bit_exact
     first = replay(parts[:1])  # the first part alone is the start of the same run
     assert 0 < first.comparison.cycles < 1000 and first.comparison.bit_exact
+    # as a shell glob gives them (rot.1.mcap ... rot.mcap): replayed in the order written
+    globbed = sorted(tmp_path.glob("rot*.mcap"))
+    assert globbed[-1] == path
+    again = replay(globbed)
+    assert again.comparison.cycles == 1000 and again.comparison.bit_exact, again.text()
+    assert again.damage == ["parts given out of order; replayed in the order written: "
+                            + ", ".join(p.name for p in parts)]
+    gap = replay([parts[0], *parts[2:]])  # a part left out: said, and it cannot reproduce
+    assert "part(s) 1 of the run not given: the replay jumps over their cycles" in gap.damage
+    assert not gap.comparison.bit_exact
 
 
 def test_agc_run_logs_by_default_and_not_with_no_log(tmp_path: Path) -> None:
