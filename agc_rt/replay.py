@@ -71,6 +71,14 @@ class LoggedRun:
     tree: dict[str, Any]  #: the config tree parsed from it
     codec: CycleCodec  #: the cycle layout of the log
 
+    @property
+    def first_part_index(self) -> int:
+        """Which part of its run the first file is (0: the run's start; metadata ``part``)."""
+        try:
+            return int(self.meta.get("part", 0))
+        except ValueError:
+            return 0
+
 
 def open_run(paths: Sequence[Path | str]) -> tuple[LoggedRun, Iterator[Cycle], list[str]]:
     """The run's metadata and a lazy iterator over its logged cycles (decoded JSON objects with
@@ -123,9 +131,11 @@ def in_part_order(parts: list[Path], notes: list[str]) -> list[Path]:
     ``run.part``), in whatever order they were given: a shell glob puts ``run.1.mcap`` before
     ``run.mcap``. Files that are not parts of one run stay as given (the cycle layout check then
     says so); a part missing in between is noted."""
-    if len(parts) < 2:
-        return parts
     keys = [_run_part(p) for p in parts]
+    if len(parts) == 1:
+        if keys[0] is not None and keys[0][1] > 0:
+            notes.append(_LATER_PART.format(keys[0][1]))
+        return parts
     if any(k is None for k in keys) or len({k[0] for k in keys if k}) != 1:
         return parts
     index = [k[1] for k in keys if k]
@@ -134,11 +144,18 @@ def in_part_order(parts: list[Path], notes: list[str]) -> list[Path]:
         notes.append("parts given out of order; replayed in the order written: "
                      + ", ".join(parts[i].name for i in order))
     have = sorted(index)
+    if have[0] > 0:
+        notes.append(_LATER_PART.format(have[0]))
     missing = sorted(set(range(have[0], have[-1] + 1)) - set(have))
     if missing:
         notes.append(f"part(s) {', '.join(map(str, missing))} of the run not given: the "
                      "replay jumps over their cycles")
     return [parts[i] for i in order]
+
+
+_LATER_PART = ("the log starts at part {} of its run: the controller starts from its reset "
+               "there, not from the logged run's state, so its commands cannot reproduce; give "
+               "the parts from the first")
 
 
 def _run_part(path: Path) -> tuple[str, int] | None:
@@ -611,7 +628,9 @@ class ReplayResult:
                        f"rms {c.rms_applied_diff:.4g} rad/s; raw max |diff| "
                        f"{c.max_abs_raw_diff:.4g} rad/s; identical cycles {c.applied_equal}/{c.cycles}")
         lines = [head, "  " + verdict]
-        if self.same_controller and self.lifecycle_logged is None:
+        if self.same_controller and self.lifecycle_logged is None and self.run.first_part_index:
+            lines.append("  the run's start is in an earlier part: lifecycle not compared")
+        elif self.same_controller and self.lifecycle_logged is None:
             lines.append("  the log is older than its lifecycle events: lifecycle not compared")
         elif self.same_controller:
             lines.append("  the logged lifecycle (transitions and trips) followed at the same cycles"

@@ -207,6 +207,11 @@ def test_the_parts_of_a_rotated_log_replay_as_one_run(tmp_path: Path) -> None:
     gap = replay([parts[0], *parts[2:]])  # a part left out: said, and it cannot reproduce
     assert "part(s) 1 of the run not given: the replay jumps over their cycles" in gap.damage
     assert not gap.comparison.bit_exact
+    later = replay(parts[2:3])  # a middle part alone: why it cannot reproduce, not "old log"
+    assert later.damage == ["the log starts at part 2 of its run: the controller starts from "
+                            "its reset there, not from the logged run's state, so its commands "
+                            "cannot reproduce; give the parts from the first"]
+    assert "the run's start is in an earlier part: lifecycle not compared" in later.text()
 
 
 def test_agc_run_logs_by_default_and_not_with_no_log(tmp_path: Path) -> None:
