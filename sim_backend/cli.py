@@ -15,6 +15,13 @@ the mill did at every SYNC (drive state, output, speed, position) when it stops.
 the drive fault (EMCY 0x2310, FAULT) at once, for fault and reset drills. A node the master made
 SYNC producer (0x1005 bit 30, ``hardware.sync.producer: node``) sends the SYNC on the wall clock;
 SIGUSR2 silences that producer while the nodes live on.
+
+The devices agc-sim stands in for have processors of their own: their heartbeats, TPDOs and
+SYNC keep time whatever the controller's host is doing. So agc-sim takes SCHED_FIFO
+``--priority`` (default 60, above agc-run's loop at 50: neither the controller under test nor the
+host's other work can starve the simulated devices) and locks its memory, before its threads
+start, so they all inherit it. Where the host refuses (no CAP_SYS_NICE) it says so once and
+serves on at the default policy; ``--priority 0`` keeps the default policy on purpose.
 Exit codes: 0 stopped, 2 usage, 3 the bus, config or record file could not be opened,
 4 internal error.
 """
@@ -30,7 +37,8 @@ from typing import Any
 import click
 
 import agc_rt.console as console
-from agc_rt.config import apply_set, build, load
+from agc_rt.config import RtConfig, apply_set, build, load
+from agc_rt.daemon import rt
 from agc_rt.errors import AgcError, ConfigError
 from drivers.canbus import BusConfig, open_bus
 from sim_backend.mill import MillNodes, SimulatedMill, SyncRecord
@@ -78,6 +86,18 @@ def _key_value(assignment: str) -> str:
     return assignment
 
 
+def _realtime(priority: int) -> None:
+    """SCHED_FIFO ``priority`` and locked memory for this thread and every thread started after
+    it (the mill's); a refusal is said once, and the mill serves on."""
+    if not priority:
+        return
+    report = rt.apply(RtConfig(priority=priority, mlockall=True, gc="default",
+                               switch_interval=None, timer_slack_ns=None, cpu_dma_latency=False))
+    for line in report.refused:
+        click.echo(f"agc-sim: warning: real-time setup: {line}; the simulated devices' timing "
+                   "now depends on the host's load (going on)", err=True)
+
+
 def _write_record(path: str, history: list[SyncRecord]) -> None:
     """The mill's record, one line per SYNC (and per free-run step), as CSV."""
     with open(path, "w", newline="") as f:
@@ -107,11 +127,13 @@ def _write_record(path: str, history: list[SyncRecord]) -> None:
                    "watchdog and, when no SYNC comes, the plant on the wall clock.")
 @click.option("--duration", type=console.seconds(), default=None,
               help="Stop after this many wall-clock seconds.")
+@click.option("--priority", type=click.IntRange(0, 99), default=60, show_default=True,
+              help="SCHED_FIFO priority of the simulated devices (0: keep the default policy).")
 @click.option("--record", "record", type=click.Path(dir_okay=False), default=None,
               help="Write the mill's record (one CSV line per SYNC) here when it stops.")
 def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None,
          interface: str | None, channel: str | None, bus_options: tuple[str, ...], clock: str,
-         duration: float | None, record: str | None) -> None:
+         duration: float | None, priority: int, record: str | None) -> None:
     """Serve the simulated mill (CiA 402 drive, CiA 406 encoder, CiA 404 pressures) on a CAN bus."""
     try:
         cfg = load(configs, sets, scenario)
@@ -127,6 +149,7 @@ def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None,
     except AgcError as err:
         click.echo(f"agc-sim: error: {err}", err=True)
         sys.exit(3)
+    _realtime(priority)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -147,7 +170,7 @@ def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None,
         mill.start()
         ids = ", ".join(f"{n} {i}" for n, i in nodes.items())
         click.echo(f"agc-sim: serving {ids} on {bus_cfg.interface} {bus_cfg.channel} "
-                   f"(clock {clock})", err=True)
+                   f"(clock {clock}, {rt.describe()['policy']})", err=True)
         stop.wait(duration)
     if record is not None:
         try:

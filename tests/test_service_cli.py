@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -228,6 +229,25 @@ def test_agc_sim_bus_option_without_key_value_is_a_usage_error(
         code, _, err = call(agc_sim, "agc-sim", "--bus-option", bad, "--duration", "0.1",
                             capsys=capsys)
         assert code == 2 and "expected key=value" in one_line(err, "agc-sim"), (bad, err)
+
+
+def test_agc_sim_without_real_time_priority_says_so_once_and_serves() -> None:
+    # a child process (the priority would stay with this one), without CAP_SYS_NICE
+    setpriv = shutil.which("setpriv")
+    if setpriv is None or os.geteuid() != 0:
+        pytest.skip("needs setpriv and root to take CAP_SYS_NICE away")
+    sim = [sys.executable, "-m", "sim_backend.cli", "--interface", "virtual", "--channel",
+           "agc-sim-rt", "--duration", "0.2"]
+    out = subprocess.run([setpriv, "--inh-caps=-sys_nice", "--bounding-set=-sys_nice", "--", *sim],
+                         cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    warned = [line for line in out.stderr.splitlines() if "warning" in line]
+    assert warned == ["agc-sim: warning: real-time setup: scheduling: Operation not permitted; "
+                      "the simulated devices' timing now depends on the host's load (going on)"]
+    assert "(clock sync, SCHED_OTHER)" in out.stderr and "stopped after 0 SYNCs" in out.stderr
+    # with the capability, the priority is taken (where the host has it at all)
+    out = subprocess.run(sim, cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and "(clock sync, SCHED_FIFO 60)" in out.stderr, out.stderr
 
 
 # ---- config files: where they come from, what --check says, what they may not contain --------

@@ -1,4 +1,5 @@
-"""Real-time process setup, run once on the loop thread after bring-up (docs/daemon.md).
+"""Real-time process setup on the loop thread (docs/daemon.md): the scheduling priority just
+before bring-up (:func:`schedule`), the rest once after it (:func:`apply`).
 
 Each step is optional and independent: SCHED_FIFO priority, CPU affinity, ``mlockall``, timer
 slack, ``/dev/cpu_dma_latency``, the GIL switch interval and the garbage collector. A step the OS
@@ -6,7 +7,11 @@ refuses (no CAP_SYS_NICE, no memlock limit, not Linux) is reported as a warning 
 goes on: a slower loop is better than none, and the benchmark and the per-cycle log show the cost.
 
 Scheduling calls use pid 0, which on Linux means the calling *thread*: threads started before
-this (the log writer) keep the normal policy, threads started after inherit it. With ``cpus``
+this (the log writer, the control socket's and OPC UA servers) keep the normal policy, threads
+started after inherit it. That is why the priority comes before bring-up: the threads it starts
+keep the bus's timing (the master's heartbeat and its SYNC where no kernel timer sends them, an
+in-process simulated mill), and at the default policy a busy host starves them while the loop
+runs on, until the drive's heartbeat consumer (0x1016) stops the drive. With ``cpus``
 set, the loop thread is pinned there and the process's other threads and child processes are
 moved to the remaining CPUs, so the loop's CPU is its own.
 """
@@ -66,9 +71,24 @@ def _step(report: RtReport, what: str, action: Callable[[], str | None]) -> None
     report.applied.append(f"{what}{': ' + detail if detail else ''}")
 
 
-def apply(cfg: RtConfig) -> RtReport:
-    """Apply the real-time setup to the calling thread and process. Never raises."""
+def schedule(cfg: RtConfig) -> RtReport:
+    """The scheduling step alone: SCHED_FIFO ``cfg.priority`` for the calling thread and the
+    threads it starts from now on (see the module docstring). Never raises."""
     report = RtReport()
+    if cfg.enabled and cfg.priority is not None:
+        priority = cfg.priority
+
+        def fifo() -> str:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            return f"SCHED_FIFO {priority}"
+        _step(report, "scheduling", fifo)
+    return report
+
+
+def apply(cfg: RtConfig, scheduling: bool = True) -> RtReport:
+    """Apply the real-time setup to the calling thread and process (``scheduling=False``: all
+    but the priority, which :func:`schedule` took before bring-up). Never raises."""
+    report = schedule(cfg) if scheduling else RtReport()
     if not cfg.enabled:
         return report
     libc = _libc()
@@ -80,12 +100,6 @@ def apply(cfg: RtConfig) -> RtReport:
                 raise OSError(errno, os.strerror(errno) if errno else "no libc")
             return "current and future pages"
         _step(report, "mlockall", lock)
-
-    if cfg.priority is not None:
-        def fifo() -> str:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.priority))
-            return f"SCHED_FIFO {cfg.priority}"
-        _step(report, "scheduling", fifo)
 
     if cfg.cpus is not None:
         def pin() -> str:

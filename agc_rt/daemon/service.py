@@ -299,6 +299,8 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
                                           reports)
         if on_assembled is not None:
             on_assembled(parts, operator)
+        if cfg.loop.clock == "realtime":  # before bring-up: its timing threads inherit it (rt)
+            reports.append(rt.schedule(cfg.loop.rt))
         result = loop.run(cfg.loop.duration)
         notifier.stopping(f"stopped ({result.stopped_by})")
         return RunOutcome(result, parts.summary(result), parts.sinks)
@@ -335,13 +337,13 @@ def _ready(cfg: AppConfig, loop: ControlLoop, server: ControlServer | None,
            out: IO[str] | None, reports: list[rt.RtReport]) -> None:
     """After bring-up, before the first cycle: real-time setup, the start line, READY=1."""
     if cfg.loop.clock == "realtime":
-        report = rt.apply(cfg.loop.rt)
-        reports.append(report)
-        for line in report.applied:
-            loop.event("rt", line)
-        for line in report.refused:
-            loop.event("rt", f"refused: {line}")
-            journal.say(out, logging.WARNING, f"real-time setup: {line} (going on)")
+        reports.append(rt.apply(cfg.loop.rt, scheduling=False))  # the priority came before
+        for report in reports:
+            for line in report.applied:
+                loop.event("rt", line)
+            for line in report.refused:
+                loop.event("rt", f"refused: {line}")
+                journal.say(out, logging.WARNING, f"real-time setup: {line} (going on)")
     where = f", control socket {server.path}" if server else ""
     where += f", OPC UA {opcua.endpoint}" if opcua else ""
     logged = f", log {house.log_path}" if house.log_path else ", no log"

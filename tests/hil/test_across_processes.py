@@ -49,6 +49,7 @@ class Peer:
 
     def __init__(self, proc: subprocess.Popen[bytes]) -> None:
         self.proc = proc
+        self.serving = ""  #: agc-sim's "serving" line
 
     def wait_line(self, stream: IO[bytes] | None, text: str, timeout: float = 30.0) -> str:
         assert stream is not None
@@ -73,17 +74,17 @@ def peers() -> Iterator[list[Peer]]:
     for p in made:
         if p.proc.poll() is None:
             p.proc.kill()
-            p.proc.communicate(timeout=10)
+            p.proc.wait(timeout=10)
+        for stream in (p.proc.stdout, p.proc.stderr):
+            if stream is not None:
+                stream.close()
 
 
 def _fifo(priority: int) -> list[str]:
-    """``chrt -f PRIORITY`` where the host allows SCHED_FIFO, else nothing.
-
-    agc-sim stands in for the drive and the sensors, which have their own processors on a mill,
-    and agc-run for a controller on a real-time host (its loop thread takes SCHED_FIFO itself,
-    loop.rt, but its heartbeat and SYNC threads would inherit the default policy). The test's
-    own load (the other pytest worker, the host's other jobs) must not starve them, or these
-    tests measure this host's scheduler instead of the link."""
+    """``chrt -f PRIORITY`` where the host allows SCHED_FIFO, else nothing: for the wire
+    listener, which stands in for a bus analyser (hardware of its own). agc-sim and agc-run take
+    their priorities themselves (agc-sim ``--priority``, 60; agc-run ``loop.rt``, 50, for its
+    loop and bus timing threads), as they do on a stand."""
     chrt = shutil.which("chrt")
     if chrt is None or subprocess.run([chrt, "-f", str(priority), "true"],
                                       capture_output=True).returncode:
@@ -93,17 +94,17 @@ def _fifo(priority: int) -> list[str]:
 
 def start_sim(ns: Netns, peers: list[Peer], group: str, tmp: Path, *args: str) -> Peer:
     """agc-sim on ``group``, serving once it says so; its record goes to tmp/sim.csv."""
-    proc = ns.popen([*_fifo(40), PYTHON, "-m", "sim_backend.cli", "-c", HIL,
+    proc = ns.popen([PYTHON, "-m", "sim_backend.cli", "-c", HIL,
                      "--set", f"hardware.bus.channel={group}", "--record", str(tmp / "sim.csv"),
                      *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     peer = Peer(proc)
     peers.append(peer)
-    peer.wait_line(proc.stderr, "agc-sim: serving")
+    peer.serving = peer.wait_line(proc.stderr, "agc-sim: serving")
     return peer
 
 
 def start_run(ns: Netns, peers: list[Peer], group: str, tmp: Path, *args: str) -> Peer:
-    proc = ns.popen([*_fifo(45), PYTHON, "-c", AGC_RUN, "-c", HIL,
+    proc = ns.popen([PYTHON, "-c", AGC_RUN, "-c", HIL,
                      "--set", f"hardware.bus.channel={group}", "--log", str(tmp / "run.mcap"), "--summary", str(tmp / "run.json"), *args],
                     stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     peer = Peer(proc)
@@ -219,7 +220,7 @@ WIRE = textwrap.dedent("""
 
 def start_wire(ns: Netns, peers: list[Peer], group: str, path: Path) -> Peer:
     """A listener in the namespace writing every frame on ``group`` (time, id, data) to ``path``."""
-    proc = ns.popen([*_fifo(30), PYTHON, "-c", WIRE, group, str(path)], stdout=subprocess.PIPE,
+    proc = ns.popen([*_fifo(60), PYTHON, "-c", WIRE, group, str(path)], stdout=subprocess.PIPE,
                     stderr=subprocess.PIPE)
     peer = Peer(proc)
     peers.append(peer)
@@ -363,7 +364,15 @@ def test_cycles_paced_by_the_sync_across_processes(ns: Netns, peers: list[Peer],
     summary = json.loads((tmp_path / "run.json").read_text())
     assert summary["stopped_by"] == "duration" and summary["trips"] == [], summary["trips"]
     link = summary["link"]
-    cycles, _ = cycles_and_events(tmp_path / "run.mcap")
+    cycles, events = cycles_and_events(tmp_path / "run.mcap")
+    # both took their real-time priorities themselves (the devices' above the controller's),
+    # where the host has them to give
+    setup = [e.message for e in events if e.kind == "rt"]
+    if _fifo(1):
+        assert "(clock wall, SCHED_FIFO 60)" in sim.serving, sim.serving
+        assert "scheduling: SCHED_FIFO 50" in setup, setup
+    else:
+        print(f"no SCHED_FIFO on this host: {sim.serving.strip()}; agc-run: {setup}")
     assert {c["meas_drive"] for c in cycles} == {int(OE)}
     assert not any(c["meas_health"] & int(Health.SYNC_LOST) for c in cycles)
     rec = [r for r in sim_record(tmp_path) if r["synced"]]
@@ -423,7 +432,9 @@ def test_killed_master_lets_the_drive_watchdog_stop_the_motor(
                     "--duration", "20", "--set", "loop.status_every=0.2")
     wait_active(run, 1.0)  # holding: the motor runs at the leakage's speed
     run.proc.kill()
-    run.proc.communicate(timeout=10)
+    # the process, not its pipes: the log writer it started holds them until it has finished
+    # the log, at nice 10, which on a busy host takes seconds
+    run.proc.wait(timeout=10)
     time.sleep(0.6)  # the drive's 100 ms consumer time, its quick stop, on the wall clock
     stop(sim)
     rec = sim_record(tmp_path)

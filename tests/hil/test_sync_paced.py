@@ -1,10 +1,17 @@
 """Cycles paced by SYNC (``loop.pacer: hardware``), in process: the simulated mill serves its
 virtual channel from its own thread and the loop wakes on the SYNC of the configured producer,
 the master's own SYNC thread or the drive (0x1005 bit 30). Real time at 250 Hz for about a
-second; host timing is measured and printed, never asserted."""
+second; host timing is measured and printed, never asserted.
+
+The loop runs as agc-run runs it: on a thread of its own that takes ``loop.rt.priority``
+(SCHED_FIFO 50) before bring-up, so that the threads bring-up starts (the master's heartbeat and
+SYNC, the mill's) inherit it and the host's other work cannot starve them; only the scheduling
+step is taken (mlockall and the rest would outlive the test in this process)."""
 
 from __future__ import annotations
 
+import os
+import threading
 from typing import Any, Callable
 
 import pytest
@@ -13,6 +20,7 @@ from agc_rt import bringup
 from agc_rt.config import AppConfig
 from agc_rt.cycle.loop import ControlLoop
 from agc_rt.cycle.timing import HardwarePacedPacer
+from agc_rt.daemon import rt
 from agc_rt.datalog.memory_sink import MemorySink
 from agc_rt.errors import ConfigError
 from agc_rt.types import DriveState, Health
@@ -38,7 +46,7 @@ PACED = ("loop.clock=realtime", "loop.pacer=hardware", "loop.rate_hz=250",
 
 def run_paced(cfg: AppConfig, duration: float,
               on_tick: Callable[[Any, SimulatedMill], None] | None = None
-              ) -> tuple[Any, MemorySink, Cia402Hardware, SimulatedMill]:
+              ) -> tuple[Any, MemorySink, Cia402Hardware, SimulatedMill, rt.RtReport]:
     sink = MemorySink()
     hw = build_hardware(cfg, sink.put_frame)
     pacer = bringup.make_pacer(cfg, hw)
@@ -54,19 +62,57 @@ def run_paced(cfg: AppConfig, duration: float,
 
     loop = ControlLoop(hw, bringup.make_controller(cfg), bringup.make_reference(cfg), sink,
                        pacer, cfg.limits, cfg.safety, on_tick=tick)
+    results: list[Any] = []
+
+    def run() -> None:  # as agc-run: the priority first, then bring-up and the cycles
+        results.append(rt.schedule(cfg.loop.rt))
+        try:
+            results.append(loop.run(duration))
+        except BaseException as err:  # noqa: BLE001 - raised again on the test's thread
+            results.append(err)
+
+    runner = threading.Thread(target=run, name="loop")
     try:
-        result = loop.run(duration)
+        runner.start()
+        runner.join()
     finally:
         hw.close()
-    return result, sink, hw, mills[0]
+    setup, result = results
+    if isinstance(result, BaseException):
+        raise result
+    return result, sink, hw, mills[0], setup
+
+
+def policies(names: tuple[str, ...]) -> dict[str, list[int]]:
+    """[policy, priority] of each running thread of this process whose name starts with one of
+    ``names``."""
+    return {t.name: [os.sched_getscheduler(t.native_id), os.sched_getparam(t.native_id).sched_priority]
+            for t in threading.enumerate()
+            if t.native_id is not None and t.name.startswith(names)}
 
 
 @pytest.mark.parametrize("producer", ["master", "node"])
 def test_the_loop_runs_on_the_producers_sync(can_cfg: Callable[..., AppConfig],
                                               producer: str) -> None:
     cfg = can_cfg(*PACED, f"hardware.sync.producer={producer}")
-    result, sink, hw, mill = run_paced(cfg, 1.0)
+    seen: list[dict[str, list[int]]] = []
+
+    def look(rec: Any, mill: SimulatedMill) -> None:
+        if not seen and rec.tick.t >= 0.1:
+            seen.append(policies(("Cyclic send task for 0x701", "SYNC producer", "SimulatedMill")))
+
+    result, sink, hw, mill, setup = run_paced(cfg, 1.0, look)
     records = sink.records
+    # the bus timing threads bring-up started run at the loop's priority: the master's
+    # heartbeat (python-can's send_periodic thread), the mill's thread and the master's SYNC
+    names = {"Cyclic send task for 0x701", "SimulatedMill"} | (
+        {"SYNC producer"} if producer == "master" else set())
+    assert set(seen[0]) == names, seen
+    if setup.refused:  # the host has no SCHED_FIFO for us: the run depends on its load
+        print(f"real-time setup refused here: {setup.refused}")
+    else:
+        assert setup.applied == ["scheduling: SCHED_FIFO 50"]
+        assert all(p == [os.SCHED_FIFO, 50] for p in seen[0].values()), seen
     assert result.stopped_by == "duration" and result.trips == [], result.trips
     assert {r.meas.drive for r in records} == {DriveState.OPERATION_ENABLED}
     assert not any(r.meas.health & Health.SYNC_LOST for r in records)
@@ -107,7 +153,7 @@ def test_a_silent_sync_producer_trips_to_a_safe_state(can_cfg: Callable[..., App
             mill.silence_sync()  # the producer fails; the drive itself lives on
             silenced.append(rec.tick.t)
 
-    result, sink, hw, mill = run_paced(cfg, 3.0, silence)
+    result, sink, hw, mill, _ = run_paced(cfg, 3.0, silence)
     records = sink.records
     assert [t.rule for t in result.trips] == ["sync_lost"], result.trips
     assert "SYNC lost" in result.trip

@@ -57,7 +57,8 @@ ALLOWED: dict[str, set[str]] = {
 EXCEPTIONS: dict[str, set[str]] = {
     "sim_backend.plant": {"agc_rt.control.lugre"},  # the plant's friction is the same LuGre model
     # agc-sim shares the driver's node-role map and its bus opening (udp_multicast: NoEcho)
-    "sim_backend.cli": {"drivers.cia402.plugin", "drivers.canbus"},
+    # and takes the same real-time setup as agc-run's loop (SCHED_FIFO, mlockall)
+    "sim_backend.cli": {"drivers.cia402.plugin", "drivers.canbus", "agc_rt.daemon.rt"},
     # the mill's in-process transport: python-can's virtual channel without deep copies
     "sim_backend.mill": {"drivers.canbus"},
 }
