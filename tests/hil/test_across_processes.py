@@ -245,9 +245,10 @@ SLOW_RT = ["--clock", "realtime", "--controller", "pid", "--set", "loop.rate_hz=
            "--set", "hardware.nodes.encoder.heartbeat_timeout_ms=100",
            "--set", "hardware.nodes.pressure.heartbeat_timeout_ms=100",
            "--set", "safety.max_stale_cycles=10",
-           # PID at 250 Hz with the host's stalls holds to ~0.1 mm only: the following-error
-           # rule would end the run; these tests are about the link, not the tracking
-           "--set", "safety.max_following_error=0"]
+           # the tuned PID (wc 200, for 1 kHz) is unstable at 250 Hz over CAN: a synchronous
+           # RPDO applies at the next SYNC, 1-2 periods (4-8 ms) of loop delay; at wc 120 it
+           # holds, so the following-error rule (50 um) stays on as a real closed-loop check
+           "--set", "controller.wc=120"]
 
 
 #: a real-time agc-run opens the host's default control socket unless told otherwise
@@ -268,10 +269,22 @@ def command(sock: Path, cmd: str) -> dict[str, Any]:
     return reply
 
 
-def wait_state(sock: Path, state: str, timeout: float = 20.0) -> dict[str, Any]:
+def wait_state(sock: Path, state: str, timeout: float = 20.0, starting: bool = False
+               ) -> dict[str, Any]:
+    """Poll the status until ``state``. ``starting``: agc-run has just been started; its socket
+    exists from the start, but the loop's housekeeping answers it only once bring-up is done
+    (docs/daemon.md), which on a busy host takes longer than one request's 5 s."""
+    from agc_rt.daemon.control_socket import ControlClientError
+
     deadline = time.monotonic() + timeout
+    s: dict[str, Any] = {}
     while time.monotonic() < deadline:
-        s = status(sock)
+        try:
+            s = status(sock)
+        except ControlClientError:
+            if not starting:
+                raise
+            continue
         if s["state"] == state:
             return s
         time.sleep(0.01)
@@ -290,7 +303,7 @@ def test_twenty_stop_start_and_reset_start_cycles_never_trip_a_healthy_drive(
     while not sock.exists() and run.proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
     assert sock.exists(), f"agc-run did not open its control socket: {run.finish()}"
-    wait_state(sock, "active")
+    wait_state(sock, "active", timeout=60.0, starting=True)
     for _ in range(20):
         command(sock, "stop")
         wait_state(sock, "configured")
