@@ -273,6 +273,10 @@ def test_a_parameter_write_is_applied_and_logged_a_bad_one_refused(daemon: Daemo
             assert ok and msg.startswith("controller.kd = 0.5 from the next cycle"), msg
             ok, msg = await call(client, "SetParameter", "controller.kd", -1.0)
             assert not ok and msg == "controller.kd/k_ff: must be >= 0"
+            # within the config's range, but it overflows the law: refused by the dry run
+            ok, msg = await call(client, "SetParameter", "controller.wc", 1.0e308)
+            assert not ok and msg.startswith(
+                "controller.wc = 1e+308 refused: the controller's next command would be nan"), msg
         finally:
             await client.disconnect()
 
