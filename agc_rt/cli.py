@@ -358,12 +358,13 @@ def log_doctor(log: str) -> None:
 @_LOG_ARG
 @click.option("-o", "--out", type=click.Path(dir_okay=False), default=None,
               help="Output file (default: NAME.recovered.mcap beside the input).")
+@click.option("--overwrite", is_flag=True, help="Replace the output file if it exists.")
 @_log_command
-def log_recover(log: str, out: str | None) -> None:
+def log_recover(log: str, out: str | None, overwrite: bool) -> None:
     """Rewrite every readable record of a killed writer's file into a valid, finished file."""
     from agc_rt.datalog import logtools
 
-    rep = logtools.recover(log, out)
+    rep = logtools.recover(log, out, overwrite=overwrite)
     click.echo(rep.text())
     if not rep.kept:
         _tool_fail("agc-log", f"{log}: kept nothing: no message of the source was readable")

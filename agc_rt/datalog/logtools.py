@@ -35,7 +35,7 @@ def damage_note(scan: LogScan) -> str | None:
     elif not scan.finished:
         parts.append("unfinished")
     if other:
-        parts.append(f"{len(other)} damaged record(s) skipped, the first at byte {other[0].offset}: "
+        parts.append(f"{len(other)} problem(s), the first at byte {other[0].offset}: "
                      f"{other[0].text}")
     if not parts:
         return None
@@ -350,7 +350,7 @@ class RecoverReport:
 
 
 def recover(path: Path | str, out: Path | str | None = None,
-            chunk_size: int = 65536) -> RecoverReport:
+            chunk_size: int = 65536, overwrite: bool = False) -> RecoverReport:
     """Rewrite every readable record of ``path`` into a valid, finished file ``out``
     (default ``<name>.recovered.mcap``): header, metadata, attachments, schemas, channels,
     messages in file order, then a fresh summary and footer.
@@ -361,6 +361,9 @@ def recover(path: Path | str, out: Path | str | None = None,
     dst = Path(out) if out is not None else src.with_name(f"{src.stem}.recovered{src.suffix}")
     if dst.resolve() == src.resolve():
         raise LogFormatError(f"{dst}: recover writes a new file; give another output name")
+    if dst.exists() and not overwrite:  # it may be another run's only log
+        raise LogFormatError(f"{dst}: the file exists (give another name, or --overwrite to "
+                             "replace it)")
     with LogScan(src) as scan:
         return _recover(scan, src, dst, chunk_size)
 

@@ -231,6 +231,12 @@ class LogScan:
                     else:
                         self.finished = True
                     self.end_offset = off + 9 + length + len(tail)
+                    if self.finished and self.end_offset < self.size:
+                        # MCAP readers find the summary from the end of the file: these
+                        # cannot open it at all (the mcap library: EndOfFile)
+                        self._problem(self.end_offset, f"{self.size - self.end_offset} byte(s) "
+                                      "after the closing magic: readers that start from the end "
+                                      "(Foxglove, the mcap library) cannot open the file")
                     break
                 else:
                     self._record(off, opcode, body)

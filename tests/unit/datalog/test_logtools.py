@@ -219,3 +219,32 @@ def test_unknown_opcodes_in_the_private_range_are_skipped(log: Path, tmp_path: P
     odd = tmp_path / "private.mcap"
     odd.write_bytes(data[:at] + private + data[at:])
     assert info(odd).channels == info(log).channels
+
+
+def test_bytes_after_the_closing_magic_are_a_problem_and_recover_strips_them(
+        log: Path, tmp_path: Path) -> None:
+    """A file with bytes appended after its closing magic (a bad copy, a concatenation) reads
+    forward well, but the mcap library and Foxglove start from the end and cannot open it:
+    doctor says so (it said ok), and recover writes a copy they can."""
+    tail = tmp_path / "tail.mcap"
+    tail.write_bytes(log.read_bytes() + b"garbage")
+    with open(tail, "rb") as f, pytest.raises(Exception):  # the end-first reader's failure
+        make_reader(f).get_summary()
+    rep = doctor(tail)
+    assert not rep.ok
+    assert any("7 byte(s) after the closing magic" in e for e in rep.errors), rep.errors
+    out = tmp_path / "clean.mcap"
+    recover(tail, out)
+    with open(out, "rb") as f:
+        assert make_reader(f).get_summary() is not None
+    assert doctor(out).ok
+
+
+def test_recover_never_replaces_an_existing_file_unless_told(log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "another-runs-log.mcap"
+    out.write_bytes(b"the only copy")
+    res = CliRunner().invoke(agc_log, ["recover", str(log), "-o", str(out)])
+    assert res.exit_code == 3 and "the file exists (give another name, or --overwrite" in res.output
+    assert out.read_bytes() == b"the only copy"
+    res = CliRunner().invoke(agc_log, ["recover", str(log), "-o", str(out), "--overwrite"])
+    assert res.exit_code == 0 and doctor(out).ok
