@@ -705,7 +705,8 @@ def _replay(run: LoggedRun, cycles: Iterator[bytes], notes: list[str],
         if feed.at_end else 0
     if beyond:  # the events are written ahead of the cycles: a cut file can keep them
         notes.append(f"{beyond} logged transition(s) after the last readable cycle "
-                     f"(t={last.t:.6f} s) not compared: the cycles after it are lost")
+                     f"(t={last.t:.6f} s) not compared: their cycles are not in the files given "
+                     f"(lost to a cut, or in a later part)")
     elif feed.at_end and lifecycles[0] is not None and not run_ended(lifecycles[0]):
         notes.append("the log ends before its run did (no finish logged: the daemon was "
                      "killed, or the file cut); compared up to its last cycle")

@@ -208,9 +208,12 @@ def test_the_parts_of_a_rotated_log_replay_as_one_run(tmp_path: Path) -> None:
     assert "part(s) 1 of the run not given: the replay jumps over their cycles" in gap.damage
     assert not gap.comparison.bit_exact
     later = replay(parts[2:3])  # a middle part alone: why it cannot reproduce, not "old log"
-    assert later.damage == ["the log starts at part 2 of its run: the controller starts from "
-                            "its reset there, not from the logged run's state, so its commands "
-                            "cannot reproduce; give the parts from the first"]
+    # (the writer puts events ahead of the cycles, so a part may also hold a transition whose
+    # cycles are in the next part: then a second note says so)
+    assert later.damage[0] == ("the log starts at part 2 of its run: the controller starts from "
+                               "its reset there, not from the logged run's state, so its commands "
+                               "cannot reproduce; give the parts from the first"), later.damage
+    assert all("not in the files given" in d for d in later.damage[1:]), later.damage
     assert "the run's start is in an earlier part: lifecycle not compared" in later.text()
 
 
