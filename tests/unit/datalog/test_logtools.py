@@ -81,6 +81,7 @@ def test_doctor_finds_sequence_gaps_and_schema_violations(log: Path, tmp_path: P
                   patch={700: {"meas_x": "x"}, 701: {"verdict": 9}})
     rep = doctor(bad)
     assert not rep.ok and rep.gaps == 3
+    assert str(bad) in rep.text()
     text = rep.text().replace(str(bad), "LOG")  # the tmp path may hold any number (pytest-602)
     # the overrun at 600-601 (tick_missed 2) is no gap
     assert "3 cycle(s) missing between seq 299 and 303" in text and "602" not in text
