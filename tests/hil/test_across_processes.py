@@ -24,7 +24,9 @@ from tests.reliability.logread import cycles_and_events
 #: timing is the subject: run alone after the parallel suite (README), not beside a busy worker
 pytestmark = pytest.mark.realtime
 
-pytest.importorskip("msgpack", reason="udp_multicast needs msgpack (pip install 'python-can[multicast]')")
+# udp_multicast needs msgpack, which the test extra installs (agc_rt[hil]): a missing one is a
+# broken install, to fail on; a silent skip once left this phase green with 8 of its 17 tests
+import msgpack  # noqa: E402,F401
 
 HIL = str(ROOT / "configs/site/hil-udp.yaml")
 SIM = str(ROOT / "configs/site/simulated-can.yaml")

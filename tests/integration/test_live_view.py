@@ -15,8 +15,9 @@ from typing import Any
 
 import pytest
 
-pytest.importorskip("foxglove")
-websockets = pytest.importorskip("websockets")
+# the test extra installs both: a missing one is a broken install, to fail on, not to skip
+import foxglove  # noqa: E402,F401
+import websockets  # noqa: E402
 
 from agc_rt import bringup  # noqa: E402
 from agc_rt.config import load  # noqa: E402

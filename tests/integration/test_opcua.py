@@ -16,7 +16,8 @@ from typing import Any, Callable
 
 import pytest
 
-asyncua = pytest.importorskip("asyncua")
+# the test extra installs it: a missing one is a broken install, to fail on, not to skip
+import asyncua  # noqa: E402
 from asyncua import Client, ua  # noqa: E402
 
 from agc_rt.config import AppConfig, load  # noqa: E402
