@@ -113,6 +113,8 @@ def open_payloads(paths: Sequence[Path | str]) -> tuple[LoggedRun, Generator[byt
     try:
         head = next(it, None)  # metadata precedes the first cycle message
         run = _logged_run(first, parts, codecs)
+        if run.first_part_index:  # from the first file's own metadata: no second open
+            notes.insert(0, _LATER_PART.format(run.first_part_index))
     except BaseException:
         it.close()
         first.close()
@@ -131,11 +133,9 @@ def in_part_order(parts: list[Path], notes: list[str]) -> list[Path]:
     ``run.part``), in whatever order they were given: a shell glob puts ``run.1.mcap`` before
     ``run.mcap``. Files that are not parts of one run stay as given (the cycle layout check then
     says so); a part missing in between is noted."""
-    keys = [_run_part(p) for p in parts]
-    if len(parts) == 1:
-        if keys[0] is not None and keys[0][1] > 0:
-            notes.append(_LATER_PART.format(keys[0][1]))
+    if len(parts) < 2:
         return parts
+    keys = [_run_part(p) for p in parts]
     if any(k is None for k in keys) or len({k[0] for k in keys if k}) != 1:
         return parts
     index = [k[1] for k in keys if k]
@@ -144,8 +144,6 @@ def in_part_order(parts: list[Path], notes: list[str]) -> list[Path]:
         notes.append("parts given out of order; replayed in the order written: "
                      + ", ".join(parts[i].name for i in order))
     have = sorted(index)
-    if have[0] > 0:
-        notes.append(_LATER_PART.format(have[0]))
     missing = sorted(set(range(have[0], have[-1] + 1)) - set(have))
     if missing:
         notes.append(f"part(s) {', '.join(map(str, missing))} of the run not given: the "
