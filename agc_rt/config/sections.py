@@ -132,6 +132,9 @@ class ControlConfig:
     a_max: float | None = None
     min_duration: float = 0.01  #: [s] shortest move
     max_duration: float = 3600.0  #: [s] longest move
+    #: [-] a run-time controller value may change by at most this factor in one request, up or
+    #: down (a typo guard: an extra zero is 10x); None: no limit
+    param_step_max: float | None = 4.0
 
     def __post_init__(self) -> None:
         if self.poll_every <= 0:
@@ -145,6 +148,9 @@ class ControlConfig:
         if not 0 < self.min_duration <= self.max_duration:
             raise ConfigError(f"control.max_duration: must be >= min_duration "
                               f"({self.min_duration}) > 0, got {self.max_duration}")
+        if self.param_step_max is not None and not self.param_step_max > 1.0:
+            raise ConfigError(f"control.param_step_max: must be > 1 (or null: no limit), "
+                              f"got {self.param_step_max}")
 
 
 @dataclasses.dataclass(frozen=True, slots=True)

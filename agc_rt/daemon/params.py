@@ -71,6 +71,7 @@ class RuntimeParams:
     def __init__(self, loop: ControlLoop, cfg: AppConfig) -> None:
         self.loop, self.cfg = loop, cfg
         self.move_margin = cfg.control.move_margin
+        self.step_max = cfg.control.param_step_max
         #: kind -> its options as changed at run time (a switched-to kind starts from its preset)
         self._options: dict[str, dict[str, Any]] = {}
         self._built: dict[str, Any] = {}
@@ -127,7 +128,7 @@ class RuntimeParams:
             raise Refused(f"cannot set {name} while the set-point is moving; wait, or send hold")
         old = self.get(name)
         if section == "controller":
-            self._set_controller(field, value)
+            self._set_controller(field, value, old)
         else:
             self._set_supervisor(section, field, value)
         loop.event(EVENT, f"{name} = {value:g} (was {'derived' if old is None else f'{old:g}'})",
@@ -136,7 +137,7 @@ class RuntimeParams:
         was = "derived" if old is None else f"{old:g}"
         return f"{name} = {value:g} from the next cycle (was {was})"
 
-    def _set_controller(self, field: str, value: float) -> None:
+    def _set_controller(self, field: str, value: float, old: float | None) -> None:
         loop, kind = self.loop, self.loop.controller_kind
         options = {**self.options(), field: value}
         try:
@@ -146,7 +147,7 @@ class RuntimeParams:
         state = loop.ctrl_state
         if state is not None and isinstance(new, Retunable):
             state = new.retuned(loop.controller, state)
-        why = self._unusable(new, state)
+        why = self._unusable(new, state) or self._too_large_a_step(old, value)
         if why:
             raise Refused(f"controller.{field} = {value:g} refused: {why}")
         loop.retune(new, state)
@@ -169,6 +170,18 @@ class RuntimeParams:
         if not math.isfinite(omega):
             return f"the controller's next command would be {omega} rad/s on the current measurement"
         return ""
+
+    def _too_large_a_step(self, old: float | None, value: float) -> str:
+        """Why ``old -> value`` is more than ``control.param_step_max`` in one request. A value
+        that was derived (PID ``kp`` from ``wc``) or zero has no scale to compare with."""
+        k = self.step_max
+        if k is None or old is None or old == 0.0:
+            return ""
+        ratio = value / old
+        if 1.0 / k <= ratio <= k:
+            return ""
+        return (f"a step of more than {k:g}x from the value in force ({old:g}) in one request "
+                f"(control.param_step_max); change it in steps")
 
     def _set_supervisor(self, section: str, field: str, value: float) -> None:
         loop = self.loop

@@ -67,7 +67,7 @@ def load(path: Path | str) -> ExperimentLog:
     """:raises NotIdentificationData: not an identification run, damaged, or too short."""
     path = Path(path)
     if not path.is_file():
-        raise NotIdentificationData(f"{path}: no such file")
+        raise NotIdentificationData(f"{path}: {'not a file' if path.exists() else 'no such file'}")
     try:
         with LogScan(path) as scan:
             rows = [[d[k] for k in _FIELDS] for _, d in cycle_dicts(scan)]

@@ -3,6 +3,7 @@ the window) and when `fit` gets logs it cannot use: one line, a defined exit cod
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 from pathlib import Path
@@ -137,7 +138,8 @@ def test_fit_rejects_damaged_short_missing_and_foreign_files(default_logs: list[
         "reference.experiment=sweep", "--set", "controller.kind=pid", "--set", "log.writer=thread"])
     assert res.exit_code == 0, res.output
     for path, what in ((damaged, "damaged"), (truncated, "damaged"), (foreign, "not a readable"),
-                       (short, "holds 0.999 s of the"), (tmp_path / "none.mcap", "no such file")):
+                       (short, "holds 0.999 s of the"), (tmp_path / "none.mcap", "no such file"),
+                       (Path(os.devnull), "not a file")):
         out = tmp_path / "o.yaml"
         code, _, stderr = identify("fit", *map(str, default_logs[:1]), str(path), "-o", str(out))
         assert code == 3, (path, stderr)

@@ -188,6 +188,8 @@ BAD = [
     ("too high", {"cmd": "move", "x": 0.0995, "duration": 5.0},
      "target 99.5000 mm outside the allowed range [1.000, 99.000] mm"),
     ("too low", {"cmd": "move", "x": 0.0, "duration": 5.0}, "outside the allowed range"),
+    ("absurd", {"cmd": "move", "x": -1e300, "duration": 5.0},  # one short line, not 300 digits
+     "target -1e+303 mm outside the allowed range [1.000, 99.000] mm"),
     ("too fast", {"cmd": "move", "x": 0.090, "duration": 1.0},
      "too fast: peak speed 17.4 mm/s above 6.2 mm/s; take at least 2.8 s"),
     ("too short", {"cmd": "move", "x": 0.0821, "duration": 0.001},

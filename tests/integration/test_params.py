@@ -38,6 +38,14 @@ REFUSED: list[tuple[int, dict[str, Any], str]] = [
     # it before the drive sees a NaN
     (200, {"cmd": "set", "name": "controller.wc", "value": 1.0e308},
      "controller.wc = 1e+308 refused: the controller's next command would be nan rad/s"),
+    # a typo's factor (an extra zero) from the value in force: refused, where 4x is taken
+    # (PLAN: kp_flow 250 -> 300 after the switch); a derived value (kp from wc) has no scale
+    (200, {"cmd": "set", "name": "controller.wc", "value": 400.0},
+     "controller.wc = 400 refused: a step of more than 4x from the value in force (40) in one "
+     "request (control.param_step_max); change it in steps"),
+    (200, {"cmd": "set", "name": "controller.wc", "value": 4.0},
+     "controller.wc = 4 refused: a step of more than 4x from the value in force (40)"),
+    (200, {"cmd": "set", "name": "controller.wc", "value": -40.0}, "controller.wc: must be > 0"),
     (200, {"cmd": "set", "name": "safety.x_max", "value": 0.080},
      "safety.x_max = 0.08 refused: the set-point 82.0600 mm would be outside the allowed range"),
     (200, {"cmd": "set", "name": "safety.p_max", "value": 1.0e5},

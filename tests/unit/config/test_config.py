@@ -45,6 +45,7 @@ def test_files_merge_in_order(tmp_path: Path) -> None:
         ("bogus.key=1", "bogus: unknown section"),
         ("model.mismatch.flux=2", "model.mismatch.flux: not a scalable plant parameter"),
         ("plant.preset=Q", "plant.preset: must be 'S' or 'R'"),
+        ("control.param_step_max=1", "control.param_step_max: must be > 1 (or null: no limit)"),
     ],
 )
 def test_bad_values_name_the_dotted_key(override: str, message: str) -> None:
