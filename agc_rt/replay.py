@@ -684,8 +684,12 @@ def _replay(run: LoggedRun, cycles: Iterator[bytes], notes: list[str],
         notes.append(f"{sum(map(len, changes.values()))} run-time change(s) in the log not "
                      f"applied: they were made to the logged controller and config")
     if changes or actions:
-        loop.on_tick = _apply_changes(loop, RuntimeParams(loop, cfg) if same else None,
-                                      changes, actions, notes)
+        params = RuntimeParams(loop, cfg) if same else None
+        if params is not None:
+            # a logged change was accepted when it was made: the step limit (newer than some
+            # logs, and a guard for an operator's request) does not refuse it again
+            params.step_max = None
+        loop.on_tick = _apply_changes(loop, params, changes, actions, notes)
     t0 = time.perf_counter()
     with _young_garbage_only():
         result = loop.run(None)  # closes the sink: the last block is compared

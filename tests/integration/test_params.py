@@ -163,6 +163,37 @@ def test_replay_without_the_changes_differs_from_the_first_change_on(run: dict[s
     assert r.comparison.first_mismatch_seq == 301
 
 
+def test_a_logged_change_larger_than_the_step_limit_replays(tmp_path: Path,
+                                                            monkeypatch: Any) -> None:
+    """A log from before control.param_step_max (or made with it off) holds a 10x change; the
+    replay makes it again, though today's default would refuse it as a request."""
+    from agc_rt.config import load
+    from agc_rt.daemon import params as params_mod
+
+    path = tmp_path / "big-step.mcap"
+    cfg = load([], ["loop.clock=lockstep", "hardware.kind=sim", "loop.duration=0.6",
+                    "loop.status_every=0", "controller.kind=pid", "log.writer=thread",
+                    "control.param_step_max=null"])
+    box: dict[str, Operator] = {}
+
+    def on_tick(rec: CycleRecord) -> None:
+        if rec.tick.seq == 200:
+            assert box["op"].handle({"cmd": "set", "name": "controller.wc", "value": 400.0})["ok"]
+
+    daemon.serve(cfg, log_path=path, out=None, on_tick=on_tick,
+                 on_assembled=lambda parts, op: box.__setitem__("op", op))
+    real_init = params_mod.RuntimeParams.__init__
+
+    def as_an_old_log(self: Any, loop: Any, cfg: AppConfig) -> None:
+        real_init(self, loop, cfg)
+        self.step_max = 4.0  # what an old log's config (no such key) resolves to today
+
+    monkeypatch.setattr(params_mod.RuntimeParams, "__init__", as_an_old_log)
+    r = replay([path])
+    assert r.damage == [], r.damage
+    assert r.comparison.cycles == 600 and r.comparison.bit_exact, r.text()
+
+
 def test_a_replay_with_another_controller_says_the_changes_were_not_applied(
         run: dict[str, Any]) -> None:
     r = replay([run["path"]], controller="fuzzy_imc")
