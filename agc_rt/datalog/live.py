@@ -23,6 +23,16 @@ class LiveViewError(AgcError, OSError):
     """The live server cannot start (foxglove-sdk missing, port in use)."""
 
 
+def _bind_failure(err: Exception, host: str, port: int) -> str:
+    """The SDK's bind error in the words of the config keys (it names only the OS error)."""
+    text = str(err)
+    if "os error 98" in text:
+        return f"port {port} on {host} is in use (another agc-run's live view?); set log.live_port"
+    if "os error 99" in text:
+        return f"{host} is not an address of this machine; set log.live_host"
+    return text
+
+
 class LiveView:
     """A Foxglove WebSocket server with the log's channels.
 
@@ -41,7 +51,8 @@ class LiveView:
             self.server = foxglove.start_server(name="agc_rt", host=host, port=port,
                                                 context=self.context)
         except Exception as err:  # noqa: BLE001 - the SDK raises its own error types
-            raise LiveViewError(f"log.live: cannot serve ws://{host}:{port}: {err}") from err
+            raise LiveViewError(f"log.live: cannot serve ws://{host}:{port}: "
+                                f"{_bind_failure(err, host, port)}") from err
         self.host, self.decimate, self.cycle_topic = host, decimate, cycle_topic
         self.channels: dict[str, Any] = {}
         self.cycles = 0

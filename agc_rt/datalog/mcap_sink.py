@@ -20,6 +20,7 @@ the control thread blocks, raises, or touches the disk.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import dataclasses
 import logging
 import math
@@ -37,6 +38,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from agc_rt.datalog.live import LiveViewError
 from agc_rt.datalog.logfile import EPOCH_KEY, LogFile, part_path
 from agc_rt.datalog.metadata import base_metadata
 from agc_rt.datalog.options import LogConfig
@@ -107,12 +109,20 @@ class McapSink:
         self.wait_when_full = cfg.when_full == "wait"
         diag = tuple(diag_fields) if diag_fields is not None else None
         self._writer: _ThreadWriter | _ProcessWriter
-        if cfg.writer == "thread":
-            self._writer = _ThreadWriter(LogFile(self.path, cfg, meta, config_yaml, diag), cfg,
-                                         self.wait_when_full)
-        else:
-            self._writer = _ProcessWriter(self.path, cfg, meta, config_yaml, diag,
-                                          self.wait_when_full)
+        try:
+            if cfg.writer == "thread":
+                self._writer = _ThreadWriter(LogFile(self.path, cfg, meta, config_yaml, diag),
+                                             cfg, self.wait_when_full)
+            else:
+                self._writer = _ProcessWriter(self.path, cfg, meta, config_yaml, diag,
+                                              self.wait_when_full)
+        except BaseException:
+            # nothing was written (a live port in use, a writer that cannot start): the empty
+            # file would only block the same --log on the next try ("exists")
+            with contextlib.suppress(OSError):
+                if self.path.stat().st_size == 0:
+                    self.path.unlink()
+            raise
         #: O(1) hand-offs, bound once so the control thread pays one call
         self.put: Callable[[CycleRecord], None] = self._writer.put  # type: ignore[method-assign]
         self.put_frame: Callable[..., None] = (  # type: ignore[method-assign]
@@ -328,6 +338,9 @@ class _ProcessWriter:
         reply = self._reply(timeout=30.0)
         if reply != "ok":
             self._abandon()
+            live = "error: LiveViewError: "
+            if reply.startswith(live):  # the live view's own one-line reason, not the writer's
+                raise LiveViewError(reply[len(live):])
             raise OSError(f"log writer process failed to start: {reply}")
         os.set_blocking(self.pipe, False)  # an event never blocks the loop (<= PIPE_BUF: atomic)
         self.frames = Ring(self.mm, cyc_bytes, FRAME_RECORD, fcap, self._room if wait else None)

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from agc_rt.datalog.live import LiveViewError
 from agc_rt.datalog.mcap_sink import McapSink, create_empty
 from agc_rt.datalog.metadata import run_metadata
 from agc_rt.datalog.options import LogConfig
@@ -84,6 +85,8 @@ def build_sink(cfg: Any, path: Path | str | None = None) -> McapSink:
     except FileExistsError:
         raise ConfigError(f"log.path: {path} exists; a log is never overwritten (another name, "
                           f"or agc-run --overwrite)") from None
+    except LiveViewError as err:
+        raise ConfigError(str(err)) from None
     except OSError as err:
         where = path if path is not None else opts.dir
         raise ConfigError(f"log.path: cannot write the log {where}: "

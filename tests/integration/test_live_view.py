@@ -122,3 +122,27 @@ def test_decimation_thins_the_cycles(tmp_path: Path) -> None:
     assert len(seqs) >= 50
     assert all(b - a == 10 for a, b in zip(seqs, seqs[1:]))
     assert len(logged(path)["/agc/cycle"]) == 3000  # the log keeps every cycle
+
+
+@pytest.mark.parametrize("writer", ["process", "thread"])
+def test_a_live_port_in_use_is_one_line_naming_the_port(tmp_path: Path, writer: str) -> None:
+    """A second agc-run with the live view on the same port fails at start-up (exit 3) with the
+    live view's reason, not the log writer's wrapping of it."""
+    from click.testing import CliRunner
+
+    from agc_rt.cli import agc_run
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        res = CliRunner().invoke(agc_run, [
+            "--clock", "lockstep", "--duration", "0.1", "--set", "hardware.kind=sim",
+            "--set", "log.live=true", "--set", f"log.live_port={port}",
+            "--set", f"log.writer={writer}", "--log", str(tmp_path / "x.mcap")])
+    assert res.exit_code == 3, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert lines[-1] == (f"agc-run: error: log.live: cannot serve ws://127.0.0.1:{port}: port "
+                         f"{port} on 127.0.0.1 is in use (another agc-run's live view?); set "
+                         f"log.live_port"), res.output
+    assert not (tmp_path / "x.mcap").exists()
