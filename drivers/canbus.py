@@ -13,9 +13,12 @@ of every frame (what the simulated mill and lockstep runs use; docs/can.md 5).
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import queue
+import socket
+import sys
 import threading
 import time
 from collections import deque
@@ -95,7 +98,30 @@ def open_bus(cfg: BusConfig, can_ids: Sequence[int] | None = None) -> can.BusABC
         hint = _MISSING_PACKAGE.get(cfg.interface, "") if "not installed" in str(err) else ""
         raise HardwareError(f"hardware.bus: cannot open {cfg.interface} channel {cfg.channel!r}: "
                             f"{err}{hint}") from err
+    if cfg.interface == "udp_multicast":
+        _own_group_only(bus)
     return NoEcho(bus, can_ids) if echoing else bus
+
+
+#: Linux's IP_MULTICAST_ALL / IPV6_MULTICAST_ALL (not in Python's socket module before 3.12)
+_MULTICAST_ALL: Final = ((socket.IPPROTO_IP, getattr(socket, "IP_MULTICAST_ALL", 49)),
+                         (socket.IPPROTO_IPV6, getattr(socket, "IPV6_MULTICAST_ALL", 29)))
+
+
+def _own_group_only(bus: can.BusABC) -> None:
+    """Hear only the bus's own multicast group. python-can binds the port on every address, and
+    Linux then delivers to the socket every group that any socket on the host has joined on that
+    port (IP_MULTICAST_ALL is on by default): two HIL pairs on groups .2 and .3 of one port would
+    each hear the other's drive. Off, a group is a bus of its own. Not Linux: nothing to do."""
+    if not sys.platform.startswith("linux"):
+        return
+    sock = socket.socket(fileno=os.dup(bus.fileno()))  # the same socket; closing the dup is safe
+    try:
+        for level, option in _MULTICAST_ALL:
+            with contextlib.suppress(OSError):  # the family's option only; the other is refused
+                sock.setsockopt(level, option, 0)
+    finally:
+        sock.close()
 
 
 class NoEcho(can.BusABC):

@@ -22,8 +22,11 @@ SYNC keep time whatever the controller's host is doing. So agc-sim takes SCHED_F
 host's other work can starve the simulated devices) and locks its memory, before its threads
 start, so they all inherit it. Where the host refuses (no CAP_SYS_NICE) it says so once and
 serves on at the default policy; ``--priority 0`` keeps the default policy on purpose.
-Exit codes: 0 stopped, 2 usage, 3 the bus, config or record file could not be opened,
-4 internal error.
+Before it serves, agc-sim asks each of its node ids for its device type and listens for
+``PROBE_S``: a node that answers, or sends a heartbeat or EMCY, means another device has that id
+(a second agc-sim on the channel, or the stand's real drive), and agc-sim refuses to serve.
+Exit codes: 0 stopped, 2 usage, 3 the bus, config or record file could not be opened, or a
+node id is taken, 4 internal error.
 """
 
 from __future__ import annotations
@@ -32,8 +35,10 @@ import csv
 import signal
 import sys
 import threading
+import time
 from typing import Any
 
+import can
 import click
 
 import agc_rt.console as console
@@ -76,6 +81,32 @@ def _bus(cfg: Any, interface: str | None, channel: str | None,
                              "channel": channel or shared.get("channel", "vcan0"),
                              "bitrate": shared.get("bitrate", 1_000_000),
                              "options": options or None}, "bus")
+
+
+#: [s] how long agc-sim listens for another device with one of its node ids before serving
+PROBE_S = 0.25
+
+
+def _nodes_already_on(bus: can.BusABC, nodes: MillNodes) -> list[str]:
+    """The simulated nodes whose id another device on this bus already has: a second agc-sim on
+    the same channel, or, on a stand's bus, the real drive or sensor. Two nodes of one id would
+    both answer every SDO and send every PDO; the master would read either. Each node is asked
+    for its device type (SDO upload 0x1000:00, which any CANopen device answers), and whatever
+    a node of that id sends meanwhile (an SDO answer, a heartbeat or boot-up, an EMCY) claims it."""
+    ids = dict((nid, name) for name, nid in nodes.items())
+    for nid in ids:
+        bus.send(can.Message(arbitration_id=0x600 + nid, is_extended_id=False,
+                             data=bytes([0x40, 0x00, 0x10, 0x00, 0, 0, 0, 0])))
+    seen: set[int] = set()
+    deadline = time.monotonic() + PROBE_S
+    while (left := deadline - time.monotonic()) > 0:
+        msg = bus.recv(left)
+        if msg is None or msg.is_extended_id or msg.is_error_frame:
+            continue
+        function, nid = msg.arbitration_id & 0x780, msg.arbitration_id & 0x7F
+        if nid in ids and function in (0x580, 0x700, 0x080):
+            seen.add(nid)
+    return [f"{ids[n]} {n}" for n in sorted(seen)]
 
 
 def _key_value(assignment: str) -> str:
@@ -148,6 +179,19 @@ def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None,
         sys.exit(3)
     except AgcError as err:
         click.echo(f"agc-sim: error: {err}", err=True)
+        sys.exit(3)
+    try:
+        taken = _nodes_already_on(bus, nodes)
+    except can.CanError as err:
+        bus.shutdown()
+        click.echo(f"agc-sim: error: cannot probe {bus_cfg.interface} {bus_cfg.channel}: {err}",
+                   err=True)
+        sys.exit(3)
+    if taken:
+        bus.shutdown()
+        click.echo(f"agc-sim: error: {', '.join(taken)} already answer(s) on {bus_cfg.interface} "
+                   f"{bus_cfg.channel}: another agc-sim, or the real device, is on this bus; "
+                   f"serve on a channel of its own", err=True)
         sys.exit(3)
     _realtime(priority)
     stop = threading.Event()
