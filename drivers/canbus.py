@@ -103,9 +103,9 @@ def open_bus(cfg: BusConfig, can_ids: Sequence[int] | None = None) -> can.BusABC
     return NoEcho(bus, can_ids) if echoing else bus
 
 
-#: Linux's IP_MULTICAST_ALL / IPV6_MULTICAST_ALL (not in Python's socket module before 3.12)
-_MULTICAST_ALL: Final = ((socket.IPPROTO_IP, getattr(socket, "IP_MULTICAST_ALL", 49)),
-                         (socket.IPPROTO_IPV6, getattr(socket, "IPV6_MULTICAST_ALL", 29)))
+#: Linux's IP_MULTICAST_ALL and IPV6_MULTICAST_ALL (linux/in.h, linux/in6.h; Python 3.11's
+#: socket module does not name them)
+_MULTICAST_ALL: Final = ((socket.IPPROTO_IP, 49), (socket.IPPROTO_IPV6, 29))
 
 
 def _own_group_only(bus: can.BusABC) -> None:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any, Callable
+import shutil
+import tempfile
+from typing import Any, Callable, Iterator
 
 import pytest
 
@@ -19,3 +21,16 @@ def cfg_factory() -> Callable[..., AppConfig]:
         return load(files, [*base, *sets], scenario)
 
     return make
+
+
+@pytest.fixture(autouse=True)
+def private_runtime_dir(monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
+    """Each test's default control socket is its own ($XDG_RUNTIME_DIR/agc-run/control.sock in a
+    fresh short folder: a Unix socket path has 108 bytes): an agc-run on the host, or a test on
+    another worker, listening on the shared default would refuse a test's daemon or --check."""
+    folder = tempfile.mkdtemp(prefix="agc-rt-")
+    monkeypatch.setenv("XDG_RUNTIME_DIR", folder)
+    monkeypatch.delenv("RUNTIME_DIRECTORY", raising=False)
+    monkeypatch.delenv("AGC_CONTROL_SOCKET", raising=False)
+    yield folder
+    shutil.rmtree(folder, ignore_errors=True)

@@ -13,6 +13,7 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import click
@@ -298,6 +299,35 @@ def test_check_says_where_each_file_came_from_and_what_it_checked(
                         f"# controller: {CONFIG_DIR / 'controller' / 'fuzzy_imc.yaml'} (shipped)"]
     assert "# checked: log folder out/logs" in head and "seed: 5" in out
 
+
+
+def test_check_while_a_daemon_listens_says_a_run_would_be_refused(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """--check beside a running agc-run (the default control socket answers): one line, exit 3;
+    it was an 'internal error' (exit 4), and the running daemon's socket is left alone."""
+    from agc_rt.daemon.control_socket import ControlServer, default_socket_path, request
+
+    path = default_socket_path()
+    running = ControlServer(path, lambda req: {"ok": True, "message": "running"})
+    running.open()
+    stop = threading.Event()
+
+    def serve() -> None:
+        while not stop.wait(0.005):  # as the loop serves it, between cycles
+            running.poll()
+
+    server = threading.Thread(target=serve, daemon=True)
+    server.start()
+    try:
+        code, _, err = call(agc_run, "agc-run", "--check", capsys=capsys)
+        assert code == 3, err
+        assert err.strip().splitlines() == [
+            f"agc-run: error: control.socket: another agc-run is listening on {path}"]
+        assert request(path, {"cmd": "status"}, timeout=5.0)["message"] == "running"
+    finally:
+        stop.set()
+        server.join(5)
+        running.close()
 
 
 def test_a_shipped_site_file_is_found_from_any_directory_and_a_site_copy_wins(

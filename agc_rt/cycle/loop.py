@@ -188,11 +188,16 @@ class ControlLoop:
         :raises HardwareError: bring-up failed (nothing was driven; hardware and sink are closed).
         """
         try:
-            self.hw.configure()
-            self.lifecycle.fire(Transition.CONFIGURE)
-            if self.autostart:
-                self._activate()
-                self.lifecycle.fire(Transition.START)
+            try:
+                self.hw.configure()
+                self.lifecycle.fire(Transition.CONFIGURE)
+                if self.autostart:
+                    self._activate()
+                    self.lifecycle.fire(Transition.START)
+            except Exception as err:
+                # the log of a run that never started says why (as the exit line does)
+                self.event("error", f"bring-up failed: {err}")
+                raise
             if self.on_ready is not None:
                 self.on_ready()
             self._cycles(duration)

@@ -31,7 +31,7 @@ from agc_rt.config import AppConfig, ConfigError, controllers
 from agc_rt.cycle.lifecycle import StopLatch
 from agc_rt.cycle.loop import ControlLoop
 from agc_rt.daemon import rt
-from agc_rt.daemon.control_socket import ControlServer, default_socket_path
+from agc_rt.daemon.control_socket import ControlServer, ControlSocketError, default_socket_path
 from agc_rt.daemon.operator import Operator
 from agc_rt.daemon.systemd import SystemdNotifier, WatchdogGate
 from agc_rt.interfaces import CycleSink
@@ -224,7 +224,10 @@ def preflight(cfg: AppConfig, log_path: Path | None = None) -> list[str]:
     if control_enabled(cfg):
         path = Path(cfg.control.socket) if cfg.control.socket else default_socket_path()
         server = ControlServer(path, lambda request: {"ok": False, "error": "checking"})
-        server.open()
+        try:
+            server.open()
+        except ControlSocketError as err:  # e.g. the daemon runs: a run would be refused so
+            raise ConfigError(str(err)) from None
         server.close()
         done.append(f"control socket {path}")
     if log_path is not None or cfg.log.get("enabled", False):

@@ -33,6 +33,29 @@ from drivers.layout import Layout
 from drivers.scaling import RPM
 
 
+def no_other_master(bus: can.BusABC, layout: Layout, where: str) -> None:
+    """Listen before the first NMT command: another master on this bus (a second agc-run, an
+    agc-identify beside a running daemon) would be knocked out by our reset of its nodes, and
+    its drive would stop under it. A master is known by what only a master sends: a heartbeat
+    with our master's node id (every ``heartbeat_ms``) or an NMT command. SYNC is no sign: a node
+    can produce it, and our reset ends that. ``bus`` receives at least those two ids.
+
+    :raises HardwareError: another master was heard.
+    """
+    heartbeat = od.HEARTBEAT_BASE + layout.master.node_id
+    deadline = time.monotonic() + 3 * layout.master.heartbeat_ms * 1e-3 + 0.01
+    while (left := deadline - time.monotonic()) > 0:
+        msg = bus.recv(left)
+        if msg is None or msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
+            continue
+        if msg.arbitration_id in (heartbeat, od.NMT_COB):
+            what = (f"a heartbeat of master node {layout.master.node_id} (0x{heartbeat:03X})"
+                    if msg.arbitration_id == heartbeat else "an NMT command")
+            raise HardwareError(f"hardware.bus: another CANopen master is running on {where} "
+                                f"({what} before bring-up): one master per bus; stop the other "
+                                f"one first (agc-ctl stop, or its service)")
+
+
 def reset_nodes(link: CyclicLink, layout: Layout) -> None:
     """NMT reset communication per node; wait for each boot-up; then pre-operational.
 
@@ -206,5 +229,5 @@ def _never_waits(bus: can.BusABC) -> bool:
     return isinstance(bus, InstantBus) and bus.never_waits
 
 
-__all__ = ["reset_nodes", "start_nodes", "configure_node", "configure_drive", "enable_by_sdo",
+__all__ = ["no_other_master", "reset_nodes", "start_nodes", "configure_node", "configure_drive", "enable_by_sdo",
            "assign_sync_producer", "interpolation_period"]

@@ -220,6 +220,8 @@ class Cia402Hardware:
                                      else self.simulator.lockstep_bus)
                 # ground truth for the run's metrics only (Measurement.x_true), never for control
                 self._truth = self.simulator.true_position
+            if self._bus_factory is None:  # a real bus, shared with whoever else is on it
+                self._no_other_master()
             link.bus = self._open(False, None if self.config.receive_all else link.cycle_ids())
             bringup.reset_nodes(link, self.layout)
             self._session = self._open_session()
@@ -246,6 +248,15 @@ class Cia402Hardware:
             raise
         self._reset_cycle_state()
         self.configured = True
+
+    def _no_other_master(self) -> None:
+        master = od.HEARTBEAT_BASE + self.layout.master.node_id
+        probe = self._open(False, [master, od.NMT_COB])
+        try:
+            bus = self.config.bus
+            bringup.no_other_master(probe, self.layout, f"{bus.interface} {bus.channel}")
+        finally:
+            probe.shutdown()
 
     def _threaded_simulator(self) -> Callable[[bool], can.BusABC]:
         """Paced by SYNC in process: the simulated mill serves its virtual channel from its own

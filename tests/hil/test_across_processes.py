@@ -464,3 +464,33 @@ def test_killed_master_lets_the_drive_watchdog_stop_the_motor(
     print(f"master gone after {rec[last_sync]['t']:.3f} s (mill clock); quick stop "
           f"{(t_qs - rec[last_sync]['t']) * 1e3:.0f} ms later; motor "
           f"{rec[last_sync]['n']:.2f} -> {free[-1]['n']:.3f} rad/s")
+
+
+def test_a_second_master_is_refused_and_the_running_one_keeps_its_drive(
+        ns: Netns, peers: list[Peer], group: str, tmp_path: Path) -> None:
+    """A second agc-run on a bus that a running one drives: before its first NMT command it
+    hears the running master's heartbeat and refuses (exit 3), so it never resets the nodes
+    under the running loop (before the check, the running one tripped 'heartbeat lost')."""
+    sim = start_sim(ns, peers, group, tmp_path, "--clock", "wall")
+    run = start_run(ns, peers, group, tmp_path, *SLOW_RT, *NO_SOCKET, "--duration", "30",
+                    "--set", "loop.status_every=0.2")
+    wait_active(run, 0.5)
+    second = tmp_path / "second"
+    second.mkdir()
+    code2, _, err2 = start_run(ns, peers, group, second, *SLOW_RT, *NO_SOCKET,
+                               "--duration", "1").finish()
+    time.sleep(0.5)  # the running loop goes on past the refused one's start
+    code, _, err = stop(run)
+    stop(sim)
+    assert code2 == 3, err2
+    assert err2.strip().splitlines()[-1] == (
+        f"agc-run: error: hardware.bus: another CANopen master is running on udp_multicast "
+        f"{group} (a heartbeat of master node 1 (0x701) before bring-up): one master per bus; "
+        f"stop the other one first (agc-ctl stop, or its service)")
+    # the refused run's log says why it never started
+    _, refused_events = cycles_and_events(second / "run.mcap")
+    assert any(e.kind == "error" and "another CANopen master is running" in e.message
+               for e in refused_events), [e.message for e in refused_events]
+    summary = json.loads((tmp_path / "run.json").read_text())
+    assert code == 0 and summary["stopped_by"] == "SIGTERM", (code, err[-500:])
+    assert summary["trips"] == [], summary["trips"]
