@@ -11,8 +11,8 @@
 
 CONFIGURED means the bus is up and the drive disabled: the loop still reads, logs and serves the
 operator, and commands nothing. A trip is latched in TRIPPED until an operator ``reset``, which
-leaves the drive disabled (CONFIGURED); ``start`` enables it again. ``stop`` (the first SIGTERM
-or SIGINT, or ``agc-ctl stop``) ramps the speed to zero and disables the drive.
+leaves the drive disabled (CONFIGURED); ``start`` enables it again. ``stop`` (the first SIGTERM,
+SIGINT or SIGHUP, or ``agc-ctl stop``) ramps the speed to zero and disables the drive.
 """
 
 from __future__ import annotations
@@ -101,7 +101,10 @@ class StopLatch:
     Signal handlers only increment the count; the loop reads it once per cycle.
     """
 
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    #: SIGHUP too: the terminal of a foreground agc-run went away (an ssh session dropped); its
+    #: default action would end the process without the stop ramp. Left ignored where it is
+    #: (``nohup agc-run``).
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
     def __init__(self) -> None:
         self.count = 0
@@ -116,10 +119,12 @@ class StopLatch:
 
     @contextmanager
     def captured(self) -> Iterator[StopLatch]:
-        """Install handlers for SIGINT and SIGTERM; restore the previous ones on exit."""
+        """Install handlers for :data:`SIGNALS`; restore the previous ones on exit."""
         previous: dict[int, Any] = {}
         try:
             for sig in self.SIGNALS:
+                if sig == signal.SIGHUP and signal.getsignal(sig) == signal.SIG_IGN:
+                    continue
                 previous[sig] = signal.signal(sig, self._handler)
             yield self
         finally:

@@ -456,7 +456,10 @@ def test_a_loop_that_cannot_keep_its_rate_stops_petting(cfg_factory: Callable[..
     assert house.gate is not None and house.gate.withheld >= 6
 
 
-def test_agc_run_stops_on_sigterm_with_exit_0_and_a_finished_log(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_agc_run_stops_on_sigterm_with_exit_0_and_a_finished_log(tmp_path: Path,
+                                                                 sig: signal.Signals) -> None:
+    """SIGTERM (systemd, kill) and SIGHUP (the terminal went away) stop the same way."""
     from agc_rt import registry
     from agc_rt.errors import NotBuilt
 
@@ -478,14 +481,14 @@ def test_agc_run_stops_on_sigterm_with_exit_0_and_a_finished_log(tmp_path: Path)
         while "t=2.0s" not in line:
             line = proc.stderr.readline().decode()
             assert line, "agc-run ended early"
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
         stdout, stderr = proc.communicate(timeout=30)
     finally:
         proc.kill() if proc.poll() is None else None
     assert proc.returncode == 0, stderr
-    assert b"(SIGTERM)" in stdout and b"Traceback" not in stderr
+    assert f"({sig.name})".encode() in stdout and b"Traceback" not in stderr
     summary = json.loads((tmp_path / "s.json").read_text())
-    assert summary["stopped_by"] == "SIGTERM" and summary["trips"] == []
+    assert summary["stopped_by"] == sig.name and summary["trips"] == []
     if log_args[0] == "--log":
         from mcap.reader import make_reader
 

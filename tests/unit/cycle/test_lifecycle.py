@@ -60,7 +60,23 @@ def test_stop_latch_counts_real_signals_and_restores_the_handlers() -> None:
         assert (latch.count, latch.signals) == (1, ["SIGTERM"])
         os.kill(os.getpid(), signal.SIGINT)
         assert (latch.count, latch.signals) == (2, ["SIGTERM", "SIGINT"])
+        os.kill(os.getpid(), signal.SIGHUP)  # a hang-up is a stop request, not the end
+        assert (latch.count, latch.signals) == (3, ["SIGTERM", "SIGINT", "SIGHUP"])
     assert {sig: signal.getsignal(sig) for sig in StopLatch.SIGNALS} == before
+
+
+def test_stop_latch_leaves_an_ignored_hangup_ignored() -> None:
+    """Under ``nohup`` SIGHUP is ignored on purpose: the latch keeps it so."""
+    previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        latch = StopLatch()
+        with latch.captured():
+            assert signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+            os.kill(os.getpid(), signal.SIGHUP)
+            assert latch.count == 0
+        assert signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, previous)
 
 
 def test_watchdog_gate_pets_on_schedule_only_while_healthy() -> None:
