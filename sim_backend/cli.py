@@ -195,8 +195,9 @@ def main(configs: tuple[str, ...], sets: tuple[str, ...], scenario: str | None,
         sys.exit(3)
     _realtime(priority)
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        if sig != signal.SIGHUP or signal.getsignal(sig) != signal.SIG_IGN:  # as agc-run: nohup
+            signal.signal(sig, lambda *_: stop.set())
     try:
         mill = SimulatedMill(cfg.plant, bus, sensors=sensors, x0=cfg.run.x0, nodes=nodes,
                              period=cfg.loop.dt, clock=clock,  # type: ignore[arg-type]
