@@ -18,6 +18,7 @@ Nothing here imports asyncua: the control process stays free of it.
 from __future__ import annotations
 
 import dataclasses
+import errno
 import hashlib
 import hmac
 import ipaddress
@@ -106,6 +107,28 @@ def endpoint_host(endpoint: str) -> tuple[str, int]:
     return parts.hostname, port
 
 
+def _port_free(endpoint: str) -> None:
+    """Fail at once when the endpoint's port is taken (a second agc-run, another server), not
+    after the server process has imported asyncua and built its address space (seconds). The
+    server's own bind stays the authority: this only answers the common case early.
+
+    :raises OpcUaError: the port is in use.
+    """
+    host, port = endpoint_host(endpoint)
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except OSError:
+        return  # an unresolvable host: the server's start says so
+    family, _, _, _, address = infos[0]
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server binds
+        try:
+            probe.bind(address)
+        except OSError as err:
+            if err.errno == errno.EADDRINUSE:
+                raise OpcUaError(f"opcua.endpoint: port {port} on {host} is in use") from None
+
+
 def is_loopback(host: str) -> bool:
     if host == "localhost":
         return True
@@ -187,6 +210,7 @@ class OpcUaLink:
 
     def open(self) -> None:
         check_security(self.cfg)
+        _port_free(self.cfg.endpoint)
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         try:
             self.proc = subprocess.Popen(

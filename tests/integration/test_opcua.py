@@ -353,6 +353,24 @@ def test_a_non_loopback_endpoint_without_certificates_is_refused_at_startup() ->
         service.serve(no_users, out=None, should_stop=lambda: True)
 
 
+def test_a_port_in_use_is_refused_before_the_server_process_starts(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A second agc-run on the same endpoint: one line naming the port, and no server process
+    was started (it used to take seconds to say so, after asyncua had built its tree)."""
+    from agc_rt.daemon import opcua_link
+
+    started: list[Any] = []
+    monkeypatch.setattr(opcua_link.subprocess, "Popen", lambda *a, **k: started.append(a))
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(OpcUaError) as err:
+            service.serve(opcua_cfg(port), out=None, should_stop=lambda: True)
+    assert str(err.value) == f"opcua.endpoint: port {port} on 127.0.0.1 is in use"
+    assert started == []
+
+
 def test_sign_and_encrypt_with_certificates_from_the_documented_command(tmp_path: Path) -> None:
     out = subprocess.run([sys.executable, "-m", "agc_rt.daemon.opcua_cli", "certs", str(tmp_path),
                           "--host", "127.0.0.1"], capture_output=True, text=True, timeout=120)
