@@ -57,7 +57,8 @@ def burst_us(ctrl: Any, inputs: list[tuple[Any, Any, float]], bursts: int) -> fl
 def arc_before_after(args: argparse.Namespace) -> None:
     from agc_rt import replay as replay_mod
     from tests.unit.control.arc_reference import reference_of
-    from tests.unit.control.harmonics_reference import addon_with_loop_forms, arc_with_loop_forms
+    from tests.unit.control.harmonics_reference import (addon_with_loop_forms, arc_with_loop_forms,
+                                                        arc_with_generated_real_forms)
     from tests.unit.control.rejection_reference import reference_of as rejection_reference_of
 
     def closed_loop(kind: str, extra: Sequence[str] = ()) -> tuple[Any, list[Any]]:
@@ -81,15 +82,19 @@ def arc_before_after(args: argparse.Namespace) -> None:
     rej_old = rejection_reference_of(rej)
     regr, regr_in = closed_loop("arc_lugre", ("controller.harmonics=[0.5625,1.125,1.0,2.0,3.0]",))
     # ... and both with the harmonic terms as loops over the orders, as they were before the
-    # generated straight-line code (tests/unit/control/harmonics_reference.py)
+    # generated straight-line code (tests/unit/control/harmonics_reference.py); ARC's also as
+    # the generated real-arithmetic code it ran before its complex form (two calls a cycle)
     rej_loops = addon_with_loop_forms(rej)
     regr_loops = arc_with_loop_forms(regr)
+    regr_real = arc_with_generated_real_forms(regr)
     args.scenario = scenario
     forms = {"ARC before": (old, arc_in), "ARC after": (arc, arc_in), "PID": (pid, pid_in),
              "ARC after + rejection as it was (eccentricity)": (rej_old, rej_in),
              "ARC after + rejection, its fit as loops (eccentricity)": (rej_loops, rej_in),
              "ARC after + rejection (eccentricity)": (rej, rej_in),
              "ARC after + regressor harmonics as loops (eccentricity)": (regr_loops, regr_in),
+             "ARC after + regressor harmonics, real arithmetic, two calls (eccentricity)": (
+                 regr_real, regr_in),
              "ARC after + regressor harmonics (eccentricity)": (regr, regr_in)}
     us: dict[str, list[float]] = {name: [] for name in forms}
     for _ in range(args.bursts // 10):  # interleaved, so all of them see the same host

@@ -167,6 +167,9 @@ class ArcConfig:
             _check(_finite(v) and v >= 0.0, name, "must be a finite number >= 0", v)
         _check(_finite(self.h_max) and self.h_max > 0.0, "h_max", "must be a finite number > 0",
                self.h_max)
+        # the harmonic terms take their adaptation step with their force, before e3 is known
+        _check(not self.harmonics or self.w3 == 0.0, "w3", "must be 0 with harmonics (their "
+               "adaptation signal is e2)", self.w3)
 
 
 @dataclass(frozen=True, slots=True)
@@ -295,16 +298,14 @@ class _ArcLaw:
         self._mk1 = m * k1
         #: the harmonic regressor terms at the configured orders, straight-line code
         #: (agc_rt.control.harmonics; docs/controllers.md 6.2); None without ``harmonics``
-        self._harmonic_force: Callable[..., Any] | None = None
-        self._harmonic_adapt: Callable[..., Any] | None = None
+        self._harmonic_terms: Callable[..., Any] | None = None
         #: [rad/s] above it the highest order would pass half the Nyquist frequency: off
         self._roll_speed_top = math.inf
         if c.harmonics:
             self._roll_speed_top = harmonics.top_roll_speed(
                 c.harmonics, dt, harmonics.LARGEST, c.roll_speed_min, "controller.harmonics")
-            self._harmonic_force = harmonics.arc_force(c.harmonics, c.roll_speed_min,
-                                                       self._roll_speed_top)
-            self._harmonic_adapt = harmonics.arc_adapt(c.harmonics, c.gamma_h, c.h_max)
+            self._harmonic_terms = harmonics.arc_terms(c.harmonics, c.gamma_h, c.h_max,
+                                                       c.roll_speed_min, self._roll_speed_top)
         self.update = self._make_update()  # type: ignore[method-assign]
         if c.harmonics:  # only then does the loop ask for events (interfaces.ReportsEvents)
             self.events = self._events
@@ -358,8 +359,7 @@ class _ArcLaw:
         nzm, nu_max = -zm, -u_max
         orders = self.config.harmonics
         # (None without orders: then never called)
-        harmonic_force = cast(Callable[..., Any], self._harmonic_force)
-        harmonic_adapt = cast(Callable[..., Any], self._harmonic_adapt)
+        harmonic_terms = cast(Callable[..., Any], self._harmonic_terms)
         diag_template = dict.fromkeys(self.diag_fields, math.nan)
         dt_nominal, diag_fields, lg, smooth_gains = self.dt, self.diag_fields, self._lg, \
             self._smooth_gains
@@ -441,9 +441,10 @@ class _ArcLaw:
             f_fric = th1 * z1 + th2 * phi2 + th3 * v_fr
             spring = Ks * ((rx if dc_spring else x1) - x_ref)
             alpha2a = spring + f_fric + th4 + m * (ra - k1 * (x2 - rv) - kI * e1)
-            if orders:  # the periodic force of the roll orders, a regressor of phasors
-                phi, rots, f_h = harmonic_force(phi, hc, meas.roll_speed, dt)
-                h_on = rots is not None
+            if orders:  # the periodic force of the roll orders, a regressor of phasors, and
+                # their adaptation step, in one call: their adaptation signal c is e2 (w3 = 0)
+                phi, hc_new, f_h, dh = harmonic_terms(phi, hc, meas.roll_speed, dt, e2)
+                h_on = hc_new is not None
                 alpha2a += f_h
             if smooth:
                 k2s2, k3s2 = smooth_gains(s, x2)
@@ -532,8 +533,6 @@ class _ArcLaw:
             alpha2c_base = (da_dt + da_dx1 * x2 + da_dx2 * x2dot_hat + z1 * r1 + phi2 * r2
                             + v_fr * r3 + th1 * z1dot - th2 * s * z2dot - k2kI * e1)
             if orders and h_on:
-                hc_old = hc
-                hc, dh = harmonic_adapt(hc, rots, cc, dt, meas.roll_speed)
                 alpha2c_base += dh
             u_s1 = nk3s1 * e3 / g3
             u_s2 = nk3s2 * e3 / g3
@@ -543,11 +542,11 @@ class _ArcLaw:
             u = u_a + u_s1 + u_s2 + u_flow
             ie1n = ie1 + dt * e1
             saturated = not nu_max <= u <= u_max
+            if orders and h_on and not saturated:
+                hc = hc_new  # (frozen under saturation: the phasors are integral-like too)
             if saturated:
                 # anti-windup: freeze the integral-like states (dn, int e1) for this sample
                 th4n, ie1n = th4, ie1
-                if orders and h_on:
-                    hc = hc_old  # the harmonic phasors are integral-like too
                 alpha2c_dot = alpha2c_base
                 u_a = (f3 + alpha2c_dot) / g3
                 u = u_a + u_s1 + u_s2 + u_flow

@@ -16,6 +16,7 @@ costs, the recursion would need re-normalising, and it would change every logged
 
 from __future__ import annotations
 
+import cmath
 import math
 from typing import Any, Callable, Sequence
 
@@ -24,7 +25,7 @@ from agc_rt.errors import ConfigError
 #: the largest finite float: no upper bound, yet an infinite roll speed is never usable
 LARGEST = float.fromhex("0x1.fffffffffffffp+1023")
 _NAMESPACE = {"_cos": math.cos, "_sin": math.sin, "_hypot": math.hypot,
-              "_isfinite": math.isfinite}
+              "_isfinite": math.isfinite, "_exp": cmath.exp}
 
 
 def _build(name: str, lines: list[str], **constants: float) -> Callable[..., Any]:
@@ -74,49 +75,66 @@ def top_roll_speed(orders: Sequence[float], dt: float, roll_speed_max: float,
     return top
 
 
-def arc_force(orders: Sequence[float], roll_speed_min: float,
+def _phasors(orders: Sequence[float]) -> list[str]:
+    """Source lines forming each order's phasor ``e_k = e^{j r_k phi}``, the lowest orders first:
+    ``e_a e_b`` where ``r_k = r_a + r_b`` exactly for two orders formed before it (1.125 = 0.5625
+    + 0.5625, 2 = 1 + 1, 3 = 2 + 1), else ``exp(j r_k phi)`` (cos and sin of the angle to the
+    last bit). A complex product costs half the exponential; its rounding, a few ulp over a chain
+    of a few products, is far below anything the loop resolves."""
+    formed: dict[float, str] = {}  # order -> the name of its phasor
+    lines = []
+    for k in sorted(range(len(orders)), key=lambda i: orders[i]):
+        r = orders[k]
+        pair = next(((a, b) for a in formed for b in formed if a + b == r), None)
+        if r in formed:
+            expr = formed[r]
+        elif pair:
+            expr = f"{formed[pair[0]]} * {formed[pair[1]]}"
+        else:
+            expr = f"_exp({complex(0.0, r)!r} * phi)"
+        lines.append(f"    e{k} = {expr}")
+        formed.setdefault(r, f"e{k}")
+    return lines
+
+
+def arc_terms(orders: Sequence[float], gamma_h: float, h_max: float, roll_speed_min: float,
               roll_speed_max: float = LARGEST) -> Callable[..., Any]:
-    """``(phi, hc, roll_speed, dt) -> (phi, rots, f)``: the angle advanced by the roll speed, the
-    phasors ``(cos, sin)`` of each order as one flat tuple (None when the roll speed is not
-    usable: NaN, or outside [``roll_speed_min``, ``roll_speed_max``]), and the modelled periodic
-    force ``sum Re(c_k e^{j r_k phi})`` [N]."""
+    """``(phi, hc, roll_speed, dt, cc) -> (phi, hc_new, f, rate)``: ARC's regressor terms at the
+    roll orders (docs/controllers.md 6.2) in one call, in complex arithmetic (one bytecode per
+    complex operation): the angle advanced by the roll speed; the phasors ``e_k = e^{j r_k phi}``
+    (:func:`_phasors`); the modelled periodic force ``f = Re sum c_k e_k`` [N]; one projected
+    step of ``c_k' = -gamma_h cc conj(e_k)`` onto ``|c_k| <= h_max`` (``conj(e_k) = 1/e_k`` on the
+    unit circle); the model's computable rate ``Re sum (c_k' e_k) + Re sum (j r_k w c_k e_k)``, the
+    first sum ``N g / dt`` while no phasor is projected (``(n_k - c_k) e_k = g``), the second
+    from the products ``c_k e_k`` the force formed. ``hc_new`` is None (and ``f``, ``rate`` 0)
+    when the roll speed is not usable: NaN, or outside [``roll_speed_min``, ``roll_speed_max``].
+
+    The same algebra as the readable loop over the orders, not the same operations: results agree
+    to rounding (tests/unit/control/test_harmonics.py holds them to a relative 1e-12 against it).
+    """
     n = len(orders)
-    src = ["def arc_force(phi, hc, roll_speed, dt):",
+    r = [float(x) for x in orders]
+    src = ["def arc_terms(phi, hc, roll_speed, dt, cc):",
            "    if not (W_MIN <= roll_speed <= W_MAX):  # False for NaN",
-           "        return phi, None, 0.0",
+           "        return phi, None, 0.0, 0.0",
            "    phi += roll_speed * dt",
-           f"    ({_names('c', n)}) = hc",
-           "    f = 0.0"]
-    src += _phasor_sum(orders, "f")
-    src.append(f"    return phi, ({''.join(f'co{k}, si{k}, ' for k in range(n))}), f")
-    return _build("arc_force", src, W_MIN=float(roll_speed_min), W_MAX=float(roll_speed_max))
-
-
-def arc_adapt(orders: Sequence[float], gamma_h: float, h_max: float) -> Callable[..., Any]:
-    """``(hc, rots, cc, dt, roll_speed) -> (hc, rate)``: one projected step of
-    ``c_k' = -gamma_h c e^{-j r_k phi}``, each phasor kept in ``|c_k| <= h_max``, and the model's
-    computable rate ``Re(c_k' e^{j theta}) + Re(j r_k w c_k e^{j theta})``."""
-    n = len(orders)
-    src = ["def arc_adapt(hc, rots, cc, dt, roll_speed):",
-           "    g = NEG_GAMMA * cc * dt",
-           f"    ({_names('c', n)}) = hc",
-           f"    ({''.join(f'co{k}, si{k}, ' for k in range(n))}) = rots",
-           "    rate = 0.0"]
-    for k, r in enumerate(orders):
-        src += [f"    cr = c{k}.real",
-                f"    ci = c{k}.imag",
-                f"    nr = cr + g * co{k}",
-                f"    ni = ci - g * si{k}",
-                "    a = _hypot(nr, ni)",
+           f"    ({_names('c', n)}) = hc"]
+    src += _phasors(r)
+    src += [f"    p{k} = c{k} * e{k}" for k in range(n)]
+    src += [f"    f = ({' + '.join(f'p{k}' for k in range(n))}).real",
+            "    g = NEG_GAMMA * cc * dt",
+            f"    d = {float(n)!r} * g"]
+    for k in range(n):
+        src += [f"    n{k} = c{k} + g / e{k}",
+                f"    a = abs(n{k})",
                 "    if a > H_MAX:  # projection onto the disk",
-                "        a = H_MAX / a",
-                "        nr = nr * a",
-                "        ni = ni * a",
-                f"    rate += ((nr - cr) * co{k} - (ni - ci) * si{k}) / dt - {float(r)!r} * "
-                f"roll_speed * (cr * si{k} + ci * co{k})",
-                f"    n{k} = complex(nr, ni)"]
-    src.append(f"    return ({_names('n', n)}), rate")
-    return _build("arc_adapt", src, NEG_GAMMA=-float(gamma_h), H_MAX=float(h_max))
+                f"        n{k} = n{k} * (H_MAX / a)",
+                f"        d += ((n{k} - c{k}) * e{k}).real - g"]
+    moved = " + ".join(f"p{k}" if r[k] == 1.0 else f"{r[k]!r} * p{k}" for k in range(n))
+    src += [f"    rate = d / dt - roll_speed * ({moved}).imag",
+            f"    return phi, ({_names('n', n)}), f, rate"]
+    return _build("arc_terms", src, W_MIN=float(roll_speed_min), W_MAX=float(roll_speed_max),
+                  NEG_GAMMA=-float(gamma_h), H_MAX=float(h_max))
 
 
 def addon_views(orders: Sequence[float], w_o: float, lead: float) -> Callable[..., Any]:
@@ -176,4 +194,4 @@ def addon_fit(orders: Sequence[float], two_rate: float, h_max: float) -> Callabl
     return _build("addon_fit", src, TWO_RATE=float(two_rate), H_MAX=float(h_max))
 
 
-__all__ = ["arc_force", "arc_adapt", "addon_views", "addon_fit"]
+__all__ = ["arc_terms", "addon_views", "addon_fit"]

@@ -1,13 +1,22 @@
-"""The harmonic terms as loops over the orders, frozen as they were before agc_rt.control.harmonics
-wrote them out per order: ARC's regressor terms (``_ArcLaw._harmonic_force`` and
-``_harmonic_adapt``) and the rejection add-on's fit (the harmonic part of
-``Rejecting._make_update``). test_harmonics.py holds the generated code against them, bit for bit.
+"""The harmonic terms in readable forms for test_harmonics.py to hold the generated code against.
+
+- ARC's regressor terms (``_ArcLaw._harmonic_terms``, agc_rt.control.harmonics.arc_terms, complex
+  arithmetic in one call): :func:`arc_terms_complex`, the complex algebra of docs/controllers.md
+  6.2 as a loop over the orders; the generated code agrees with it to rounding. Also frozen: the
+  real-arithmetic forms they replaced (the loops :func:`arc_force`, :func:`arc_adapt`, and the
+  straight-line code generated from them, :func:`generated_arc_force`, :func:`generated_arc_adapt`,
+  bit for bit the loops), for the closed-loop comparison and the benchmark's before/after.
+- The rejection add-on's fit (the harmonic part of ``Rejecting._make_update``), as loops frozen as
+  they were before agc_rt.control.harmonics wrote them out per order: the generated code is the
+  same to the last bit.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
+
+from agc_rt.control.harmonics import LARGEST, _build, _names, _phasor_sum
 
 _isfinite, _cos, _sin, _hypot = math.isfinite, math.cos, math.sin, math.hypot
 
@@ -44,6 +53,71 @@ def arc_adapt(orders: Sequence[float], gamma_h: float, h_max: float, hc: tuple[c
         rate += ((nr - cr) * co - (ni - ci) * si) / dt - r * roll_speed * (cr * si + ci * co)
         out.append(complex(nr, ni))
     return tuple(out), rate
+
+
+def arc_terms_complex(orders: Sequence[float], gamma_h: float, h_max: float,
+                      roll_speed_min: float, roll_speed_max: float, phi: float,
+                      hc: tuple[complex, ...], roll_speed: float, dt: float,
+                      cc: float) -> tuple[float, tuple[complex, ...] | None, float, float]:
+    """ARC's regressor terms as docs/controllers.md 6.2 writes them: the force
+    ``sum Re(c_k e^{j r_k phi})``, the step ``c_k += Proj(-gamma_h cc dt e^{-j r_k phi})`` onto
+    ``|c_k| <= h_max`` and the computable rate ``Re(c_k' e^{j r_k phi}) + Re(j r_k w c_k
+    e^{j r_k phi})``, each phasor from cos and sin of its own angle."""
+    if not (roll_speed_min <= roll_speed <= roll_speed_max):
+        return phi, None, 0.0, 0.0
+    phi += roll_speed * dt
+    rots = [complex(_cos(r * phi), _sin(r * phi)) for r in orders]
+    f = sum(c * e for c, e in zip(hc, rots)).real
+    g = -gamma_h * cc * dt
+    new, rate = [], 0.0
+    for c, e, r in zip(hc, rots, orders):
+        n = c + g * e.conjugate()
+        if abs(n) > h_max:
+            n *= h_max / abs(n)
+        new.append(n)
+        rate += ((n - c) / dt * e).real + (1j * r * roll_speed * c * e).real
+    return phi, tuple(new), f, rate
+
+
+def generated_arc_force(orders: Sequence[float], roll_speed_min: float,
+                        roll_speed_max: float = LARGEST) -> Callable[..., Any]:
+    """:func:`arc_force` as straight-line code (agc_rt.control.harmonics before arc_terms)."""
+    n = len(orders)
+    src = ["def arc_force(phi, hc, roll_speed, dt):",
+           "    if not (W_MIN <= roll_speed <= W_MAX):  # False for NaN",
+           "        return phi, None, 0.0",
+           "    phi += roll_speed * dt",
+           f"    ({_names('c', n)}) = hc",
+           "    f = 0.0"]
+    src += _phasor_sum(orders, "f")
+    src.append(f"    return phi, ({''.join(f'co{k}, si{k}, ' for k in range(n))}), f")
+    return _build("arc_force", src, W_MIN=float(roll_speed_min), W_MAX=float(roll_speed_max))
+
+
+def generated_arc_adapt(orders: Sequence[float], gamma_h: float,
+                        h_max: float) -> Callable[..., Any]:
+    """:func:`arc_adapt` as straight-line code (agc_rt.control.harmonics before arc_terms)."""
+    n = len(orders)
+    src = ["def arc_adapt(hc, rots, cc, dt, roll_speed):",
+           "    g = NEG_GAMMA * cc * dt",
+           f"    ({_names('c', n)}) = hc",
+           f"    ({''.join(f'co{k}, si{k}, ' for k in range(n))}) = rots",
+           "    rate = 0.0"]
+    for k, r in enumerate(orders):
+        src += [f"    cr = c{k}.real",
+                f"    ci = c{k}.imag",
+                f"    nr = cr + g * co{k}",
+                f"    ni = ci - g * si{k}",
+                "    a = _hypot(nr, ni)",
+                "    if a > H_MAX:  # projection onto the disk",
+                "        a = H_MAX / a",
+                "        nr = nr * a",
+                "        ni = ni * a",
+                f"    rate += ((nr - cr) * co{k} - (ni - ci) * si{k}) / dt - {float(r)!r} * "
+                f"roll_speed * (cr * si{k} + ci * co{k})",
+                f"    n{k} = complex(nr, ni)"]
+    src.append(f"    return ({_names('n', n)}), rate")
+    return _build("arc_adapt", src, NEG_GAMMA=-float(gamma_h), H_MAX=float(h_max))
 
 
 def addon_views(orders: Sequence[float], w_o: float, lead_t: float,
@@ -92,25 +166,46 @@ def addon_fit(orders: Sequence[float], two_rate: float, hmax: float, phi: float,
     return phi, tuple(new_c), bias, h_rate_q, h_rate, amp
 
 
-def _flat(rots: Any) -> Any:
-    return None if rots is None else tuple(x for pair in rots for x in pair)
+def _with_terms(ctrl: Any, terms: Callable[..., Any]) -> Any:
+    twin = type(ctrl)(ctrl.config, ctrl.model, ctrl.dt)
+    twin._harmonic_terms = terms
+    twin.update = twin._make_update()
+    return twin
 
 
 def arc_with_loop_forms(ctrl: Any) -> Any:
     """An ARC controller of ``ctrl``'s class and config whose harmonic regressor terms are the
-    loop forms above (the update as it was before the generated code)."""
-    twin = type(ctrl)(ctrl.config, ctrl.model, ctrl.dt)
+    real-arithmetic loops above, force and step in two calls (as they were before the generated
+    code)."""
+    c, top = ctrl.config, ctrl._roll_speed_top
+
+    def terms(phi: float, hc: Any, w: float, dt: float, cc: float) -> Any:
+        phi, rots, f = arc_force(c.harmonics, c.roll_speed_min, phi, hc,
+                                 w if w <= top else math.nan, dt)
+        if rots is None:
+            return phi, None, 0.0, 0.0
+        new, rate = arc_adapt(c.harmonics, c.gamma_h, c.h_max, hc, rots, cc, dt, w)
+        return phi, new, f, rate
+
+    return _with_terms(ctrl, terms)
+
+
+def arc_with_generated_real_forms(ctrl: Any) -> Any:
+    """The same with the straight-line real-arithmetic code of session 4 (bit for bit the loops):
+    the ARC update with its harmonics as it was before they became complex (the benchmark's
+    "before")."""
     c = ctrl.config
+    force = generated_arc_force(c.harmonics, c.roll_speed_min, ctrl._roll_speed_top)
+    adapt = generated_arc_adapt(c.harmonics, c.gamma_h, c.h_max)
 
-    def force(phi: float, hc: Any, w: float, dt: float) -> Any:
-        phi, rots, f = arc_force(c.harmonics, c.roll_speed_min, phi, hc, w, dt)
-        return phi, _flat(rots), f
+    def terms(phi: float, hc: Any, w: float, dt: float, cc: float) -> Any:
+        phi, rots, f = force(phi, hc, w, dt)
+        if rots is None:
+            return phi, None, 0.0, 0.0
+        new, rate = adapt(hc, rots, cc, dt, w)
+        return phi, new, f, rate
 
-    twin._harmonic_force = force
-    twin._harmonic_adapt = lambda hc, rots, cc, dt, w: arc_adapt(
-        c.harmonics, c.gamma_h, c.h_max, hc, list(zip(rots[::2], rots[1::2])), cc, dt, w)
-    twin.update = twin._make_update()
-    return twin
+    return _with_terms(ctrl, terms)
 
 
 def addon_with_loop_forms(ctrl: Any) -> Any:

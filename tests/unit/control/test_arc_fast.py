@@ -168,32 +168,3 @@ def test_random_inputs_reach_the_saturation_and_the_bounds() -> None:
     assert differences(step, reference_of(fast).update(
         fast.reset(Measurement(0.0, x, p_a, 1e6, 0.0), Reference(x)),
         Measurement(0.0, x + 5e-5, p_a, 1e6, 0.0), Reference(x, 1e-3, 1.0), DT)) == []
-
-
-# ---- the harmonic regressor (controller.harmonics): real arithmetic against the complex algebra
-@settings(max_examples=200, deadline=None)
-@given(phi=st.floats(0.0, 1e3), roll=st.floats(0.1, 50.0), cc=st.floats(-1e-2, 1e-2),
-       hc=st.lists(st.complex_numbers(max_magnitude=3e4, allow_nan=False), min_size=3,
-                   max_size=3),
-       h_max=st.sampled_from([2e4, 50.0]))
-def test_harmonic_regressor_matches_its_complex_algebra(
-        phi: float, roll: float, cc: float, hc: list[complex], h_max: float) -> None:
-    cfg = ArcPlusConfig(harmonics=(0.5625, 1.0, 3.0), gamma_h=1e7, h_max=h_max)
-    ctrl = ArcLugreController(cfg, LOADED, DT)
-    phi1, rots, f_h = ctrl._harmonic_force(phi, tuple(hc), roll, DT)
-    # the readable complex form (docs/controllers.md sec. 6.2)
-    phi_ref = phi + roll * DT
-    rk = [complex(math.cos(r * phi_ref), math.sin(r * phi_ref)) for r in cfg.harmonics]
-    assert phi1 == phi_ref
-    assert f_h == pytest.approx(sum((c * k).real for c, k in zip(hc, rk)), rel=1e-12, abs=1e-9)
-    new, rate = ctrl._harmonic_adapt(tuple(hc), rots, cc, DT, roll)
-    g = -cfg.gamma_h * cc * DT
-    rate_ref = 0.0
-    for c, k, r, n in zip(hc, rk, cfg.harmonics, new):
-        cn = c + g * k.conjugate()
-        if abs(cn) > h_max:
-            cn *= h_max / abs(cn)
-        assert n == pytest.approx(cn, rel=1e-12, abs=1e-9)
-        rate_ref += ((cn - c) / DT * k).real + (complex(0.0, r * roll) * c * k).real
-    assert rate == pytest.approx(rate_ref, rel=1e-9, abs=1e-3)
-    assert ctrl._harmonic_force(phi, tuple(hc), math.nan, DT) == (phi, None, 0.0)

@@ -41,22 +41,69 @@ phasors = st.lists(st.complex_numbers(max_magnitude=3e4, allow_nan=False), min_s
 speeds = st.one_of(st.floats(0.0, 50.0), st.sampled_from([math.nan, math.inf, 0.1, 0.0999]))
 
 
-@settings(max_examples=150, deadline=None)
+def scale_of(orders: tuple[float, ...], phi: float, hc: tuple[complex, ...], g: float,
+             roll: float) -> tuple[float, float, float]:
+    """The tolerances of the force, each phasor and the rate against the readable complex form:
+    a relative RTOL of their magnitudes' sum, plus the rounding of the largest angle the
+    readable form takes (r phi to half an ulp; the generated code forms 3 phi as phi + 2 phi)."""
+    tol = RTOL + 2.0 ** -52 * max(orders) * phi
+    size = sum(abs(c) for c in hc)
+    return (tol * size, tol * (max(map(abs, hc)) + abs(g)),
+            tol * ((size + len(hc) * abs(g)) / DT + roll * sum(r * abs(c) for r, c in zip(orders, hc))))
+
+
+RTOL = 1e-12  #: ARC's regressor terms against their readable complex algebra
+
+
+@settings(max_examples=300, deadline=None)
 @given(phi=st.floats(0.0, 1e3), hc=phasors, roll=speeds, cc=st.floats(-1e-2, 1e-2),
-       h_max=st.sampled_from([2e4, 50.0]), gamma=st.sampled_from([1e7, 3.3e5]))
-def test_arc_terms_match_the_loop_form_bit_for_bit(phi: float, hc: tuple[complex, ...],
-                                                    roll: float, cc: float, h_max: float,
-                                                    gamma: float) -> None:
-    force, adapt = harmonics.arc_force(ORDERS, 0.1), harmonics.arc_adapt(ORDERS, gamma, h_max)
+       h_max=st.sampled_from([2e4, 50.0]), gamma=st.sampled_from([1e7, 3.3e5]),
+       orders=st.sampled_from([ORDERS, (0.5625, 1.0, 3.0), (2.0,), (1.0, 1.0, 2.5), (0.7, 1.4)]))
+def test_arc_terms_match_the_complex_algebra(phi: float, hc: tuple[complex, ...], roll: float,
+                                             cc: float, h_max: float, gamma: float,
+                                             orders: tuple[float, ...]) -> None:
+    hc = hc[:len(orders)]
+    terms = harmonics.arc_terms(orders, gamma, h_max, 0.1, 40.0)
+    got = terms(phi, hc, roll, DT, cc)
+    want = ref.arc_terms_complex(orders, gamma, h_max, 0.1, 40.0, phi, hc, roll, DT, cc)
+    assert bits(got[0]) == bits(want[0])  # the angle: the same operation
+    if want[1] is None:  # NaN, inf, below roll_speed_min or above the top: off
+        assert got == (phi, None, 0.0, 0.0)
+        return
+    tol_f, tol_c, tol_rate = scale_of(orders, want[0], hc, gamma * cc * DT, roll)
+    assert abs(got[2] - want[2]) <= tol_f
+    assert len(got[1]) == len(orders)
+    assert all(abs(n - m) <= tol_c for n, m in zip(got[1], want[1]))
+    assert all(abs(n) <= h_max * (1 + 1e-12) for n in got[1])
+    assert abs(got[3] - want[3]) <= tol_rate, (got[3], want[3], tol_rate)
+
+
+def test_arc_terms_fail_on_a_wrong_formula() -> None:
+    """The tolerance above is tight enough to tell a wrong rate or step from rounding: a rate
+    without its moving-phasor part, or a step along e_k instead of its conjugate, is far out."""
+    hc, phi, roll, cc = (3e3 + 1e3j, -5e2 + 2e3j), 12.3, 5.0, 2e-3
+    want = ref.arc_terms_complex((1.0, 2.0), 1e7, 2e4, 0.1, 40.0, phi, hc, roll, DT, cc)
+    _, tol_c, tol_rate = scale_of((1.0, 2.0), want[0], hc, 1e7 * cc * DT, roll)
+    wrong_rate = ref.arc_terms_complex((1.0, 2.0), 1e7, 2e4, 0.1, 40.0, phi, hc, 0.0, DT, cc)[3]
+    assert abs(wrong_rate - want[3]) > 1e3 * tol_rate
+    e = complex(math.cos(want[0]), math.sin(want[0]))
+    assert abs(hc[0] - 1e7 * cc * DT * e - want[1][0]) > 1e3 * tol_c
+
+
+@settings(max_examples=100, deadline=None)
+@given(phi=st.floats(0.0, 1e3), hc=phasors, roll=speeds, cc=st.floats(-1e-2, 1e-2),
+       h_max=st.sampled_from([2e4, 50.0]))
+def test_the_frozen_generated_real_forms_are_the_loops_bit_for_bit(
+        phi: float, hc: tuple[complex, ...], roll: float, cc: float, h_max: float) -> None:
+    """The benchmark's "before" (tools/bench_sim.py --arc) is what ARC ran until the complex form."""
+    force, adapt = ref.generated_arc_force(ORDERS, 0.1), ref.generated_arc_adapt(ORDERS, 1e7, h_max)
     got, want = force(phi, hc, roll, DT), ref.arc_force(ORDERS, 0.1, phi, hc, roll, DT)
     assert bits(got[0]) == bits(want[0]) and bits(got[2]) == bits(want[2])
     assert got[1] == flat(want[1]) or bits(got[1]) == bits(flat(want[1]))
-    if want[1] is None:
-        return
-    new, rate = adapt(hc, got[1], cc, DT, roll)
-    new_ref, rate_ref = ref.arc_adapt(ORDERS, gamma, h_max, hc, want[1], cc, DT, roll)
-    assert bits(new) == bits(new_ref) and bits(rate) == bits(rate_ref)
-    assert all(abs(c) <= h_max * (1 + 1e-12) for c in new)
+    if want[1] is not None:
+        new, rate = adapt(hc, got[1], cc, DT, roll)
+        new_ref, rate_ref = ref.arc_adapt(ORDERS, 1e7, h_max, hc, want[1], cc, DT, roll)
+        assert bits(new) == bits(new_ref) and bits(rate) == bits(rate_ref)
 
 
 @settings(max_examples=150, deadline=None)
@@ -77,13 +124,17 @@ def test_addon_fit_matches_the_loop_form_bit_for_bit(phi: float, cs: tuple[compl
 
 
 def test_one_order_and_the_orders_as_written() -> None:
-    """One order gives one-element tuples; an order given as an int is the same float."""
-    force = harmonics.arc_force((2,), 0.1)
-    phi, rots, f = force(0.0, (3 + 4j,), 10.0, DT)
-    assert phi == 10.0 * DT and rots == (math.cos(2 * phi), math.sin(2 * phi))
-    assert f == 3.0 * math.cos(2 * phi) - 4.0 * math.sin(2 * phi)
-    new, _ = harmonics.arc_adapt((2,), 1e7, 1.0)((3 + 4j,), rots, 0.0, DT, 10.0)
+    """One order gives one-element tuples; an order given as an int is the same float; a base
+    order's phasor is cos and sin of its angle to the last bit."""
+    phi, new, f, _ = harmonics.arc_terms((2,), 1e7, 1.0, 0.1)(0.0, (3 + 4j,), 10.0, DT, 0.0)
+    assert phi == 10.0 * DT and f == 3.0 * math.cos(2 * phi) - 4.0 * math.sin(2 * phi)
     assert len(new) == 1 and abs(abs(new[0]) - 1.0) < 1e-15  # projected onto |c| = 1
+
+
+def test_phasors_come_from_products_of_lower_orders() -> None:
+    lines = harmonics._phasors([0.5625, 1.125, 1.0, 2.0, 3.0, 2.0])
+    assert lines == ["    e0 = _exp(0.5625j * phi)", "    e2 = _exp(1j * phi)", "    e1 = e0 * e0",
+                     "    e3 = e2 * e2", "    e5 = e3", "    e4 = e2 * e3"]
 
 
 def _same(a: float, b: float) -> bool:
@@ -106,22 +157,43 @@ def _twin_run(monkeypatch: pytest.MonkeyPatch, cfg: Any, slow_of: Any,
     return twins, bringup.run_lockstep(cfg)
 
 
-def test_arc_closed_loop_on_eccentricity_matches_the_loop_form_bit_for_bit(
+CLOSED_RTOL = 1e-9  #: the complex form against the real loops over a closed-loop run
+
+
+def test_arc_closed_loop_on_eccentricity_matches_the_loop_form_to_rounding(
         monkeypatch: pytest.MonkeyPatch) -> None:
+    """The complex form drives, the real-arithmetic loops run beside it on their own state: every
+    diag value, state field and phasor within a relative CLOSED_RTOL over the run (rounding does
+    not grow: the loop and the projections contract it)."""
     cfg = load([], ["controller.kind=arc_lugre", "loop.duration=0.4", "hardware.kind=sim",
                     "controller.harmonics=[0.5625,1.125,1.0,2.0,3.0]"], "eccentricity")
-    twins, outcome = _twin_run(monkeypatch, cfg, ref.arc_with_loop_forms, _differences)
+    twins, outcome = _twin_run(monkeypatch, cfg, ref.arc_with_loop_forms, _close_differences)
     assert outcome.result.trip is None and twins[0].cycles == 400
     assert twins[0].mismatches == []
     assert all(r.diag["alpha2a"] == r.diag["alpha2a"] for r in outcome.records)
     assert outcome.records[-1].meas.roll_speed > 0  # the terms were on
+    assert abs(outcome.records[-1].diag["alpha2c_dot"]) > 0.0
 
 
-def _differences(fast: Step[Any], slow: Step[Any]) -> list[str]:
-    out = step_differences(fast, slow, _same, ("xh", "vh", "th4", "phi"))
-    if bits(fast.state.hc) != bits(slow.state.hc):
-        out.append(f"hc {fast.state.hc} vs {slow.state.hc}")
-    return out
+def _close(a: Any, b: Any) -> bool:
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b
+    if isinstance(a, tuple):
+        return len(a) == len(b) and all(map(_close, a, b))
+    return bits(a) == bits(b) or abs(a - b) <= CLOSED_RTOL * max(abs(a), abs(b), 1e-6)
+
+
+def _close_differences(fast: Step[Any], slow: Step[Any]) -> list[str]:
+    # e3 = x3 - alpha2 and alpha2's parts are differences of forces near 1e6 N: held to the
+    # force's scale (CLOSED_RTOL x 1 MN), not to their own
+    forces = {"e3", "alpha2", "alpha2a", "alpha2s1", "x3"}
+    out = step_differences(fast, slow, _close, ("xh", "vh", "th1", "th2", "th3", "th4", "z1",
+                                                 "z2", "phi", "hc", "h_on"))
+    return [d for d in out if not (d.split()[1] in forces and _close_force(fast, slow, d.split()[1]))]
+
+
+def _close_force(fast: Step[Any], slow: Step[Any], key: str) -> bool:
+    return abs(fast.diag[key] - slow.diag[key]) <= CLOSED_RTOL * 1e6
 
 
 def _addon_differences(fast: Step[Any], slow: Step[Any]) -> list[str]:
