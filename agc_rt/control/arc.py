@@ -53,29 +53,32 @@ _proj = projected_step
 _tuple_new = tuple.__new__  # a NamedTuple without its Python-level __new__: all fields given
 
 
-def _command_maker() -> Callable[[float], Command]:
-    """``omega -> Command(omega)`` without the frozen dataclass's Python-level ``__init__`` (half
-    the cost; the update builds one per cycle). Should Command change shape, the plain
-    constructor serves instead (slower, never wrong)."""
+def _command_parts() -> tuple[Any, Any, Any]:
+    """``object.__new__`` and the slot setters of Command's two fields: the update builds its
+    Command from them (a third of the frozen dataclass's ``__init__``, one per cycle)."""
     fields = dataclasses.fields(Command) if dataclasses.is_dataclass(Command) else ()
     if tuple(f.name for f in fields) != ("omega", "enable") or fields[1].default is not True \
             or not hasattr(Command, "__slots__"):
-        return Command
+        raise ImportError("agc_rt.types.Command is no longer a slotted (omega, enable=True); "
+                          "update arc.update")
     slots: Any = vars(Command)
-    new, set_omega, set_enable = object.__new__, slots["omega"].__set__, slots["enable"].__set__
-
-    def command(omega: float) -> Command:
-        cmd = new(Command)
-        set_omega(cmd, omega)
-        set_enable(cmd, True)
-        return cmd
-
-    return command
+    return object.__new__, slots["omega"].__set__, slots["enable"].__set__
 
 
-_command = _command_maker()
+_new, _set_omega, _set_enable = _command_parts()
 if Step._fields != ("state", "command", "diag"):
     raise ImportError(f"agc_rt.interfaces.Step has the fields {Step._fields}; update arc.update")
+
+
+class _Diag:
+    """The diag values as an instance's attributes, and the diag dict as its ``__dict__``.
+
+    CPython 3.11 keeps an instance's attributes in a values array beside a key table its class
+    shares, and the ``__dict__`` it makes of them is a split-table dict using that shared table:
+    29 attribute stores and one dict, no per-key hashing or lookup, where a copy of a keyed
+    template and 29 item stores cost 9.1k of the update's 52k instructions (callgrind; 4.2k
+    this way). The dict is an ordinary ``dict`` in the store order (DIAG_FIELDS); a Python
+    without the sharing gives the same dict, only slower."""
 
 
 # ---- configuration ----------------------------------------------------------------------------
@@ -360,7 +363,6 @@ class _ArcLaw:
         orders = self.config.harmonics
         # (None without orders: then never called)
         harmonic_terms = cast(Callable[..., Any], self._harmonic_terms)
-        diag_template = dict.fromkeys(self.diag_fields, math.nan)
         dt_nominal, diag_fields, lg, smooth_gains = self.dt, self.diag_fields, self._lg, \
             self._smooth_gains
 
@@ -554,39 +556,41 @@ class _ArcLaw:
 
             new = _tuple_new(ArcState, (xh, vh, ah, th1n, th2n, th3n, th4n, z1n, z2n, ie1n, saturated,
                                         omega if omega_ok else n_prev, vbw, phi, hc, h_on))
-            # a copy of the keyed template and one store per key: no rehashing (0.9 vs 1.4 us
-            # for a 29-key literal, which grows its table twice)
-            diag = diag_template.copy()
-            diag["e1"] = e1
-            diag["e2"] = e2
-            diag["e3"] = e3
-            diag["c"] = cc
-            diag["alpha2"] = alpha2
-            diag["alpha2a"] = alpha2a
-            diag["alpha2s1"] = alpha2s1
-            diag["alpha2s2"] = alpha2s2
-            diag["alpha2c_dot"] = alpha2c_dot
-            diag["dalpha2_dx2"] = da_dx2
-            diag["x2_hat"] = x2
-            diag["a_hat"] = ah
-            diag["x3"] = x3
-            diag["f3"] = f3
-            diag["g3"] = g3
-            diag["u_a"] = u_a
-            diag["u_s1"] = u_s1
-            diag["u_s2"] = u_s2
-            diag["u_flow"] = u_flow
-            diag["u"] = u
-            diag["saturated"] = 1.0 if saturated else 0.0
-            diag["theta_hat1"] = th1n
-            diag["theta_hat2"] = th2n
-            diag["theta_hat3"] = th3n
-            diag["theta_hat4"] = th4n
-            diag["z_hat1"] = z1n
-            diag["z_hat2"] = z2n
-            diag["F_fric_hat"] = f_fric
-            diag["v_blend"] = vbw
-            return _tuple_new(Step, (new, _command(u), diag))
+            # the diag as a split-table dict (_Diag), in DIAG_FIELDS order
+            d = _new(_Diag)
+            d.e1 = e1
+            d.e2 = e2
+            d.e3 = e3
+            d.c = cc
+            d.alpha2 = alpha2
+            d.alpha2a = alpha2a
+            d.alpha2s1 = alpha2s1
+            d.alpha2s2 = alpha2s2
+            d.alpha2c_dot = alpha2c_dot
+            d.dalpha2_dx2 = da_dx2
+            d.x2_hat = x2
+            d.a_hat = ah
+            d.x3 = x3
+            d.f3 = f3
+            d.g3 = g3
+            d.u_a = u_a
+            d.u_s1 = u_s1
+            d.u_s2 = u_s2
+            d.u_flow = u_flow
+            d.u = u
+            d.saturated = 1.0 if saturated else 0.0
+            d.theta_hat1 = th1n
+            d.theta_hat2 = th2n
+            d.theta_hat3 = th3n
+            d.theta_hat4 = th4n
+            d.z_hat1 = z1n
+            d.z_hat2 = z2n
+            d.F_fric_hat = f_fric
+            d.v_blend = vbw
+            cmd = _new(Command)
+            _set_omega(cmd, u)
+            _set_enable(cmd, True)
+            return _tuple_new(Step, (new, cmd, d.__dict__))
 
         return update
 

@@ -131,6 +131,16 @@ def test_one_order_and_the_orders_as_written() -> None:
     assert len(new) == 1 and abs(abs(new[0]) - 1.0) < 1e-15  # projected onto |c| = 1
 
 
+def test_harmonics_need_w3_zero() -> None:
+    """Their step is taken with their force, before e3 exists: the adaptation signal is e2."""
+    from agc_rt.control.arc import ArcPlusConfig
+    from agc_rt.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="controller.w3: must be 0 with harmonics"):
+        ArcPlusConfig(harmonics=(1.0,), w3=1e-12)
+    assert ArcPlusConfig(w3=1e-12).w3 == 1e-12 and ArcPlusConfig(harmonics=(1.0,)).w3 == 0.0
+
+
 def test_phasors_come_from_products_of_lower_orders() -> None:
     lines = harmonics._phasors([0.5625, 1.125, 1.0, 2.0, 3.0, 2.0])
     assert lines == ["    e0 = _exp(0.5625j * phi)", "    e2 = _exp(1j * phi)", "    e1 = e0 * e0",
