@@ -58,6 +58,10 @@ def stays_tripped(cfg: AppConfig) -> bool:
     return cfg.loop.on_trip == "wait"
 
 
+#: [s] of loop time between two looks at the log writer's health (a waitpid and a few reads)
+LOG_CHECK_EVERY = 0.5
+
+
 class Housekeeping:
     """Everything the daemon does between cycles, driven by loop time (``tick.t``)."""
 
@@ -93,6 +97,10 @@ class Housekeeping:
         self.last_status = ""
         self.trips_seen = 0
         self.log_path: str | None = None  #: the run's log file, shown in the status line
+        #: the run's MCAP sink, asked at each status line whether its writer still writes
+        self.log_sink: McapSink | None = None
+        self.log_failed_at: float | None = None  #: [s] loop time the writer was found failed
+        self.t_log_check = 0.0
 
     def on_tick(self, rec: CycleRecord) -> None:
         tick = rec.tick
@@ -114,6 +122,9 @@ class Housekeeping:
             self.server.poll()
         if self.opcua is not None:
             self._serve_opcua(tick.t, t)
+        if self.log_sink is not None and t >= self.t_log_check:
+            self.t_log_check = tick.t + LOG_CHECK_EVERY
+            self._check_log(tick.t)
         if self.status_every and t >= self.t_status:
             self.t_status = tick.t + self.status_every
             self._status(tick.t)
@@ -171,10 +182,25 @@ class Housekeeping:
                   f"late_max={self.win_late_max * 1e6:.0f}us",
                   f"compute_max={self.win_compute_max * 1e6:.0f}us"]
         if self.log_path:
-            parts.append(f"log={self.log_path}")
+            lost = "" if self.log_failed_at is None else f"(FAILED at t={self.log_failed_at:.1f}s)"
+            parts.append(f"log={self.log_path}{lost}")
         if st.trip is not None:
             parts.append(f"TRIP[{st.trip.rule.value}]: {st.trip.reason}")
         return " ".join(parts)
+
+    def _check_log(self, t: float) -> None:
+        """Say once, at error priority, that the log writer has died or failed (killed, the OOM
+        killer, a disk error): the loop goes on (the cylinder's control never waits on its log),
+        and from here on the run is not recorded, which the operator must know now, not at the
+        end of the shift."""
+        if self.log_sink is None or self.log_failed_at is not None:
+            return
+        if self.log_sink.stats().failed:
+            self.log_failed_at = t
+            journal.say(self.out, logging.ERROR,
+                        f"log: the writer of {self.log_path} has stopped (t={t:.1f}s); the loop "
+                        f"goes on, but from here the run is not logged; the file may be "
+                        f"unfinished ('agc-log recover' salvages it); restart agc-run to log again")
 
     def _status(self, t: float) -> None:
         line = self.status_line(t)
@@ -298,6 +324,7 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
         if server is not None:
             server.handler = _logging_refusals(operator.handle, out)
         house.log_path = None if parts.log_path is None else str(parts.log_path)
+        house.log_sink = next((s for s in parts.sinks if isinstance(s, McapSink)), None)
         operator.log_path = house.log_path  # agc-ctl status shows it too
         loop.on_tick = house.on_tick
         loop.on_ready = functools.partial(_ready, cfg, loop, server, opcua, house, notifier, out,

@@ -164,9 +164,22 @@ def test_sigkill_of_the_log_writer_loses_at_most_a_flush_interval(tmp_path: Path
     proc = agc_run(tmp_path, "--duration", "100000")
     try:
         assert proc.stderr is not None
-        wait_status(proc.stderr, 0.5)
+        t_kill = wait_status(proc.stderr, 0.5)
         os.kill(writer_pid(proc.pid), signal.SIGKILL)
-        t_after = wait_status(proc.stderr, 1.5)  # the loop goes on without its log
+        # said at once at error priority, not only at the end of the run: the status lines
+        # that follow carry the failure too, and the loop goes on without its log
+        said: list[str] = []
+        t_after = 0.0
+        while t_after < 1.5:
+            line = proc.stderr.readline().decode()
+            assert line, "agc-run ended early"
+            said.append(line)
+            m = STATUS.search(line)
+            t_after = float(m.group(1)) if m else t_after
+        told = [ln for ln in said if "log: the writer of" in ln]
+        assert told and "from here the run is not logged" in told[0], said[-5:]
+        assert "(FAILED at t=" in said[-1], said[-1]
+        print(f"writer killed at t={t_kill:.1f} s loop time; said: {told[0].strip()}")
         proc.send_signal(signal.SIGTERM)
         _, rest = proc.communicate(timeout=60)
     finally:
