@@ -130,8 +130,19 @@ class LockstepBus(_ServedBySend, ZeroCopyVirtualBus):
         thread): ``recv`` blocks with its timeout as usual.
 
     Frames are not deep-copied (:class:`drivers.canbus.ZeroCopyVirtualBus`);
-    :class:`CopyingLockstepBus` is the same on python-can's own ``VirtualBus``.
+    :class:`CopyingLockstepBus` is the same on python-can's own ``VirtualBus``. When the mill is
+    the frame's only receiver (no other handle on the channel, the common case of a run), the
+    mill reads the sent frame itself (:meth:`SimulatedMill.serve`): no receivers' copy, no
+    queue. It reads the identifier, flags and data, which sender and receivers share.
     """
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        mill = self._mill
+        if len(self.channel) == 2 and self._open and mill.bus._open and not self.receive_own_messages:
+            # the channel holds this handle's queue and the mill's: nobody else to deliver to
+            mill.serve(msg)
+        else:
+            super().send(msg, timeout)
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         if self._wait or self._filters is not None or not self._open:
@@ -258,6 +269,14 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
                 on_frame(msg)
                 n += 1
         return n
+
+    def serve(self, msg: can.Message) -> None:
+        """Handle ``msg`` now, after every frame already waiting on the mill's bus (in order):
+        a lockstep sender's frame of which the mill is the only receiver."""
+        with self._lock:
+            if self.bus.queue.items:  # type: ignore[attr-defined]  (a ZeroCopyVirtualBus's FrameQueue)
+                self.service()
+            self.on_frame(msg)
 
     def start(self) -> SimulatedMill:
         """Serve the bus from a thread until :meth:`stop` (threaded mode)."""

@@ -111,3 +111,33 @@ def test_the_lockstep_handles_follow_the_mills_transport(channel: str) -> None:
             assert type(bus) is kind and bus.never_waits
             bus.send(can.Message(arbitration_id=0x000, data=b"\x01\x00", is_extended_id=False))
             assert all(node.nmt == 0x05 for node in mill.nodes)  # served inside send()
+
+
+def test_the_mill_served_directly_gives_the_run_its_queue_gives(
+        can_cfg: Callable[..., AppConfig], monkeypatch: pytest.MonkeyPatch) -> None:
+    """With no other handle on the channel the lockstep handle gives its frame to the mill
+    itself (no receivers' copy, no queue); a listener on the channel makes every frame go
+    through the mill's queue again. Both runs are the same run."""
+    served: list[int] = []
+    serve = sim_backend.mill.SimulatedMill.serve
+
+    def counting(self: Any, msg: can.Message) -> None:
+        served.append(msg.arbitration_id)
+        serve(self, msg)
+
+    monkeypatch.setattr(sim_backend.mill.SimulatedMill, "serve", counting)
+    cfg = can_cfg("loop.duration=0.6", "safety.max_following_error=0", scenario="step-10um")
+    direct = bringup.run_lockstep(cfg)
+    n_direct = len(served)
+    queued, wire, _ = _run(cfg, monkeypatch)
+    assert len(served) == n_direct  # with the listener: not once
+    # every cycle's SYNC and RPDO (and the shutdown's) went straight to the mill (bring-up's SDO
+    # had a second handle)
+    assert served.count(0x080) >= len(direct.records) == 600 and served.count(0x205) >= 600
+    assert [f._replace(stamp=0.0) for f in direct.sinks[0].frames] == \
+        [f._replace(stamp=0.0) for f in queued.sinks[0].frames]
+    assert len(direct.sinks[0].frames) > 5 * 600
+    for a, b in zip(direct.records, queued.records, strict=True):
+        assert (a.tick, a.meas, a.ref, a.raw, a.applied, a.clipped, a.verdict, a.reason) == \
+               (b.tick, b.meas, b.ref, b.raw, b.applied, b.clipped, b.verdict, b.reason)
+    assert len(wire.seen) > 5 * 600
