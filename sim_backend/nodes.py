@@ -113,6 +113,9 @@ _INITIALISING, _STOPPED, _OPERATIONAL, _PRE_OPERATIONAL = (
     Nmt.INITIALISING, Nmt.STOPPED, Nmt.OPERATIONAL, Nmt.PRE_OPERATIONAL)
 
 
+#: the parameter cache's key of 0x1017:0, the producer heartbeat time (see SimNode.param)
+_PRODUCER_HEARTBEAT_KEY = 0x1017 << 8
+
 #: a zero-argument reader of one mapped object's current value
 Reader = Callable[[], Any]
 
@@ -397,7 +400,12 @@ class SimNode:
 
     # ---- heartbeat and EMCY ---------------------------------------------------------------------
     def heartbeat_due(self, t: float) -> None:
-        period_ms = self.param(0x1017, 0) if self.nmt is not _INITIALISING else 0
+        if self.nmt is _INITIALISING:
+            period_ms = 0
+        else:  # param(0x1017, 0), its cached value read here (three nodes ask at every SYNC)
+            period_ms = self._cache.get(_PRODUCER_HEARTBEAT_KEY)
+            if period_ms is None:
+                period_ms = self.param(0x1017, 0)
         if period_ms <= 0:
             self.hb_next = -math.inf
             return
@@ -507,8 +515,6 @@ class DriveNode(SimNode):
         self.master_hb_lost = False
         self.n = 0.0  #: [rad/s] true motor speed at the last SYNC
         self._fired: set[int] = set()
-        self._vf_code: int | None = None  #: the 0x60A9 that :attr:`_vf` was computed from
-        self._vf = 1.0
 
     def reset_application(self) -> None:
         self.state = _SWITCH_ON_DISABLED
@@ -519,11 +525,10 @@ class DriveNode(SimNode):
     @property
     def velocity_factor(self) -> float:
         """[rad/s] per velocity unit, from 0x60A9 (prefix, unit, denominator)."""
-        code = self.param(0x60A9, 0)
-        if code == self._vf_code:  # asked several times per SYNC; 0x60A9 rarely changes
-            return self._vf
-        self._vf_code, self._vf = code, _velocity_factor(code)
-        return self._vf
+        factor = self._derived.get("velocity_factor")  # asked several times per SYNC
+        if factor is None:
+            factor = self._derived["velocity_factor"] = _velocity_factor(self.param(0x60A9, 0))
+        return factor  # type: ignore[no-any-return]
 
     def speed_limit(self) -> float:
         """[rad/s] from 0x6080 (rpm) and 0x607F (velocity units)."""
@@ -585,6 +590,9 @@ class DriveNode(SimNode):
     # ---- CiA 402 state machine ------------------------------------------------------------------
     def apply_controlword(self, cw: int) -> None:
         """Transitions 2-12, 15, 16 of CiA 402 on a new controlword (bits 0-3 and 7)."""
+        if self.state is _OPERATION_ENABLED and cw & 0x0F == 0x0F:
+            self.controlword = cw  # enable operation, held (every SYNC of a run): no transition
+            return
         rising_reset = bool(cw & 0x80) and not self.controlword & 0x80
         self.controlword = cw
         s = self.state
@@ -774,7 +782,9 @@ class EncoderNode(SimNode):
         return super().reader(index, subindex)
 
     def sample(self, x: float, p1: float, p2: float, omega: float, t: float) -> None:
-        step = self.param(0x6005, 1) * 1e-9  # [m]
+        step = self._derived.get("step")
+        if step is None:
+            step = self._derived["step"] = self.param(0x6005, 1) * 1e-9  # [m]
         faults = self.host.faults
         if not faults.faults and not self._stuck_reported and not self._range_reported:
             self.position_raw = _clamp_i32(x / step)  # the common case: what the end below does
@@ -857,8 +867,11 @@ class PressureNode(SimNode):
         reported = self._reported
         if not faults.faults and not reported[0] and not reported[1]:
             pv = self.pv  # the common case: what the loop below does without faults
-            pv[0] = p1 / self._unit(1)
-            pv[1] = p2 / self._unit(2)
+            units = self._derived.get("units")
+            if units is None:
+                units = self._derived["units"] = (self._unit(1), self._unit(2))
+            pv[0] = p1 / units[0]
+            pv[1] = p2 / units[1]
             return
         stuck = faults.first("sensor_stuck", self.name, t)
         wild = faults.first("out_of_range", self.name, t)

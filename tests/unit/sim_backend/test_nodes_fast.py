@@ -47,3 +47,68 @@ def test_tpdo_readers_pack_the_nodes_live_values() -> None:
         assert checked >= 6  # statusword, speed, torque, position, both pressures at least
         assert drive.vel_raw != 0 or drive.torque_raw != 0 or encoder.position_raw != 0
         assert drive.value(0x1017, 0) is None  # a parameter, not a process value
+
+
+def _operational_mill(channel: str) -> SimulatedMill:
+    mill = SimulatedMill(CylinderParams(), ZeroCopyVirtualBus(channel=channel), own_bus=True)
+    for node in mill.nodes:
+        node.nmt_command(0x01)
+    return mill
+
+
+def _tpdo_values(node: nodes.SimNode) -> dict[tuple[int, int], int]:
+    out = {}
+    for tpdo in node.tpdos:
+        out.update(zip(tpdo.objects, tpdo.fmt.unpack(tpdo.data()), strict=True))
+    return out
+
+
+def test_unit_parameters_written_mid_run_reach_the_next_sync() -> None:
+    """The nodes keep the factors they compute from parameters (velocity unit 0x60A9, encoder
+    step 0x6005:1, pressure unit 0x6131) between SYNCs; an SDO download of any of them is in
+    the next SYNC's TPDOs. Raw values from the CiA units by hand."""
+    with _operational_mill("nodes-units") as mill:
+        mill.sensors.sample = lambda state: (0.08, 1.2e7, 3.0e6, 10.0)  # x, p1, p2, omega
+        drive, encoder, pressure = mill.drive, mill.encoder, mill.pressure
+        assert drive is not None and encoder is not None and pressure is not None
+        mill._on_sync()  # noqa: SLF001
+        assert _tpdo_values(encoder)[(0x6004, 0)] == 80_000_000  # 1 nm steps
+        assert _tpdo_values(pressure)[(0x9130, 1)] == 12_000_000  # Pa
+        rpm_milli = 10.0 / (2 * math.pi / 60 * 1e-3)  # 0x60A9 0xFDB44700: 0.001 rpm
+        assert _tpdo_values(drive)[(0x606C, 0)] == round(rpm_milli)
+
+        def download(node: nodes.SimNode, index: int, sub: int, value: int) -> None:
+            node.local.set_data(index, sub, node._var(index, sub).encode_raw(value))  # noqa: SLF001
+
+        download(encoder, 0x6005, 1, 10)  # 10 nm steps
+        download(pressure, 0x6131, 1, 0x004E0000)  # channel 1 in bar
+        download(drive, 0x60A9, 0, 0x00B44700)  # 1 rpm
+        mill._on_sync()  # noqa: SLF001
+        assert _tpdo_values(encoder)[(0x6004, 0)] == 8_000_000
+        assert _tpdo_values(pressure)[(0x9130, 1)] == 120
+        assert _tpdo_values(pressure)[(0x9130, 2)] == 3_000_000  # channel 2 still in Pa
+        assert _tpdo_values(drive)[(0x606C, 0)] == round(rpm_milli * 1e-3)
+
+
+#: CiA 402 transitions out of OPERATION ENABLED by controlword (bits 0-3, 7), by hand
+_FROM_OPERATION_ENABLED = {0x0F: "OPERATION_ENABLED", 0x1F: "OPERATION_ENABLED",
+                           0x8F: "OPERATION_ENABLED", 0x07: "SWITCHED_ON",
+                           0x06: "READY_TO_SWITCH_ON", 0x0E: "READY_TO_SWITCH_ON",
+                           0x00: "SWITCH_ON_DISABLED", 0x0D: "SWITCH_ON_DISABLED",
+                           0x02: "QUICK_STOP_ACTIVE", 0x0B: "QUICK_STOP_ACTIVE"}
+
+
+@pytest.mark.parametrize("cw", sorted(_FROM_OPERATION_ENABLED))
+def test_the_drive_leaves_operation_enabled_as_cia402_says(cw: int) -> None:
+    with _operational_mill(f"nodes-cw-{cw}") as mill:
+        drive = mill.drive
+        assert drive is not None
+        for step in (0x06, 0x07, 0x0F, 0x0F):  # shutdown, switch on, enable, enable held
+            drive.apply_controlword(step)
+        assert drive.state is nodes.DriveState.OPERATION_ENABLED
+        drive.u = 3.0
+        drive.apply_controlword(cw)
+        assert drive.state.name == _FROM_OPERATION_ENABLED[cw]
+        assert drive.controlword == cw
+        # still driven while enabled or ramping down in quick stop; otherwise the stage is off
+        assert drive.u == (3.0 if drive.state.name in ("OPERATION_ENABLED", "QUICK_STOP_ACTIVE") else 0.0)
