@@ -40,12 +40,22 @@ _DECODE: Final = (
 )
 
 
-def decode_statusword(sw: int) -> DriveState:
-    """The power state in statusword ``sw``; UNKNOWN for a bit pattern no state has."""
+def decode_by_table(sw: int) -> DriveState:
+    """The power state in statusword ``sw`` by the CiA 402 table (first match); UNKNOWN for a
+    bit pattern no state has."""
     for mask, value, state in _DECODE:
         if sw & mask == value:
             return state
     return DriveState.UNKNOWN
+
+
+#: every mask of the table lies within 0x6F: the state of each of its bit patterns, decoded once
+_STATE_OF_BITS: Final = tuple(decode_by_table(bits) for bits in range(0x70))
+
+
+def decode_statusword(sw: int) -> DriveState:
+    """The power state in statusword ``sw`` (:func:`decode_by_table`, looked up: every cycle)."""
+    return _STATE_OF_BITS[sw & 0x6F]
 
 
 # ---- controlword -----------------------------------------------------------------------------------

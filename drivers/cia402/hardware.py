@@ -134,6 +134,9 @@ class Cia402Hardware:
         self._sources = {s: (slot, i, self.scales.get(s, unscaled).factor,
                              self.scales.get(s, unscaled).offset)
                          for s, (slot, i) in self.link.signal_slot.items()}
+        #: where x, p_a, p_b and omega come from (every layout maps them), and the statusword
+        self._core_sources = tuple(self._sources[s] for s in _CORE)
+        self._sw_source = self._sources["statusword"][:2]
         #: the range checks: (signal, lo, hi, position in (x, p_a, p_b, omega) or -1)
         self._ranges = tuple((s, spec.range[0], spec.range[1], _CORE.index(s) if s in _CORE else -1)
                              for s, spec in sig.items()
@@ -541,13 +544,16 @@ class Cia402Hardware:
     def _measurement(self, t: float) -> Measurement:
         link = self.link
         health, age = link.close_window(t)
-        value = self._value
-        sw_slot, sw_i, _, _ = self._sources["statusword"]
+        sw_slot, sw_i = self._sw_source
         if sw_slot.values is not None:
             sw = int(sw_slot.values[sw_i])
             self._statusword = sw
             self._drive_state = decode_statusword(sw)
-        core = (value("x"), value("p_a"), value("p_b"), value("omega"))
+        core = []  # _value() of each, without a call per signal
+        for slot, i, factor, offset in self._core_sources:
+            values = slot.values
+            core.append(_NAN if values is None else factor * values[i] + offset)
+        value = self._value
         for signal, lo, hi, at in self._ranges:
             v = core[at] if at >= 0 else value(signal)
             if not lo <= v <= hi and v == v:

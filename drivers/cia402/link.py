@@ -574,7 +574,8 @@ class CyclicLink:
     def _on_tpdo(self, slot: TpdoSlot, data: bytes, t: float, in_window: bool,
                  stamp: float = math.nan) -> None:
         st = self.stats
-        values = slot.codec.decode(data)
+        codec = slot.codec  # codec.decode(data), without the call (three TPDOs a cycle)
+        values = codec.struct.unpack(data) if len(data) == codec.size else None
         if values is None:
             slot.bad += 1
             st.bad += 1

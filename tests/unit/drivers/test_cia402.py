@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from agc_rt.types import DriveState as S
-from drivers.canopen.cia402 import Goal, decode_statusword, next_controlword
+from drivers.canopen.cia402 import Goal, decode_by_table, decode_statusword, next_controlword
 
 # (statusword bits 0-6 with noise in the don't-care bits, state)
 STATUS = [(0x0000, S.NOT_READY_TO_SWITCH_ON), (0x0040, S.SWITCH_ON_DISABLED),
@@ -19,6 +19,11 @@ STATUS = [(0x0000, S.NOT_READY_TO_SWITCH_ON), (0x0040, S.SWITCH_ON_DISABLED),
 @pytest.mark.parametrize(("sw", "state"), STATUS)
 def test_decode_statusword(sw: int, state: S) -> None:
     assert decode_statusword(sw) is state
+    assert decode_by_table(sw) is state
+
+
+def test_the_looked_up_state_is_the_tables_for_every_statusword() -> None:
+    assert all(decode_statusword(sw) is decode_by_table(sw) for sw in range(1 << 16))
 
 
 def _textbook(state: S, cw: int) -> S:
