@@ -53,29 +53,32 @@ _proj = projected_step
 _tuple_new = tuple.__new__  # a NamedTuple without its Python-level __new__: all fields given
 
 
-def _command_maker() -> Callable[[float], Command]:
-    """``omega -> Command(omega)`` without the frozen dataclass's Python-level ``__init__`` (half
-    the cost; the update builds one per cycle). Should Command change shape, the plain
-    constructor serves instead (slower, never wrong)."""
+def _command_parts() -> tuple[Any, Any, Any]:
+    """``object.__new__`` and the slot setters of Command's two fields: the update builds its
+    Command from them (a third of the frozen dataclass's ``__init__``, one per cycle)."""
     fields = dataclasses.fields(Command) if dataclasses.is_dataclass(Command) else ()
     if tuple(f.name for f in fields) != ("omega", "enable") or fields[1].default is not True \
             or not hasattr(Command, "__slots__"):
-        return Command
+        raise ImportError("agc_rt.types.Command is no longer a slotted (omega, enable=True); "
+                          "update arc.update")
     slots: Any = vars(Command)
-    new, set_omega, set_enable = object.__new__, slots["omega"].__set__, slots["enable"].__set__
-
-    def command(omega: float) -> Command:
-        cmd = new(Command)
-        set_omega(cmd, omega)
-        set_enable(cmd, True)
-        return cmd
-
-    return command
+    return object.__new__, slots["omega"].__set__, slots["enable"].__set__
 
 
-_command = _command_maker()
+_new, _set_omega, _set_enable = _command_parts()
 if Step._fields != ("state", "command", "diag"):
     raise ImportError(f"agc_rt.interfaces.Step has the fields {Step._fields}; update arc.update")
+
+
+class _Diag:
+    """The diag values as an instance's attributes, and the diag dict as its ``__dict__``.
+
+    CPython 3.11 keeps an instance's attributes in a values array beside a key table its class
+    shares, and the ``__dict__`` it makes of them is a split-table dict using that shared table:
+    29 attribute stores and one dict, no per-key hashing or lookup, where a copy of a keyed
+    template and 29 item stores cost 9.1k of the update's 52k instructions (callgrind; 4.2k
+    this way). The dict is an ordinary ``dict`` in the store order (DIAG_FIELDS); a Python
+    without the sharing gives the same dict, only slower."""
 
 
 # ---- configuration ----------------------------------------------------------------------------
@@ -167,6 +170,9 @@ class ArcConfig:
             _check(_finite(v) and v >= 0.0, name, "must be a finite number >= 0", v)
         _check(_finite(self.h_max) and self.h_max > 0.0, "h_max", "must be a finite number > 0",
                self.h_max)
+        # the harmonic terms take their adaptation step with their force, before e3 is known
+        _check(not self.harmonics or self.w3 == 0.0, "w3", "must be 0 with harmonics (their "
+               "adaptation signal is e2)", self.w3)
 
 
 @dataclass(frozen=True, slots=True)
@@ -295,16 +301,14 @@ class _ArcLaw:
         self._mk1 = m * k1
         #: the harmonic regressor terms at the configured orders, straight-line code
         #: (agc_rt.control.harmonics; docs/controllers.md 6.2); None without ``harmonics``
-        self._harmonic_force: Callable[..., Any] | None = None
-        self._harmonic_adapt: Callable[..., Any] | None = None
+        self._harmonic_terms: Callable[..., Any] | None = None
         #: [rad/s] above it the highest order would pass half the Nyquist frequency: off
         self._roll_speed_top = math.inf
         if c.harmonics:
             self._roll_speed_top = harmonics.top_roll_speed(
                 c.harmonics, dt, harmonics.LARGEST, c.roll_speed_min, "controller.harmonics")
-            self._harmonic_force = harmonics.arc_force(c.harmonics, c.roll_speed_min,
-                                                       self._roll_speed_top)
-            self._harmonic_adapt = harmonics.arc_adapt(c.harmonics, c.gamma_h, c.h_max)
+            self._harmonic_terms = harmonics.arc_terms(c.harmonics, c.gamma_h, c.h_max,
+                                                       c.roll_speed_min, self._roll_speed_top)
         self.update = self._make_update()  # type: ignore[method-assign]
         if c.harmonics:  # only then does the loop ask for events (interfaces.ReportsEvents)
             self.events = self._events
@@ -358,9 +362,7 @@ class _ArcLaw:
         nzm, nu_max = -zm, -u_max
         orders = self.config.harmonics
         # (None without orders: then never called)
-        harmonic_force = cast(Callable[..., Any], self._harmonic_force)
-        harmonic_adapt = cast(Callable[..., Any], self._harmonic_adapt)
-        diag_template = dict.fromkeys(self.diag_fields, math.nan)
+        harmonic_terms = cast(Callable[..., Any], self._harmonic_terms)
         dt_nominal, diag_fields, lg, smooth_gains = self.dt, self.diag_fields, self._lg, \
             self._smooth_gains
 
@@ -441,9 +443,10 @@ class _ArcLaw:
             f_fric = th1 * z1 + th2 * phi2 + th3 * v_fr
             spring = Ks * ((rx if dc_spring else x1) - x_ref)
             alpha2a = spring + f_fric + th4 + m * (ra - k1 * (x2 - rv) - kI * e1)
-            if orders:  # the periodic force of the roll orders, a regressor of phasors
-                phi, rots, f_h = harmonic_force(phi, hc, meas.roll_speed, dt)
-                h_on = rots is not None
+            if orders:  # the periodic force of the roll orders, a regressor of phasors, and
+                # their adaptation step, in one call: their adaptation signal c is e2 (w3 = 0)
+                phi, hc_new, f_h, dh = harmonic_terms(phi, hc, meas.roll_speed, dt, e2)
+                h_on = hc_new is not None
                 alpha2a += f_h
             if smooth:
                 k2s2, k3s2 = smooth_gains(s, x2)
@@ -532,8 +535,6 @@ class _ArcLaw:
             alpha2c_base = (da_dt + da_dx1 * x2 + da_dx2 * x2dot_hat + z1 * r1 + phi2 * r2
                             + v_fr * r3 + th1 * z1dot - th2 * s * z2dot - k2kI * e1)
             if orders and h_on:
-                hc_old = hc
-                hc, dh = harmonic_adapt(hc, rots, cc, dt, meas.roll_speed)
                 alpha2c_base += dh
             u_s1 = nk3s1 * e3 / g3
             u_s2 = nk3s2 * e3 / g3
@@ -543,11 +544,11 @@ class _ArcLaw:
             u = u_a + u_s1 + u_s2 + u_flow
             ie1n = ie1 + dt * e1
             saturated = not nu_max <= u <= u_max
+            if orders and h_on and not saturated:
+                hc = hc_new  # (frozen under saturation: the phasors are integral-like too)
             if saturated:
                 # anti-windup: freeze the integral-like states (dn, int e1) for this sample
                 th4n, ie1n = th4, ie1
-                if orders and h_on:
-                    hc = hc_old  # the harmonic phasors are integral-like too
                 alpha2c_dot = alpha2c_base
                 u_a = (f3 + alpha2c_dot) / g3
                 u = u_a + u_s1 + u_s2 + u_flow
@@ -555,39 +556,41 @@ class _ArcLaw:
 
             new = _tuple_new(ArcState, (xh, vh, ah, th1n, th2n, th3n, th4n, z1n, z2n, ie1n, saturated,
                                         omega if omega_ok else n_prev, vbw, phi, hc, h_on))
-            # a copy of the keyed template and one store per key: no rehashing (0.9 vs 1.4 us
-            # for a 29-key literal, which grows its table twice)
-            diag = diag_template.copy()
-            diag["e1"] = e1
-            diag["e2"] = e2
-            diag["e3"] = e3
-            diag["c"] = cc
-            diag["alpha2"] = alpha2
-            diag["alpha2a"] = alpha2a
-            diag["alpha2s1"] = alpha2s1
-            diag["alpha2s2"] = alpha2s2
-            diag["alpha2c_dot"] = alpha2c_dot
-            diag["dalpha2_dx2"] = da_dx2
-            diag["x2_hat"] = x2
-            diag["a_hat"] = ah
-            diag["x3"] = x3
-            diag["f3"] = f3
-            diag["g3"] = g3
-            diag["u_a"] = u_a
-            diag["u_s1"] = u_s1
-            diag["u_s2"] = u_s2
-            diag["u_flow"] = u_flow
-            diag["u"] = u
-            diag["saturated"] = 1.0 if saturated else 0.0
-            diag["theta_hat1"] = th1n
-            diag["theta_hat2"] = th2n
-            diag["theta_hat3"] = th3n
-            diag["theta_hat4"] = th4n
-            diag["z_hat1"] = z1n
-            diag["z_hat2"] = z2n
-            diag["F_fric_hat"] = f_fric
-            diag["v_blend"] = vbw
-            return _tuple_new(Step, (new, _command(u), diag))
+            # the diag as a split-table dict (_Diag), in DIAG_FIELDS order
+            d = _new(_Diag)
+            d.e1 = e1
+            d.e2 = e2
+            d.e3 = e3
+            d.c = cc
+            d.alpha2 = alpha2
+            d.alpha2a = alpha2a
+            d.alpha2s1 = alpha2s1
+            d.alpha2s2 = alpha2s2
+            d.alpha2c_dot = alpha2c_dot
+            d.dalpha2_dx2 = da_dx2
+            d.x2_hat = x2
+            d.a_hat = ah
+            d.x3 = x3
+            d.f3 = f3
+            d.g3 = g3
+            d.u_a = u_a
+            d.u_s1 = u_s1
+            d.u_s2 = u_s2
+            d.u_flow = u_flow
+            d.u = u
+            d.saturated = 1.0 if saturated else 0.0
+            d.theta_hat1 = th1n
+            d.theta_hat2 = th2n
+            d.theta_hat3 = th3n
+            d.theta_hat4 = th4n
+            d.z_hat1 = z1n
+            d.z_hat2 = z2n
+            d.F_fric_hat = f_fric
+            d.v_blend = vbw
+            cmd = _new(Command)
+            _set_omega(cmd, u)
+            _set_enable(cmd, True)
+            return _tuple_new(Step, (new, cmd, d.__dict__))
 
         return update
 
