@@ -246,6 +246,9 @@ class _Feed:
         self.meas: Measurement | None = None
         self.ref: Reference | None = None
         self.nxt: bytes | None = next(self.it, None)
+        self.next_seq = -1  #: the seq the next cycle should have (less its missed periods)
+        #: (first seq missing, how many) for each run of cycles the log does not hold
+        self.gaps: list[tuple[int, int]] = []
 
     def advance(self) -> Tick:
         data = self.nxt
@@ -254,10 +257,14 @@ class _Feed:
         self.nxt = next(self.it, None)
         self.cur = cur = self.loads(data)
         try:
-            self.tick, self.meas, self.ref = self.inputs_of(cur)
+            tick, self.meas, self.ref = self.inputs_of(cur)
         except (KeyError, TypeError, ValueError) as err:
             raise bad_cycle(self.codec, cur, err) from None
-        return self.tick
+        self.tick = tick
+        if tick.seq != self.next_seq + tick.missed and self.next_seq >= 0:
+            self.gaps.append((self.next_seq, tick.seq - tick.missed - self.next_seq))
+        self.next_seq = tick.seq + 1
+        return tick
 
     @property
     def at_end(self) -> bool:
@@ -705,6 +712,13 @@ def _replay(run: LoggedRun, cycles: Iterator[bytes], notes: list[str],
     # controller, an override) has the rest of the log unread, not lost
     beyond = len(lifecycle_record([(e.t, e.kind, e.message) for e in events if e.t > t_end])) \
         if feed.at_end else 0
+    if feed.gaps:
+        first, n = feed.gaps[0]
+        notes.append(f"{sum(n for _, n in feed.gaps)} cycle(s) are not in the log, in "
+                     f"{len(feed.gaps)} gap(s), the first {n} from seq {first} (a killed log "
+                     f"writer's unflushed records, or records dropped when the log queue was "
+                     f"full): a replay cannot follow a controller across a gap, so the commands "
+                     f"after it differ")
     if beyond:  # the events are written ahead of the cycles: a cut file can keep them
         notes.append(f"{beyond} logged transition(s) after the last readable cycle "
                      f"(t={last.t:.6f} s) not compared: their cycles are not in the files given "

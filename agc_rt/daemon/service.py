@@ -99,7 +99,10 @@ class Housekeeping:
         self.log_path: str | None = None  #: the run's log file, shown in the status line
         #: the run's MCAP sink, asked at each status line whether its writer still writes
         self.log_sink: McapSink | None = None
-        self.log_failed_at: float | None = None  #: [s] loop time the writer was found failed
+        self.log_note = ""  #: the log's state in the status line ("" while it writes)
+        self.log_lost = False  #: the run is no longer logged (said once)
+        self.log_restarting = False
+        self.log_restarts_said = 0
         self.t_log_check = 0.0
 
     def on_tick(self, rec: CycleRecord) -> None:
@@ -182,25 +185,54 @@ class Housekeeping:
                   f"late_max={self.win_late_max * 1e6:.0f}us",
                   f"compute_max={self.win_compute_max * 1e6:.0f}us"]
         if self.log_path:
-            lost = "" if self.log_failed_at is None else f"(FAILED at t={self.log_failed_at:.1f}s)"
-            parts.append(f"log={self.log_path}{lost}")
+            parts.append(f"log={self.log_path}{self.log_note}")
         if st.trip is not None:
             parts.append(f"TRIP[{st.trip.rule.value}]: {st.trip.reason}")
         return " ".join(parts)
 
     def _check_log(self, t: float) -> None:
-        """Say once, at error priority, that the log writer has died or failed (killed, the OOM
-        killer, a disk error): the loop goes on (the cylinder's control never waits on its log),
-        and from here on the run is not recorded, which the operator must know now, not at the
-        end of the shift."""
-        if self.log_sink is None or self.log_failed_at is not None:
+        """Look after the log writer: a killed one (SIGKILL, the OOM killer) is replaced by a
+        new writer that continues the run in the next part, from where the rings stand (the
+        loop goes on meanwhile; the cylinder's control never waits on its log). A writer that
+        failed by itself (a full disk), or one that cannot be restarted, is said once at error
+        priority: from there the run is not logged, which the operator must know now."""
+        sink = self.log_sink
+        if sink is None or self.log_lost:
             return
-        if self.log_sink.stats().failed:
-            self.log_failed_at = t
-            journal.say(self.out, logging.ERROR,
-                        f"log: the writer of {self.log_path} has stopped (t={t:.1f}s); the loop "
-                        f"goes on, but from here the run is not logged; the file may be "
-                        f"unfinished ('agc-log recover' salvages it); restart agc-run to log again")
+        if sink.restarts > self.log_restarts_said:  # by us below, or by a lockstep wait
+            if not self.log_restarting:
+                self.log_restarting = True
+                self._log_killed(t)
+            note = sink.restart_note
+            if not note:
+                return  # under way
+            self.log_restarts_said, self.log_restarting = sink.restarts, False
+            if note.startswith("failed"):
+                self._log_lost(t, f"; a new writer {note}")
+            else:
+                self.log_note = f"(writer restarted at t={t:.1f}s)"
+                journal.say(self.out, logging.WARNING, f"log: {note}; the stopped part ends "
+                            f"unfinished ('agc-log recover' finishes it)")
+            return
+        if not sink.stats().failed:
+            return
+        if sink.restart(t):
+            self.log_restarting = True
+            self._log_killed(t)
+            return
+        self._log_lost(t, "")
+
+    def _log_killed(self, t: float) -> None:
+        journal.say(self.out, logging.WARNING, f"log: the writer of {self.log_path} was killed "
+                    f"(found at t={t:.1f}s); starting a new one")
+
+    def _log_lost(self, t: float, why: str) -> None:
+        self.log_lost = True
+        self.log_note = f"(FAILED at t={t:.1f}s)"
+        journal.say(self.out, logging.ERROR,
+                    f"log: the writer of {self.log_path} has stopped (t={t:.1f}s){why}; the loop "
+                    f"goes on, but from here the run is not logged; the file may be "
+                    f"unfinished ('agc-log recover' salvages it); restart agc-run to log again")
 
     def _status(self, t: float) -> None:
         line = self.status_line(t)

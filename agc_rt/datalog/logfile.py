@@ -81,13 +81,17 @@ class LogFile:
 
     def __init__(self, path: Path | str, cfg: LogConfig, meta: Mapping[str, str],
                  config_yaml: str | None, diag_fields: Sequence[str] | None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, first_part: int = 0) -> None:
+        """:param first_part: the part to open first: 0 for a new run; a restarted writer
+            (``McapSink``) continues the run in the next part that does not exist yet."""
         self.first = Path(path)
         self.cfg, self.meta, self.config_yaml, self.clock = cfg, dict(meta), config_yaml, clock
         self.meta.setdefault(EPOCH_KEY, str(time.time_ns()))
         self.epoch_ns = int(self.meta[EPOCH_KEY])
         self.codec = schema.CycleCodec(diag_fields) if diag_fields is not None else None
-        self.stats = LogStats(parts=0)
+        self.stats = LogStats(parts=first_part)
+        while first_part and part_path(self.first, self.stats.parts).exists():
+            self.stats.parts += 1  # a part the stopped writer had opened without saying so
         self.paths: list[Path] = []
         self._stream: IO[bytes] | None = None
         self._writer: Writer | None = None

@@ -149,6 +149,22 @@ class McapSink:
         return self._writer.stats()
 
     @property
+    def restarts(self) -> int:
+        """Writers started after a killed one (by :meth:`restart`, or by a lockstep loop's
+        wait for room)."""
+        return getattr(self._writer, "restarts", 0)
+
+    def restart(self, t: float) -> bool:
+        """Start a new writer process when this one was killed (see ``_ProcessWriter.restart``);
+        False for the thread writer, a writer that failed by itself, or too many restarts."""
+        return isinstance(self._writer, _ProcessWriter) and self._writer.restart(t)
+
+    @property
+    def restart_note(self) -> str:
+        """How the last :meth:`restart` went ("" none yet, or still under way)."""
+        return getattr(self._writer, "restart_note", "")
+
+    @property
     def writer_pid(self) -> int | None:
         """The writer process's pid (None for the thread writer)."""
         return self._writer.pid
@@ -304,6 +320,20 @@ def _prefault(mm: mmap.mmap, step: int = 1 << 20) -> None:
         mm[start:end] = zeros[:end - start]
 
 
+#: writers started after the first one was killed, per run (the cause may persist)
+MAX_RESTARTS = 3
+
+
+def _reply(proc: subprocess.Popen[bytes], timeout: float) -> str:
+    """The writer's first line (``ok`` or ``error: ...``)."""
+    assert proc.stdout is not None
+    ready, _, _ = select.select([proc.stdout], [], [], timeout)
+    if not ready:
+        return f"no answer within {timeout:.0f} s"
+    line = proc.stdout.readline().decode(errors="replace").strip()
+    return line or f"it exited with code {proc.wait(timeout=5.0)}"
+
+
 def send_message(fd: int, obj: Any) -> None:
     data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
     os.write(fd, struct.pack("<I", len(data)) + data)
@@ -323,29 +353,32 @@ class _ProcessWriter:
         self.fd = _shared_fd(size)
         self.mm = mmap.mmap(self.fd, size)
         _prefault(self.mm)
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "agc_rt.datalog.writer_process", str(self.fd)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(self.fd,), close_fds=True)
-        self.pid = self.proc.pid
-        assert self.proc.stdin is not None and self.proc.stdout is not None
-        self.pipe = self.proc.stdin.fileno()
-        send_message(self.pipe, {
+        #: the start message; a restarted writer gets it again, with the part to continue in
+        self._start: dict[str, Any] = {
             "path": str(path), "cfg": dataclasses.asdict(cfg), "meta": meta,
             "config_yaml": config_yaml, "diag_fields": diag_fields, "size": size,
             "cycle_ring": (0, self.cap), "frame_ring": (cyc_bytes, fcap, FRAME_RECORD.format),
             "reason_bytes": REASON_BYTES,
-        })
-        reply = self._reply(timeout=30.0)
-        if reply != "ok":
-            self._abandon()
+        }
+        self.restarts = 0  #: writers started after the first one stopped
+        self.restart_note = ""  #: what the last restart did ("" none yet)
+        self._restarter: threading.Thread | None = None
+        self._before: list[int] = [0] * (STAT_DONE + 1)  #: the stopped writers' counters, summed
+        try:
+            self.proc, self.pipe = self._spawn(self._start)
+        except OSError as err:
+            self._release_rings()
+            self.mm.close()
+            os.close(self.fd)
             live = "error: LiveViewError: "
-            if reply.startswith(live):  # the live view's own one-line reason, not the writer's
-                raise LiveViewError(reply[len(live):])
-            raise OSError(f"log writer process failed to start: {reply}")
-        os.set_blocking(self.pipe, False)  # an event never blocks the loop (<= PIPE_BUF: atomic)
+            if str(err).startswith(live):  # the live view's own one-line reason, not the writer's
+                raise LiveViewError(str(err)[len(live):]) from None
+            raise OSError(f"log writer process failed to start: {err}") from None
+        self.pid = self.proc.pid
         self.frames = Ring(self.mm, cyc_bytes, FRAME_RECORD, fcap, self._room if wait else None)
         self.cycles: Ring | None = None
         self._learnt: Callable[[CycleRecord], None] | None = None
+        self._diag_keys = diag_fields  #: given, or learnt from the first record
         self.put = self._first_put if diag_fields is None else self._make_put(diag_fields)
         push_frame = self.frames.push
 
@@ -381,40 +414,89 @@ class _ProcessWriter:
         if self._learnt is None:
             keys = tuple(str(k) for k in rec.diag)[:MAX_LEARNT_DIAG]
             self._send(("diag", keys))  # reaches the writer before the first slot is read
+            self._diag_keys = keys
             self._learnt = self._make_put(keys)
         self._learnt(rec)
 
     def _room(self, ring: Ring) -> bool:
-        """Wait until ``ring`` has room (False if the writer process is gone)."""
+        """Wait until ``ring`` has room (False if the writer process is gone and no new one is
+        on its way)."""
         while ring.full():
-            if self.proc.poll() is not None:
-                return False
+            if self.proc.poll() is not None and not self.restarting and not self.restart(None):
+                return False  # (a killed writer is replaced first: lockstep waits for it)
             time.sleep(0.0005)
         return True
 
-    def _reply(self, timeout: float) -> str:
-        assert self.proc.stdout is not None
-        ready, _, _ = select.select([self.proc.stdout], [], [], timeout)
-        if not ready:
-            return f"no answer within {timeout:.0f} s"
-        line = self.proc.stdout.readline().decode(errors="replace").strip()
-        return line or f"it exited with code {self.proc.wait(timeout=5.0)}"
+    def _spawn(self, start: dict[str, Any]) -> tuple[subprocess.Popen[bytes], int]:
+        """A writer process on the shared rings, started and answered ``ok``; its stdin's fd.
+        :raises OSError: with the writer's answer."""
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "agc_rt.datalog.writer_process", str(self.fd)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(self.fd,), close_fds=True)
+        assert proc.stdin is not None and proc.stdout is not None
+        pipe = proc.stdin.fileno()
+        send_message(pipe, start)
+        reply = _reply(proc, timeout=30.0)
+        if reply != "ok":
+            proc.kill()
+            proc.wait(timeout=5.0)
+            proc.stdin.close()
+            proc.stdout.close()
+            raise OSError(reply)
+        os.set_blocking(pipe, False)  # an event never blocks the loop (<= PIPE_BUF: atomic)
+        return proc, pipe
+
+    @property
+    def restarting(self) -> bool:
+        return self._restarter is not None and self._restarter.is_alive()
+
+    def restart(self, t: float | None) -> bool:
+        """Start a new writer in the background when this one was killed (a signal: SIGKILL,
+        the OOM killer). It takes the rings where the dead one stopped, so what the loop handed
+        over meanwhile is kept (the ring holds ``queue_size`` cycles), and it continues the run
+        in the next part file; the stopped part is left unfinished (``agc-log recover``). A
+        writer that failed by itself (a full disk) is not restarted: it would fail again.
+        Returns whether a restart was started; :attr:`restart_note` says how it went."""
+        code = self.proc.poll()
+        if code is None or code >= 0 or self.restarting or self.restarts >= MAX_RESTARTS:
+            return False
+        self.restarts += 1
+        self.restart_note = ""
+        self._restarter = threading.Thread(target=self._respawn, args=(t, code),
+                                           name="agc-log-restart", daemon=True)
+        self._restarter.start()
+        return True
+
+    def _respawn(self, t: float | None, code: int) -> None:
+        st = [self.frames.stat(i) for i in range(STAT_DONE + 1)]
+        start = {**self._start, "first_part": max(1, st[STAT_PARTS]),
+                 "diag_fields": self._diag_keys}
+        try:
+            proc, pipe = self._spawn(start)
+        except OSError as err:
+            self.restart_note = f"failed: {err}"
+            return
+        old = self.proc
+        self._before = [a + b for a, b in zip(self._before, st)]
+        self.proc, self.pipe, self.pid = proc, pipe, proc.pid  # the loop's next send goes here
+        for stream in (old.stdin, old.stdout):
+            if stream is not None:
+                stream.close()
+        part = max(1, st[STAT_PARTS])
+        self.restart_note = f"a new writer continues the run in part {part}"
+        if t is None:  # started from the loop's wait for room: the time of what comes next
+            head = self.cycles.oldest() if self.cycles is not None else None
+            t = float(head[1]) if head is not None else 0.0
+        self.event(t, "log", f"log writer restarted: the previous one was killed (signal "
+                   f"{-code}); this part continues the run, the previous part ends unfinished "
+                   f"('agc-log recover' finishes it)", {"restart": self.restarts, "signal": -code,
+                                         "unix_time": time.time()})
 
     def _release_rings(self) -> None:
         """The rings' header views hold exports of the mapping: drop them before closing it."""
         for ring in (getattr(self, "cycles", None), getattr(self, "frames", None)):
             if ring is not None:
                 ring.release()
-
-    def _abandon(self) -> None:
-        self.proc.kill()
-        self.proc.wait(timeout=5.0)
-        for pipe in (self.proc.stdin, self.proc.stdout):
-            if pipe is not None:
-                pipe.close()
-        self._release_rings()
-        self.mm.close()
-        os.close(self.fd)
 
     def _send(self, obj: Any) -> None:
         try:
@@ -431,7 +513,9 @@ class _ProcessWriter:
 
     def stats(self) -> SinkStats:
         r = self.frames  # the writer publishes its counters in the frame ring's header
-        st = [r.stat(i) for i in range(STAT_DONE + 1)]
+        st = [a + r.stat(i) for i, a in enumerate(self._before)]  # plus the stopped writers'
+        if self._before[STAT_PARTS]:
+            st[STAT_PARTS] = r.stat(STAT_PARTS)  # a restarted writer counts from the run's start
         paths = tuple(part_path(self.paths[0], i) for i in range(max(1, st[STAT_PARTS])))
         drops = self.cycles.drops if self.cycles is not None else 0
         return SinkStats("process", drops, self.frames.drops, st[STAT_CYCLES],
@@ -439,6 +523,8 @@ class _ProcessWriter:
                          bool(st[STAT_FAILED]) or self.proc.poll() not in (None, 0), paths)
 
     def close(self) -> None:
+        if self._restarter is not None:
+            self._restarter.join(timeout=60.0)  # a writer on its way takes the rest
         if self.cycles is not None:
             self.cycles.close()
         self.frames.close()

@@ -95,6 +95,13 @@ class Ring:
     def pending(self) -> int:
         return self._get(W_IDX) - self._get(R_IDX)
 
+    def oldest(self) -> tuple[Any, ...] | None:
+        """The oldest record not yet taken, left in place (None when the ring is empty)."""
+        r = self._get(R_IDX)
+        if self._get(W_IDX) == r:
+            return None
+        return self.record.unpack_from(self.buf, self.slots + (r % self.capacity) * self.slot_size)
+
     def drain(self, limit: int) -> Iterator[tuple[Any, ...]]:
         """Up to ``limit`` records, oldest first; the read index advances as they are taken."""
         r, w = self._get(R_IDX), self._get(W_IDX)

@@ -80,7 +80,7 @@ class WriterProcess:
     def __init__(self, start: dict[str, Any], shm: mmap.mmap) -> None:
         self.cfg = LogConfig(**start["cfg"])
         self.lf = LogFile(start["path"], self.cfg, start["meta"], start["config_yaml"],
-                          start["diag_fields"])
+                          start["diag_fields"], first_part=int(start.get("first_part", 0)))
         self.shm = shm
         self.cycle_offset, self.cap = start["cycle_ring"]
         off, fcap, ffmt = start["frame_ring"]

@@ -160,40 +160,67 @@ def _killed_or_full_writer(tmp_path: Path, err: bytes) -> tuple[list[dict[str, A
     return cycles, ran, handed
 
 
-def test_sigkill_of_the_log_writer_loses_at_most_a_flush_interval(tmp_path: Path) -> None:
+def test_sigkill_of_the_log_writer_is_replaced_and_the_run_goes_on_in_the_next_part(
+        tmp_path: Path) -> None:
+    """The OOM killer (or an operator) kills the log writer: the daemon says so, starts a new
+    writer on the same rings, and the run goes on in part 1; what is lost is what the dead writer
+    had taken from the ring but not flushed (at most a flush interval and one batch)."""
+    from agc_rt.datalog.writer_process import BATCH
+
     proc = agc_run(tmp_path, "--duration", "100000")
     try:
         assert proc.stderr is not None
         t_kill = wait_status(proc.stderr, 0.5)
         os.kill(writer_pid(proc.pid), signal.SIGKILL)
-        # said at once at error priority, not only at the end of the run: the status lines
-        # that follow carry the failure too, and the loop goes on without its log
         said: list[str] = []
         t_after = 0.0
-        while t_after < 1.5:
+        while t_after < 2.5:  # the loop goes on meanwhile
             line = proc.stderr.readline().decode()
             assert line, "agc-run ended early"
             said.append(line)
             m = STATUS.search(line)
             t_after = float(m.group(1)) if m else t_after
-        told = [ln for ln in said if "log: the writer of" in ln]
-        assert told and "from here the run is not logged" in told[0], said[-5:]
-        assert "(FAILED at t=" in said[-1], said[-1]
-        print(f"writer killed at t={t_kill:.1f} s loop time; said: {told[0].strip()}")
+        killed = [ln for ln in said if "log: the writer of" in ln and "was killed" in ln]
+        assert killed and "starting a new one" in killed[0], said[-5:]
+        assert any("a new writer continues the run in part 1" in ln for ln in said), said[-5:]
+        assert "(writer restarted at t=" in said[-1], said[-1]
         proc.send_signal(signal.SIGTERM)
         _, rest = proc.communicate(timeout=60)
     finally:
         proc.kill() if proc.poll() is None else None
     assert proc.returncode == 0 and b"Traceback" not in rest, rest
-    assert b"log writer process exited with code -9" in rest and b"agc-log recover" in rest
-    cycles, ran, handed = _killed_or_full_writer(tmp_path, rest)
-    assert ran >= round(t_after / DT)
-    lost = handed - len(cycles)
-    assert 0 <= lost <= round(FLUSH / DT) + QUEUE, (handed, len(cycles))
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["trips"] == [], summary["trips"]  # the control never noticed: it must not
+    ran = round(summary["duration_s"] / DT)
+    first, second = tmp_path / "run.mcap", tmp_path / "run.1.mcap"
+    assert not finished(first) and finished(second)
+    rec = logtools.recover(first)
+    recovered = Path(rec.out) if hasattr(rec, "out") else first.with_suffix(".recovered.mcap")
+    before, after = logged_cycles(recovered), logged_cycles(second)
+    seqs = [c["tick_seq"] for c in before] + [c["tick_seq"] for c in after]
+    assert seqs == sorted(set(seqs)) and seqs[0] == 0 and seqs[-1] == ran - 1
+    # one gap: the cycles the dead writer had drained but not yet written
+    gaps = [(a, b) for a, b in zip(seqs, seqs[1:]) if b != a + 1]
+    assert len(gaps) <= 1, gaps
+    lost = ran - len(seqs)
+    assert lost <= round(FLUSH / DT) + BATCH, (lost, gaps)
+    _, events = cycles_and_events(second)
+    assert any(e.kind == "log" and "log writer restarted" in e.message for e in events)
+    # the replay of both parts says where the log has no cycles (it cannot follow across)
+    from agc_rt.replay import replay
+
+    r = replay([recovered, second])
+    if gaps:
+        (a, b), = gaps
+        assert any(f"the first {b - a - 1} from seq {a + 1}" in d for d in r.damage), r.damage
+        assert r.comparison.first_mismatch_seq is None or r.comparison.first_mismatch_seq >= b
+    else:
+        assert r.comparison.bit_exact, r.text()
+    print(f"writer killed at t={t_kill:.1f} s; {lost} of {ran} cycles lost "
+          f"({gaps[0] if gaps else 'none'}); part 1 holds {len(after)}")
     record("SIGKILL of the log writer", rule="(none: control unaffected)",
-           reaction="loop goes on; records dropped and counted; clear error at exit",
-           detect_cycles=None, safe_cycles=None, logged=len(cycles), ran=ran, handed=handed,
-           lost=lost)
+           reaction="loop goes on; a new writer continues in the next part; said at once",
+           detect_cycles=None, safe_cycles=None, logged=len(seqs), ran=ran, lost=lost)
 
 
 def test_a_full_disk_ends_the_log_cleanly_and_the_loop_goes_on(tmp_path: Path) -> None:
