@@ -152,7 +152,8 @@ class McapSink:
     def restarts(self) -> int:
         """Writers started after a killed one (by :meth:`restart`, or by a lockstep loop's
         wait for room)."""
-        return getattr(self._writer, "restarts", 0)
+        w = self._writer
+        return w.restarts if isinstance(w, _ProcessWriter) else 0
 
     def restart(self, t: float) -> bool:
         """Start a new writer process when this one was killed (see ``_ProcessWriter.restart``);
@@ -162,7 +163,8 @@ class McapSink:
     @property
     def restart_note(self) -> str:
         """How the last :meth:`restart` went ("" none yet, or still under way)."""
-        return getattr(self._writer, "restart_note", "")
+        w = self._writer
+        return w.restart_note if isinstance(w, _ProcessWriter) else ""
 
     @property
     def writer_pid(self) -> int | None:
