@@ -338,6 +338,9 @@ def log_cat(log: str, topics: tuple[str, ...], start: float | None, end: float |
     """Messages as JSON lines: topic, sequence, log_time [ns], data."""
     from agc_rt.datalog import logtools
 
+    if start is not None and end is not None and not start < end:
+        raise click.BadParameter(f"{start:g} is not before --end {end:g}",
+                                 param_hint="'--start'")
     logtools.cat(log, topics, start, end, out=sys.stdout, on_damage=_warn("agc-log"))
 
 

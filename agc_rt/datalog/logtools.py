@@ -185,6 +185,10 @@ def _cat(scan: LogScan, topics: Sequence[str], start: float | None, end: float |
     note = damage_note(scan)
     if note and on_damage is not None:
         on_damage(note)
+    have = sorted({ch.topic for ch in scan.channels.values()})
+    unknown = [t for t in topics if t not in have]
+    if unknown and on_damage is not None:  # a typo printed nothing, and said nothing
+        on_damage(f"no topic {', '.join(unknown)} in {scan.path}; it has {', '.join(have)}")
     return n
 
 

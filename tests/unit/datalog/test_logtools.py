@@ -210,6 +210,13 @@ def test_cli_info_doctor_and_export_on_a_whole_log(log: Path, tmp_path: Path) ->
     assert res.exit_code == 0 and json.loads(res.output)["data"]["id"] == 0x701
     res = runner.invoke(agc_log, ["export", str(log)])
     assert res.exit_code == 2 and "-o/--out" in res.output
+    # a typo'd topic or an empty window printed nothing and said nothing
+    res = runner.invoke(agc_log, ["cat", str(log), "--topic", "/can/frame"])
+    assert res.exit_code == 0 and res.stdout == ""
+    assert f"warning: no topic /can/frame in {log}; it has " in res.stderr
+    assert "/can/frames" in res.stderr.split("it has ")[1]
+    res = runner.invoke(agc_log, ["cat", str(log), "--start", "2", "--end", "1"])
+    assert res.exit_code == 2 and "2 is not before --end 1" in res.output
 
 
 def test_unknown_opcodes_in_the_private_range_are_skipped(log: Path, tmp_path: Path) -> None:
