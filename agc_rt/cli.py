@@ -328,6 +328,12 @@ def log_info(log: str, as_json: bool, no_config: bool) -> None:
         _warn("agc-log")(i.damage)
 
 
+def _time_window(start: float | None, end: float | None) -> None:
+    """--start and --end: an empty window is a usage error (it printed nothing and said nothing)."""
+    if start is not None and end is not None and not start < end:
+        raise click.BadParameter(f"{start:g} is not before --end {end:g}", param_hint="'--start'")
+
+
 @agc_log.command("cat")
 @_LOG_ARG
 @click.option("--topic", "topics", multiple=True, help="Only this topic (repeatable).")
@@ -338,9 +344,7 @@ def log_cat(log: str, topics: tuple[str, ...], start: float | None, end: float |
     """Messages as JSON lines: topic, sequence, log_time [ns], data."""
     from agc_rt.datalog import logtools
 
-    if start is not None and end is not None and not start < end:
-        raise click.BadParameter(f"{start:g} is not before --end {end:g}",
-                                 param_hint="'--start'")
+    _time_window(start, end)
     logtools.cat(log, topics, start, end, out=sys.stdout, on_damage=_warn("agc-log"))
 
 
@@ -390,9 +394,17 @@ def log_export(log: str, out: str | None, fields: str, start: float | None, end:
     a format CAN tools read)."""
     from agc_rt.datalog import logtools
 
+    _time_window(start, end)
     if can_out:
         from agc_rt.datalog.can_export import CAN_SUFFIXES, export_can
 
+        cycle_only = [name for name, given in (("-o/--out", out), ("--fields", fields),
+                                               ("--start", start is not None),
+                                               ("--end", end is not None),
+                                               ("--list", list_fields)) if given]
+        if cycle_only:  # they would be ignored: every frame of the log is written
+            raise click.UsageError(f"--can writes every CAN frame of the log; "
+                                   f"{', '.join(cycle_only)} are for a cycle export")
         if Path(can_out).suffix.lower() not in CAN_SUFFIXES:
             raise click.UsageError(f"--can {can_out}: the suffix chooses the format, one of "
                                    f"{', '.join(CAN_SUFFIXES)}")

@@ -215,8 +215,14 @@ def test_cli_info_doctor_and_export_on_a_whole_log(log: Path, tmp_path: Path) ->
     assert res.exit_code == 0 and res.stdout == ""
     assert f"warning: no topic /can/frame in {log}; it has " in res.stderr
     assert "/can/frames" in res.stderr.split("it has ")[1]
-    res = runner.invoke(agc_log, ["cat", str(log), "--start", "2", "--end", "1"])
-    assert res.exit_code == 2 and "2 is not before --end 1" in res.output
+    for command in (["cat", str(log)], ["export", str(log), "-o", str(tmp_path / "x.csv")]):
+        res = runner.invoke(agc_log, [*command, "--start", "2", "--end", "1"])
+        assert res.exit_code == 2 and "2 is not before --end 1" in res.output, command
+    # options of a cycle export with --can would be ignored: refused, nothing written
+    res = runner.invoke(agc_log, ["export", str(log), "--can", str(tmp_path / "f.asc"),
+                                  "-o", str(tmp_path / "x.csv"), "--fields", "meas_x"])
+    assert res.exit_code == 2 and "-o/--out, --fields are for a cycle export" in res.output
+    assert not (tmp_path / "f.asc").exists() and not (tmp_path / "x.csv").exists()
 
 
 def test_unknown_opcodes_in_the_private_range_are_skipped(log: Path, tmp_path: Path) -> None:
