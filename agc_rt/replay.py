@@ -135,10 +135,19 @@ def in_part_order(parts: list[Path], notes: list[str]) -> list[Path]:
     says so); a part missing in between is noted."""
     if len(parts) < 2:
         return parts
+    seen: dict[Path, Path] = {}
+    for p in parts:  # a file twice would replay its cycles twice over one controller
+        if p.resolve() in seen:
+            raise LogFormatError(f"{p}: given twice (also as {seen[p.resolve()]})")
+        seen[p.resolve()] = p
     keys = [_run_part(p) for p in parts]
     if any(k is None for k in keys) or len({k[0] for k in keys if k}) != 1:
         return parts
     index = [k[1] for k in keys if k]
+    twice = sorted({i for i in index if index.count(i) > 1})
+    if twice:  # e.g. a recovered copy beside its original
+        raise LogFormatError(f"part {twice[0]} of the run given twice: "
+                             + ", ".join(str(p) for p, i in zip(parts, index) if i == twice[0]))
     order = sorted(range(len(parts)), key=index.__getitem__)
     if order != list(range(len(parts))):
         notes.append("parts given out of order; replayed in the order written: "

@@ -215,6 +215,15 @@ def test_the_parts_of_a_rotated_log_replay_as_one_run(tmp_path: Path) -> None:
                                "cannot reproduce; give the parts from the first"), later.damage
     assert all("not in the files given" in d for d in later.damage[1:]), later.damage
     assert "the run's start is in an earlier part: lifecycle not compared" in later.text()
+    # a file twice, or a copy of a part beside it: refused (its cycles would run twice)
+    from agc_rt.datalog.schema import LogFormatError
+
+    with pytest.raises(LogFormatError, match="given twice"):
+        replay([parts[0], parts[1], tmp_path / ".." / tmp_path.name / parts[1].name])
+    copy = tmp_path / "copy-of-part-1.mcap"
+    copy.write_bytes(parts[1].read_bytes())
+    with pytest.raises(LogFormatError, match=f"part 1 of the run given twice: {parts[1]}, {copy}"):
+        replay([parts[0], parts[1], copy])
 
 
 def test_agc_run_logs_by_default_and_not_with_no_log(tmp_path: Path) -> None:
