@@ -143,6 +143,9 @@ def run_cmd(configs: tuple[str, ...], sets: tuple[str, ...], window: tuple[str, 
             "identify-" + _dt.datetime.now().strftime("%Y%m%d-%H%M%S"))
         for name in names:
             sequence.experiment_tree(tree, name, win)
+            if (out / f"{name}.mcap").exists():  # before any mill time is spent
+                raise ConfigError(f"--out {out}: {name}.mcap is there from an earlier run, and "
+                                  f"a log is never overwritten; give another --out")
     except ConfigError as err:
         _fail(str(err), EXIT_STARTUP)
     except OSError as err:

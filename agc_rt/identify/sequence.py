@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import IO, Any, Callable, Mapping, Sequence
 
 from agc_rt.config import AppConfig, ConfigError, deep_merge, resolve
+from agc_rt.errors import HardwareError
 from agc_rt.identify.program import EXPERIMENTS, IdentifyProgram
 from agc_rt.types import CycleRecord
 
@@ -202,8 +203,14 @@ def run_experiment(tree: Mapping[str, Any], name: str, window: Window, log: Path
 
     log.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    outcome = service.serve(cfg, log_path=log, out=out, on_tick=watch.on_tick,
-                           on_assembled=assembled)
+    try:
+        outcome = service.serve(cfg, log_path=log, out=out, on_tick=watch.on_tick,
+                                on_assembled=assembled)
+    except HardwareError:
+        # nothing ran (the bus or a node did not come up; the exit line says why): its log
+        # holds no experiment, and would only block the same --out on the next try
+        log.unlink(missing_ok=True)
+        raise
     wall = time.perf_counter() - t0
     res = outcome.result
     reason = ""

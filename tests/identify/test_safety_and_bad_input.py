@@ -172,6 +172,28 @@ def test_bad_window_and_values_are_usage_or_startup_errors(tmp_path: Path) -> No
     assert not out.exists() or not any(out.iterdir())
 
 
+def test_a_retry_after_a_failed_bring_up_runs_and_an_old_out_is_refused_up_front(
+        tmp_path: Path) -> None:
+    """A bus that is not up: exit 3, and no experiment log is left to block the same --out on
+    the next try (it said "motor.mcap exists ... agc-run --overwrite"). An --out that holds an
+    earlier run's logs is refused before any mill time is spent."""
+    out = tmp_path / "commission"
+    code, _, stderr = identify(*RUN, "--out", str(out), "--set", "hardware.kind=cia402",
+                               "--set", "hardware.simulate=false",
+                               "--set", "hardware.bus.interface=socketcan",
+                               "--set", "hardware.bus.channel=agcnone0")
+    assert code == 3 and "bring-up failed: hardware.bus: cannot open socketcan channel " \
+        "'agcnone0'" in one_error_line(stderr)
+    assert not out.exists() or not any(out.iterdir())
+    out.mkdir(exist_ok=True)
+    (out / "sweep.mcap").write_bytes(b"an earlier run's log")
+    code, _, stderr = identify(*RUN, "--out", str(out), *sim_sets())
+    assert code == 3 and one_error_line(stderr).endswith(
+        f"--out {out}: sweep.mcap is there from an earlier run, and a log is never "
+        f"overwritten; give another --out")
+    assert sorted(p.name for p in out.iterdir()) == ["sweep.mcap"]  # nothing ran
+
+
 def test_version_and_the_console_wrapper(capsys: pytest.CaptureFixture[str]) -> None:
     from agc_rt import console
 
