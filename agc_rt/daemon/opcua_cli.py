@@ -12,6 +12,7 @@ Exit codes: 0 done, 2 usage, 3 the files cannot be written or asyncua is not ins
 from __future__ import annotations
 
 import asyncio
+import os
 import sys
 from pathlib import Path
 
@@ -29,15 +30,24 @@ async def make_certs(folder: Path, host: str, app_uri: str) -> list[Path]:
 
     folder.mkdir(parents=True, exist_ok=True)
     made = []
-    for role, use, uri in (("server", ExtendedKeyUsageOID.SERVER_AUTH, app_uri),
-                           ("client", ExtendedKeyUsageOID.CLIENT_AUTH, "urn:agc-rt:client")):
-        key, cert = folder / f"{role}-key.pem", folder / f"{role}-cert.der"
-        # RSA-2048, valid one year, the host in the subject alternative names
-        await setup_self_signed_certificate(key, cert, uri, host, [use],
-                                            {"organizationName": "agc_rt", "commonName": f"agc_rt {role}"})
-        key.chmod(0o600)
-        made += [cert, key]
+    umask = os.umask(0o077)  # the keys are never readable by others, not even for a moment
+    try:
+        for role, use, uri in (("server", ExtendedKeyUsageOID.SERVER_AUTH, app_uri),
+                               ("client", ExtendedKeyUsageOID.CLIENT_AUTH, "urn:agc-rt:client")):
+            key, cert = folder / f"{role}-key.pem", folder / f"{role}-cert.der"
+            # RSA-2048, valid one year, the host in the subject alternative names
+            await setup_self_signed_certificate(key, cert, uri, host, [use], {
+                "organizationName": "agc_rt", "commonName": f"agc_rt {role}"})
+            key.chmod(0o600)
+            cert.chmod(0o644)  # a certificate is public
+            made += [cert, key]
+    finally:
+        os.umask(umask)
     return made
+
+
+#: what ``certs`` writes in its folder
+CERT_FILES = ("server-cert.der", "server-key.pem", "client-cert.der", "client-key.pem")
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -57,8 +67,17 @@ def console_main() -> None:
 @click.option("--host", required=True, help="The host name or address clients connect to.")
 @click.option("--app-uri", default="urn:agc-rt:server", show_default=True,
               help="Must equal opcua.application_uri.")
-def certs(folder: str, host: str, app_uri: str) -> None:
+@click.option("--overwrite", is_flag=True,
+              help="Replace certificates and keys already in FOLDER.")
+def certs(folder: str, host: str, app_uri: str, overwrite: bool) -> None:
     """Self-signed server and client certificates (DER) and keys (PEM, mode 0600) in FOLDER."""
+    there = [name for name in CERT_FILES if (Path(folder) / name).exists()]
+    if there and not overwrite:
+        # a new server key breaks every client that trusts the present certificate
+        click.echo(f"agc-opcua: {Path(folder) / there[0]} exists: the HMIs and PLCs that trust "
+                   f"the present certificate would have to trust the new one; --overwrite "
+                   f"replaces them", err=True)
+        sys.exit(EXIT_FAILED)
     try:
         made = asyncio.run(make_certs(Path(folder).resolve(), host, app_uri))
     except ImportError:

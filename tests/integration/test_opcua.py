@@ -377,6 +377,14 @@ def test_sign_and_encrypt_with_certificates_from_the_documented_command(tmp_path
     assert out.returncode == 0, out.stderr
     cert, key = tmp_path / "server-cert.der", tmp_path / "server-key.pem"
     assert cert.is_file() and key.is_file()
+    assert key.stat().st_mode & 0o777 == 0o600 and cert.stat().st_mode & 0o777 == 0o644
+    # made again in the same folder: refused, the certificate the clients trust is kept
+    before = cert.read_bytes()
+    again = subprocess.run([sys.executable, "-m", "agc_rt.daemon.opcua_cli", "certs",
+                            str(tmp_path), "--host", "127.0.0.1"], capture_output=True, text=True,
+                           timeout=120)
+    assert again.returncode == 3 and "exists" in again.stderr and "--overwrite" in again.stderr
+    assert cert.read_bytes() == before
     port = free_port()
     cfg = opcua_cfg(port, f"opcua.certificate={cert}", f"opcua.private_key={key}")
 
