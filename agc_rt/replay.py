@@ -26,6 +26,7 @@ import gc
 import math
 import re
 import struct
+import sys
 import time
 from array import array
 from operator import itemgetter
@@ -411,7 +412,9 @@ class ReplayComparison:
         self.keep = keep_series
         self._diag_keys = [f"diag_{k}" for k in codec.diag_fields]
         self._diag_same_keys: bool | None = None
-        self._diag_keyset = set(codec.diag_fields)
+        # interned, as the controllers' own keys are (names in their source): the per-cycle
+        # check that the replayed diag has the logged keys then matches by identity
+        self._diag_keyset = {sys.intern(k) for k in codec.diag_fields}
         self.cols: dict[str, array] = {k: array("d") for k in  # type: ignore[type-arg]
                                        ("raw", "applied", "old_raw", "old_applied")}
         self.ints: dict[str, array] = {k: array("q") for k in  # type: ignore[type-arg]

@@ -104,6 +104,7 @@ def arc_before_after(args: argparse.Namespace) -> None:
     table(f"ARC update on {args.scenario} closed-loop inputs, Python {sys.version.split()[0]}, "
           f"best of {args.bursts} bursts of 200 updates", ("update", "us", "vs ARC before"),
           [(name, f"{min(v):.2f}", f"{before / min(v):.2f}x faster") for name, v in us.items()])
+    order_floor()
 
     with tempfile.TemporaryDirectory() as tmp:
         logs = {}
@@ -145,6 +146,46 @@ def arc_before_after(args: argparse.Namespace) -> None:
           [(name, f"{max(w for w, _ in v):.1f}", f"{max(w for w, _ in v) / pid_wall:.2f}",
             f"{max(c for _, c in v):.1f}", f"{max(c for _, c in v) / pid_cpu:.2f}")
            for name, v in speeds.items()])
+
+
+def order_floor() -> None:
+    """[us] what one roll order of ARC's regressor terms costs in CPython: the generated terms
+    (agc_rt.control.harmonics.arc_terms) for 1 to 5 orders whose phasors are products of the
+    first (1, 2, ..., 5: one rect call whatever the count), and the least a per-order body can
+    do (its phasor given: the product c e, its sum, the step c + g / e, the rate's r p and sum;
+    no projection), both as the cost above one order, per added order."""
+    from agc_rt.control import harmonics
+
+    def bare(n: int) -> Any:
+        body = [f"    p{k} = c{k} * e{k}\n    f = f + p{k}\n    n{k} = c{k} + g / e{k}\n"
+                f"    q = q + {k + 1.0!r} * p{k}\n" for k in range(n)]
+        src = (f"def bare(hc, es, g):\n    ({''.join(f'c{k}, ' for k in range(n))}) = hc\n"
+               f"    ({''.join(f'e{k}, ' for k in range(n))}) = es\n    f = q = 0j\n"
+               + "".join(body) + f"    return ({''.join(f'n{k}, ' for k in range(n))}), f, q\n")
+        namespace: dict[str, Any] = {}
+        exec(src, namespace)  # noqa: S102 - built here from literals
+        return namespace["bare"]
+
+    def best(fn: Any, args: tuple[Any, ...], n: int = 2000) -> float:
+        out = math.inf
+        for _ in range(30):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                fn(*args)
+            out = min(out, (time.perf_counter() - t0) / n)
+        return out * 1e6
+
+    hc = tuple(complex(100.0 * k, -50.0 * k) for k in range(1, 6))
+    es = tuple(complex(math.cos(0.3 * k), math.sin(0.3 * k)) for k in range(1, 6))
+    full = {n: best(harmonics.arc_terms(tuple(float(k) for k in range(1, n + 1)), 1e7, 2e4, 0.1),
+                    (1.0, hc[:n], 5.0, 1e-3, 1e-6)) for n in (1, 5)}
+    lean = {n: best(bare(n), (hc[:n], es[:n], -0.01)) for n in (1, 5)}
+    table("one roll order's cost in CPython (us per added order, best of 30 x 2000 calls)",
+          ("form", "1 order (us)", "5 orders (us)", "per added order (us)"),
+          [("generated terms (arc_terms), orders 1..n", f"{full[1]:.3f}", f"{full[5]:.3f}",
+            f"{(full[5] - full[1]) / 4:.3f}"),
+           ("least per-order body (phasor given, no projection)", f"{lean[1]:.3f}",
+            f"{lean[5]:.3f}", f"{(lean[5] - lean[1]) / 4:.3f}")])
 
 
 def replay_parts(log: Path, repeat: int) -> dict[str, float]:

@@ -25,7 +25,7 @@ from agc_rt.errors import ConfigError
 #: the largest finite float: no upper bound, yet an infinite roll speed is never usable
 LARGEST = float.fromhex("0x1.fffffffffffffp+1023")
 _NAMESPACE = {"_cos": math.cos, "_sin": math.sin, "_hypot": math.hypot,
-              "_isfinite": math.isfinite, "_exp": cmath.exp}
+              "_isfinite": math.isfinite, "_rect": cmath.rect}
 
 
 def _build(name: str, lines: list[str], **constants: float) -> Callable[..., Any]:
@@ -78,8 +78,8 @@ def top_roll_speed(orders: Sequence[float], dt: float, roll_speed_max: float,
 def _phasors(orders: Sequence[float]) -> list[str]:
     """Source lines forming each order's phasor ``e_k = e^{j r_k phi}``, the lowest orders first:
     ``e_a e_b`` where ``r_k = r_a + r_b`` exactly for two orders formed before it (1.125 = 0.5625
-    + 0.5625, 2 = 1 + 1, 3 = 2 + 1), else ``exp(j r_k phi)`` (cos and sin of the angle to the
-    last bit). A complex product costs half the exponential; its rounding, a few ulp over a chain
+    + 0.5625, 2 = 1 + 1, 3 = 2 + 1), else ``rect(1, r_k phi)`` (cos and sin of the angle to
+    the last bit). A complex product costs half of that call; its rounding, a few ulp over a chain
     of a few products, is far below anything the loop resolves."""
     formed: dict[float, str] = {}  # order -> the name of its phasor
     lines = []
@@ -91,7 +91,7 @@ def _phasors(orders: Sequence[float]) -> list[str]:
         elif pair:
             expr = f"{formed[pair[0]]} * {formed[pair[1]]}"
         else:
-            expr = f"_exp({complex(0.0, r)!r} * phi)"
+            expr = "_rect(1.0, phi)" if r == 1.0 else f"_rect(1.0, {r!r} * phi)"
         lines.append(f"    e{k} = {expr}")
         formed.setdefault(r, f"e{k}")
     return lines

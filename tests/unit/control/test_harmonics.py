@@ -143,8 +143,8 @@ def test_harmonics_need_w3_zero() -> None:
 
 def test_phasors_come_from_products_of_lower_orders() -> None:
     lines = harmonics._phasors([0.5625, 1.125, 1.0, 2.0, 3.0, 2.0])
-    assert lines == ["    e0 = _exp(0.5625j * phi)", "    e2 = _exp(1j * phi)", "    e1 = e0 * e0",
-                     "    e3 = e2 * e2", "    e5 = e3", "    e4 = e2 * e3"]
+    assert lines == ["    e0 = _rect(1.0, 0.5625 * phi)", "    e2 = _rect(1.0, phi)",
+                     "    e1 = e0 * e0", "    e3 = e2 * e2", "    e5 = e3", "    e4 = e2 * e3"]
 
 
 def _same(a: float, b: float) -> bool:
