@@ -2,6 +2,7 @@
 
     python tools/bench_sim.py [--scenario step-10um] [--controller pid] [--seconds 6] [--repeat 3]
     python tools/bench_sim.py --arc [--scenario step-10um] [--seconds 4]   # ARC before vs after
+    python tools/bench_sim.py --count {arc,arc-harmonics,pid} --bursts N   # under callgrind
 
 Prints, for one run: simulated seconds per wall second of the whole lockstep loop (plant, sensors,
 controller, limits, supervisor, metrics, in-memory log), and the cost in microseconds of one plant
@@ -148,6 +149,33 @@ def arc_before_after(args: argparse.Namespace) -> None:
            for name, v in speeds.items()])
 
 
+COUNT_FORMS = {"arc": ("arc_lugre", "step-10um", ()), "pid": ("pid", "step-10um", ()),
+               "arc-harmonics": ("arc_lugre", "eccentricity",
+                                 ("controller.harmonics=[0.5625,1.125,1.0,2.0,3.0]",))}
+
+
+def count_updates(form: str, bursts: int) -> None:
+    """Run ``bursts`` bursts of 200 updates of one form (state carried) on its closed-loop inputs
+    (a 1 s lockstep run), nothing else: the instructions an update takes, free of the host's
+    load, are the difference of two runs under callgrind divided by the updates between them::
+
+        valgrind --tool=callgrind --callgrind-out-file=/dev/null \\
+            python tools/bench_sim.py --count arc --bursts 1     # and --bursts 21: / 4000
+    """
+    kind, scenario, extra = COUNT_FORMS[form]
+    cfg = load([], [f"controller.kind={kind}", "loop.duration=1.0", "hardware.kind=sim", *extra],
+               scenario)
+    out = bringup.run_lockstep(cfg)
+    mid = len(out.records) // 2
+    inputs = [(r.meas, r.ref, r.tick.dt) for r in out.records[mid - 100:mid + 100]]
+    ctrl = bringup.make_controller(cfg)
+    update = ctrl.update
+    for _ in range(bursts):
+        state = ctrl.reset(inputs[0][0], inputs[0][1])
+        for meas, ref, dt in inputs:
+            state = update(state, meas, ref, dt).state
+
+
 def order_floor() -> None:
     """[us] what one roll order of ARC's regressor terms costs in CPython: the generated terms
     (agc_rt.control.harmonics.arc_terms) for 1 to 5 orders whose phasors are products of the
@@ -250,7 +278,12 @@ def main() -> None:
     ap.add_argument("--controller", default="pid", help="kind, with its tuned overlay")
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--count", choices=sorted(COUNT_FORMS), help="only run --bursts bursts of one "
+                    "form's 200 closed-loop updates, for an instruction count (see count_updates)")
     args = ap.parse_args()
+    if args.count:
+        count_updates(args.count, args.bursts)
+        return
     if args.arc:
         arc_before_after(args)
         return
