@@ -134,6 +134,9 @@ class Cia402Hardware:
         self._sources = {s: (slot, i, self.scales.get(s, unscaled).factor,
                              self.scales.get(s, unscaled).offset)
                          for s, (slot, i) in self.link.signal_slot.items()}
+        #: where x, p_a, p_b and omega come from (every layout maps them), and the statusword
+        self._core_sources = tuple(self._sources[s] for s in _CORE)
+        self._sw_source = self._sources["statusword"][:2]
         #: the range checks: (signal, lo, hi, position in (x, p_a, p_b, omega) or -1)
         self._ranges = tuple((s, spec.range[0], spec.range[1], _CORE.index(s) if s in _CORE else -1)
                              for s, spec in sig.items()
@@ -220,6 +223,8 @@ class Cia402Hardware:
                                      else self.simulator.lockstep_bus)
                 # ground truth for the run's metrics only (Measurement.x_true), never for control
                 self._truth = self.simulator.true_position
+            if self._bus_factory is None:  # a real bus, shared with whoever else is on it
+                self._no_other_master()
             link.bus = self._open(False, None if self.config.receive_all else link.cycle_ids())
             bringup.reset_nodes(link, self.layout)
             self._session = self._open_session()
@@ -246,6 +251,15 @@ class Cia402Hardware:
             raise
         self._reset_cycle_state()
         self.configured = True
+
+    def _no_other_master(self) -> None:
+        master = od.HEARTBEAT_BASE + self.layout.master.node_id
+        probe = self._open(False, [master, od.NMT_COB])
+        try:
+            bus = self.config.bus
+            bringup.no_other_master(probe, self.layout, f"{bus.interface} {bus.channel}")
+        finally:
+            probe.shutdown()
 
     def _threaded_simulator(self) -> Callable[[bool], can.BusABC]:
         """Paced by SYNC in process: the simulated mill serves its virtual channel from its own
@@ -541,13 +555,16 @@ class Cia402Hardware:
     def _measurement(self, t: float) -> Measurement:
         link = self.link
         health, age = link.close_window(t)
-        value = self._value
-        sw_slot, sw_i, _, _ = self._sources["statusword"]
+        sw_slot, sw_i = self._sw_source
         if sw_slot.values is not None:
             sw = int(sw_slot.values[sw_i])
             self._statusword = sw
             self._drive_state = decode_statusword(sw)
-        core = (value("x"), value("p_a"), value("p_b"), value("omega"))
+        core = []  # _value() of each, without a call per signal
+        for slot, i, factor, offset in self._core_sources:
+            values = slot.values
+            core.append(_NAN if values is None else factor * values[i] + offset)
+        value = self._value
         for signal, lo, hi, at in self._ranges:
             v = core[at] if at >= 0 else value(signal)
             if not lo <= v <= hi and v == v:

@@ -38,6 +38,14 @@ REFUSED: list[tuple[int, dict[str, Any], str]] = [
     # it before the drive sees a NaN
     (200, {"cmd": "set", "name": "controller.wc", "value": 1.0e308},
      "controller.wc = 1e+308 refused: the controller's next command would be nan rad/s"),
+    # a typo's factor (an extra zero) from the value in force: refused, where 4x is taken
+    # (PLAN: kp_flow 250 -> 300 after the switch); a derived value (kp from wc) has no scale
+    (200, {"cmd": "set", "name": "controller.wc", "value": 400.0},
+     "controller.wc = 400 refused: a step of more than 4x from the value in force (40) in one "
+     "request (control.param_step_max); change it in steps"),
+    (200, {"cmd": "set", "name": "controller.wc", "value": 4.0},
+     "controller.wc = 4 refused: a step of more than 4x from the value in force (40)"),
+    (200, {"cmd": "set", "name": "controller.wc", "value": -40.0}, "controller.wc: must be > 0"),
     (200, {"cmd": "set", "name": "safety.x_max", "value": 0.080},
      "safety.x_max = 0.08 refused: the set-point 82.0600 mm would be outside the allowed range"),
     (200, {"cmd": "set", "name": "safety.p_max", "value": 1.0e5},
@@ -153,6 +161,37 @@ def test_replay_without_the_changes_differs_from_the_first_change_on(run: dict[s
     r = replay_mod.replay([run["path"]])
     assert not r.comparison.bit_exact
     assert r.comparison.first_mismatch_seq == 301
+
+
+def test_a_logged_change_larger_than_the_step_limit_replays(tmp_path: Path,
+                                                            monkeypatch: Any) -> None:
+    """A log from before control.param_step_max (or made with it off) holds a 10x change; the
+    replay makes it again, though today's default would refuse it as a request."""
+    from agc_rt.config import load
+    from agc_rt.daemon import params as params_mod
+
+    path = tmp_path / "big-step.mcap"
+    cfg = load([], ["loop.clock=lockstep", "hardware.kind=sim", "loop.duration=0.6",
+                    "loop.status_every=0", "controller.kind=pid", "log.writer=thread",
+                    "control.param_step_max=null"])
+    box: dict[str, Operator] = {}
+
+    def on_tick(rec: CycleRecord) -> None:
+        if rec.tick.seq == 200:
+            assert box["op"].handle({"cmd": "set", "name": "controller.wc", "value": 400.0})["ok"]
+
+    daemon.serve(cfg, log_path=path, out=None, on_tick=on_tick,
+                 on_assembled=lambda parts, op: box.__setitem__("op", op))
+    real_init = params_mod.RuntimeParams.__init__
+
+    def as_an_old_log(self: Any, loop: Any, cfg: AppConfig) -> None:
+        real_init(self, loop, cfg)
+        self.step_max = 4.0  # what an old log's config (no such key) resolves to today
+
+    monkeypatch.setattr(params_mod.RuntimeParams, "__init__", as_an_old_log)
+    r = replay([path])
+    assert r.damage == [], r.damage
+    assert r.comparison.cycles == 600 and r.comparison.bit_exact, r.text()
 
 
 def test_a_replay_with_another_controller_says_the_changes_were_not_applied(
