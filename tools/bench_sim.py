@@ -2,6 +2,7 @@
 
     python tools/bench_sim.py [--scenario step-10um] [--controller pid] [--seconds 6] [--repeat 3]
     python tools/bench_sim.py --arc [--scenario step-10um] [--seconds 4]   # ARC before vs after
+    python tools/bench_sim.py --count {arc,arc-harmonics,pid} --bursts N   # under callgrind
 
 Prints, for one run: simulated seconds per wall second of the whole lockstep loop (plant, sensors,
 controller, limits, supervisor, metrics, in-memory log), and the cost in microseconds of one plant
@@ -104,6 +105,7 @@ def arc_before_after(args: argparse.Namespace) -> None:
     table(f"ARC update on {args.scenario} closed-loop inputs, Python {sys.version.split()[0]}, "
           f"best of {args.bursts} bursts of 200 updates", ("update", "us", "vs ARC before"),
           [(name, f"{min(v):.2f}", f"{before / min(v):.2f}x faster") for name, v in us.items()])
+    order_floor()
 
     with tempfile.TemporaryDirectory() as tmp:
         logs = {}
@@ -145,6 +147,73 @@ def arc_before_after(args: argparse.Namespace) -> None:
           [(name, f"{max(w for w, _ in v):.1f}", f"{max(w for w, _ in v) / pid_wall:.2f}",
             f"{max(c for _, c in v):.1f}", f"{max(c for _, c in v) / pid_cpu:.2f}")
            for name, v in speeds.items()])
+
+
+COUNT_FORMS = {"arc": ("arc_lugre", "step-10um", ()), "pid": ("pid", "step-10um", ()),
+               "arc-harmonics": ("arc_lugre", "eccentricity",
+                                 ("controller.harmonics=[0.5625,1.125,1.0,2.0,3.0]",))}
+
+
+def count_updates(form: str, bursts: int) -> None:
+    """Run ``bursts`` bursts of 200 updates of one form (state carried) on its closed-loop inputs
+    (a 1 s lockstep run), nothing else: the instructions an update takes, free of the host's
+    load, are the difference of two runs under callgrind divided by the updates between them::
+
+        valgrind --tool=callgrind --callgrind-out-file=/dev/null \\
+            python tools/bench_sim.py --count arc --bursts 1     # and --bursts 21: / 4000
+    """
+    kind, scenario, extra = COUNT_FORMS[form]
+    cfg = load([], [f"controller.kind={kind}", "loop.duration=1.0", "hardware.kind=sim", *extra],
+               scenario)
+    out = bringup.run_lockstep(cfg)
+    mid = len(out.records) // 2
+    inputs = [(r.meas, r.ref, r.tick.dt) for r in out.records[mid - 100:mid + 100]]
+    ctrl = bringup.make_controller(cfg)
+    update = ctrl.update
+    for _ in range(bursts):
+        state = ctrl.reset(inputs[0][0], inputs[0][1])
+        for meas, ref, dt in inputs:
+            state = update(state, meas, ref, dt).state
+
+
+def order_floor() -> None:
+    """[us] what one roll order of ARC's regressor terms costs in CPython: the generated terms
+    (agc_rt.control.harmonics.arc_terms) for 1 to 5 orders whose phasors are products of the
+    first (1, 2, ..., 5: one rect call whatever the count), and the least a per-order body can
+    do (its phasor given: the product c e, its sum, the step c + g / e, the rate's r p and sum;
+    no projection), both as the cost above one order, per added order."""
+    from agc_rt.control import harmonics
+
+    def bare(n: int) -> Any:
+        body = [f"    p{k} = c{k} * e{k}\n    f = f + p{k}\n    n{k} = c{k} + g / e{k}\n"
+                f"    q = q + {k + 1.0!r} * p{k}\n" for k in range(n)]
+        src = (f"def bare(hc, es, g):\n    ({''.join(f'c{k}, ' for k in range(n))}) = hc\n"
+               f"    ({''.join(f'e{k}, ' for k in range(n))}) = es\n    f = q = 0j\n"
+               + "".join(body) + f"    return ({''.join(f'n{k}, ' for k in range(n))}), f, q\n")
+        namespace: dict[str, Any] = {}
+        exec(src, namespace)  # noqa: S102 - built here from literals
+        return namespace["bare"]
+
+    def best(fn: Any, args: tuple[Any, ...], n: int = 2000) -> float:
+        out = math.inf
+        for _ in range(30):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                fn(*args)
+            out = min(out, (time.perf_counter() - t0) / n)
+        return out * 1e6
+
+    hc = tuple(complex(100.0 * k, -50.0 * k) for k in range(1, 6))
+    es = tuple(complex(math.cos(0.3 * k), math.sin(0.3 * k)) for k in range(1, 6))
+    full = {n: best(harmonics.arc_terms(tuple(float(k) for k in range(1, n + 1)), 1e7, 2e4, 0.1),
+                    (1.0, hc[:n], 5.0, 1e-3, 1e-6)) for n in (1, 5)}
+    lean = {n: best(bare(n), (hc[:n], es[:n], -0.01)) for n in (1, 5)}
+    table("one roll order's cost in CPython (us per added order, best of 30 x 2000 calls)",
+          ("form", "1 order (us)", "5 orders (us)", "per added order (us)"),
+          [("generated terms (arc_terms), orders 1..n", f"{full[1]:.3f}", f"{full[5]:.3f}",
+            f"{(full[5] - full[1]) / 4:.3f}"),
+           ("least per-order body (phasor given, no projection)", f"{lean[1]:.3f}",
+            f"{lean[5]:.3f}", f"{(lean[5] - lean[1]) / 4:.3f}")])
 
 
 def replay_parts(log: Path, repeat: int) -> dict[str, float]:
@@ -209,7 +278,12 @@ def main() -> None:
     ap.add_argument("--controller", default="pid", help="kind, with its tuned overlay")
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--count", choices=sorted(COUNT_FORMS), help="only run --bursts bursts of one "
+                    "form's 200 closed-loop updates, for an instruction count (see count_updates)")
     args = ap.parse_args()
+    if args.count:
+        count_updates(args.count, args.bursts)
+        return
     if args.arc:
         arc_before_after(args)
         return
