@@ -14,7 +14,9 @@ of every frame (what the simulated mill and lockstep runs use; docs/can.md 5).
 from __future__ import annotations
 
 import contextlib
+import gc
 import itertools
+import logging
 import os
 import queue
 import socket
@@ -96,11 +98,34 @@ def open_bus(cfg: BusConfig, can_ids: Sequence[int] | None = None) -> can.BusABC
                       can_filters=filters, **kwargs)
     except (can.CanError, OSError, ValueError, ImportError, TypeError, NotImplementedError) as err:
         hint = _MISSING_PACKAGE.get(cfg.interface, "") if "not installed" in str(err) else ""
-        raise HardwareError(f"hardware.bus: cannot open {cfg.interface} channel {cfg.channel!r}: "
-                            f"{err}{hint}") from err
+        why = f"hardware.bus: cannot open {cfg.interface} channel {cfg.channel!r}: {err}{hint}"
+        _free_half_open(err)
+        raise HardwareError(why) from None
     if cfg.interface == "udp_multicast":
         _own_group_only(bus)
     return NoEcho(bus, can_ids) if echoing else bus
+
+
+class _NotShutDownNote(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.msg != "%s was not properly shut down"
+
+
+def _free_half_open(err: BaseException) -> None:
+    """Free the bus object a failed ``can.Bus(...)`` left behind (its frames hold it), now and
+    without python-can's "... was not properly shut down" warning: it was never opened, and
+    that line after the error (at exit) only confused the one line that says why."""
+    note = _NotShutDownNote()
+    can_log = logging.getLogger("can.bus")  # where BusABC.__del__ says it
+    can_log.addFilter(note)
+    try:
+        seen: BaseException | None = err
+        while seen is not None:
+            seen.__traceback__ = None
+            seen = seen.__cause__ or seen.__context__
+        gc.collect()
+    finally:
+        can_log.removeFilter(note)
 
 
 #: Linux's IP_MULTICAST_ALL and IPV6_MULTICAST_ALL (linux/in.h, linux/in6.h; Python 3.11's

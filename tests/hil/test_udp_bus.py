@@ -87,3 +87,24 @@ def test_agc_sim_refuses_node_ids_that_already_answer_on_its_bus(ns: Netns,
     finally:
         first.terminate()
         first.communicate(timeout=20)
+
+
+def test_a_bus_that_cannot_open_leaves_only_the_one_line(ns: Netns) -> None:
+    """A bad interface argument (port=abc): the error, and not python-can's "UdpMulticastBus
+    was not properly shut down" after it when the half-made bus object is collected at exit."""
+    code = textwrap.dedent("""
+        import logging
+        logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
+        from drivers.canbus import BusConfig, open_bus
+        from agc_rt.errors import HardwareError
+        try:
+            open_bus(BusConfig(interface="udp_multicast", channel="239.74.163.1",
+                               options={"port": "abc"}))
+        except HardwareError as err:
+            print(err)
+    """)
+    done = ns.run([PYTHON, "-c", code])
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("hardware.bus: cannot open udp_multicast channel "
+                                  "'239.74.163.1': "), done.stdout
+    assert "not properly shut down" not in done.stderr, done.stderr

@@ -23,3 +23,4 @@ def test_udp_multicast_without_msgpack_says_what_to_install() -> None:
     assert out.stdout.strip() == (
         "hardware.bus: cannot open udp_multicast channel '239.74.163.250': msgpack not installed "
         "(pip install 'agc_rt[hil]', or 'python-can[multicast]')")
+
