@@ -94,7 +94,7 @@ def _writable_file(path: str, what: str) -> None:
                    "overlay controller/KIND.yaml.")
 @click.option("--untuned", is_flag=True,
               help="With --controller: the kind's own defaults, without the tuned overlay.")
-@click.option("--config-dir", default=None, type=click.Path(file_okay=False),
+@click.option("--config-dir", default=None, type=click.Path(file_okay=False, exists=True),
               envvar="AGC_CONFIG_DIR", show_envvar=True,
               help="The site directory searched for -c files, scenarios, overlays and bus "
                    "layouts before the shipped ones (default: $CONFIGURATION_DIRECTORY, /etc/agc).")

@@ -106,3 +106,13 @@ def test_status_format_shows_state_position_error_trip_and_counters() -> None:
     assert "position  82.1000 mm   set-point 82.0900 mm   error +10.00 um" in text
     assert "TRIP      position 0.1001 m ...  [position, zero_speed] at t=12.100 s" in text
     assert "missed 120 (0.99 %)" in text and "pressure  12.000 / 1.000 MPa" in text
+
+
+def test_a_site_directory_that_is_not_there_is_a_usage_error(tmp_path: Path) -> None:
+    """--config-dir (or AGC_CONFIG_DIR) naming no folder, a typo, was taken without a word and
+    the shipped files served instead; the default /etc/agc may be absent (a laptop)."""
+    missing = tmp_path / "etc-agcc"
+    for result in (run("--check", "--config-dir", str(missing)),
+                   CliRunner().invoke(agc_run, ["--check"], env={"AGC_CONFIG_DIR": str(missing)})):
+        assert result.exit_code == 2, result.output
+        assert f"Directory '{missing}' does not exist" in result.output
