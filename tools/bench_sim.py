@@ -58,8 +58,9 @@ def burst_us(ctrl: Any, inputs: list[tuple[Any, Any, float]], bursts: int) -> fl
 def arc_before_after(args: argparse.Namespace) -> None:
     from agc_rt import replay as replay_mod
     from tests.unit.control.arc_reference import reference_of
-    from tests.unit.control.harmonics_reference import (addon_with_loop_forms, arc_with_loop_forms,
-                                                        arc_with_generated_real_forms)
+    from tests.unit.control.harmonics_reference import (addon_with_loop_forms,
+                                                        arc_with_generated_real_forms,
+                                                        arc_with_loop_forms)
     from tests.unit.control.rejection_reference import reference_of as rejection_reference_of
 
     def closed_loop(kind: str, extra: Sequence[str] = ()) -> tuple[Any, list[Any]]:

@@ -24,8 +24,9 @@ compensation). Two controllers share the law (:class:`_ArcLaw`):
   as the velocity sensor above 10 rad/s, blended with the ESO. Each is a config switch.
 
 Per cycle everything is plain floats and ``math``: the update is a closure over the
-controller's constants with the helpers inlined, 5.4-5.7 us in CPython 3.11 against 11-13 us for
-the readable form it replaced (``tools/bench_sim.py --arc``), to the last bit the same result
+controller's constants with the helpers inlined and the diag built as a split-table dict, 5.0-5.2
+us in CPython 3.11 against 11-13 us for the readable form it replaced (``tools/bench_sim.py
+--arc``; 45.3k instructions, ``--count arc`` under callgrind), to the last bit the same result
 (tests/unit/control/test_arc_fast.py holds it against that form, kept in
 tests/unit/control/arc_reference.py; read that one to follow the law step by step). The controllers never read ``Measurement.x_true``.
 """
