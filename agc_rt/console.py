@@ -36,7 +36,7 @@ log = logging.getLogger("agc_rt")
 
 
 def version_text() -> str:
-    """``agc_rt 0.1.0 (git v0.1.0-12-gabc1234)``: the installed version and, when agc_rt runs
+    """``agc_rt 0.2.0 (git v0.2.0-12-gabc1234)``: the installed version and, when agc_rt runs
     from a git checkout, its ``git describe``."""
     from importlib import metadata
 

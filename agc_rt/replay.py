@@ -31,7 +31,7 @@ import time
 from array import array
 from operator import itemgetter
 from pathlib import Path
-from typing import Any, Generator, Iterator, Sequence
+from typing import Any, Generator, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -738,9 +738,24 @@ def _replay(run: LoggedRun, cycles: Iterator[bytes], notes: list[str],
     elif feed.at_end and lifecycles[0] is not None and not run_ended(lifecycles[0]):
         notes.append("the log ends before its run did (no finish logged: the daemon was "
                      "killed, or the file cut); compared up to its last cycle")
+    if same and not sink.cmp.bit_exact:
+        notes += _other_build(run.meta)
     return ReplayResult(run, cfg.kind("controller"), same, sink.cmp, logged, stopped,
                         result.trip, metrics.summary() if metrics else {}, duration, elapsed,
                         notes, sink.series, *lifecycles)
+
+
+def _other_build(meta: Mapping[str, str]) -> list[str]:
+    """Why a log may not reproduce here: it was written by another agc_rt version (a law's
+    rounding may have changed between them; the logs of one version replay bit for bit)."""
+    from agc_rt import __version__
+
+    logged = meta.get("agc_rt_version")
+    if not logged or logged == __version__:
+        return []
+    return [f"the log was written by agc_rt {logged}; this is agc_rt {__version__}: a controller "
+            f"whose arithmetic changed between versions replays differently (replay it with the "
+            f"version that wrote it to reproduce it bit for bit)"]
 
 
 RUNTIME_EVENTS = (PARAM_EVENT, "controller")  #: the events a replay re-applies by seq

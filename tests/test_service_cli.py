@@ -19,7 +19,7 @@ from pathlib import Path
 import click
 import pytest
 
-from agc_rt import console
+from agc_rt import __version__, console
 from agc_rt.cli import agc_log, agc_run
 from agc_rt.ctl import main as agc_ctl
 
@@ -64,7 +64,7 @@ def test_version_on_every_command(capsys: pytest.CaptureFixture[str]) -> None:
                           (agc_ctl, "agc-ctl"), (agc_sim, "agc-sim")):
         code, out, _ = call(command, name, "--version", capsys=capsys)
         assert code == 0
-        assert out.startswith(f"{name} 0.1.0 (")  # version, then git describe or "not a checkout"
+        assert out.startswith(f"{name} {__version__} (")  # version, then git describe or "not a checkout"
 
 
 def test_every_console_script_runs_under_the_exit_code_wrapper(
@@ -85,7 +85,7 @@ def test_every_console_script_runs_under_the_exit_code_wrapper(
         with pytest.raises(SystemExit) as ex:
             script()
         assert ex.value.code == 0, name
-        assert capsys.readouterr().out.startswith(f"{name} 0.1.0 ("), name
+        assert capsys.readouterr().out.startswith(f"{name} {__version__} ("), name
         monkeypatch.setattr("sys.argv", [name, "--help"])
         with pytest.raises(SystemExit) as ex:
             script()

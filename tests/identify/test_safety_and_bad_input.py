@@ -12,6 +12,7 @@ from typing import Any
 import pytest
 from click.testing import CliRunner
 
+from agc_rt import __version__
 from agc_rt.cli import agc_run
 from agc_rt.config import load_tree
 from agc_rt.datalog.reader import LogScan
@@ -200,4 +201,4 @@ def test_version_and_the_console_wrapper(capsys: pytest.CaptureFixture[str]) -> 
     with pytest.raises(SystemExit) as ex:
         console.main(main, "agc-identify", ["--version"])
     assert ex.value.code in (0, None)
-    assert capsys.readouterr().out.startswith("agc-identify 0.1.0 (")
+    assert capsys.readouterr().out.startswith(f"agc-identify {__version__} (")

@@ -252,3 +252,24 @@ def test_every_shipped_controller_replays_bit_for_bit(tmp_path: Path, controller
     r = replay([path])
     assert r.comparison.cycles == 500 and r.comparison.bit_exact
     assert r.comparison.diag_equal == 500  # the controller's internals too
+
+
+def test_a_log_of_another_version_that_does_not_reproduce_says_so(tmp_path: Path,
+                                                                  monkeypatch: Any) -> None:
+    """The ARC harmonic terms' rounding changed in 0.2.0: a log written by 0.1.0 with them
+    replays as a MISMATCH, and the replay says which version wrote it. A log that reproduces
+    says nothing of versions."""
+    import agc_rt
+    from agc_rt.replay import _other_build
+
+    assert _other_build({"agc_rt_version": agc_rt.__version__}) == []
+    assert _other_build({}) == []  # a log without the key: nothing to say
+    (note,) = _other_build({"agc_rt_version": "0.1.0"})
+    assert note.startswith(f"the log was written by agc_rt 0.1.0; this is agc_rt "
+                           f"{agc_rt.__version__}: ")
+    path = tmp_path / "v.mcap"
+    bringup.run(load([], ["loop.clock=lockstep", "loop.duration=0.3", "hardware.kind=sim"],
+                     "step-10um"), log_path=path)
+    monkeypatch.setattr(agc_rt, "__version__", "9.9.9")  # replayed by a later version
+    r = replay([path])
+    assert r.comparison.bit_exact and not any("written by agc_rt" in d for d in r.damage)
