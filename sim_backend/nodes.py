@@ -505,12 +505,8 @@ class DriveNode(SimNode):
         self.u = 0.0  #: [rad/s] output over the coming period
         self.error_code = 0  #: 0x603F
         self.limited = False
-        self.vel_raw = 0
-        self.torque_raw = 0
-        self.pos_raw = 0
-        self.ext_pos_raw = 0
-        self.ext_p_raw = (0, 0)
-        self.roll_raw = 0  #: [velocity units] 0x60E5:1, the second encoder (the work roll)
+        #: the last SYNC's sample (x, p1, p2, omega, velocity factor); None before the first
+        self._sample: tuple[float, float, float, float, float] | None = None
         self.master_hb_last = -math.inf  #: [s] when the master's heartbeat was last seen
         self.master_hb_lost = False
         self.n = 0.0  #: [rad/s] true motor speed at the last SYNC
@@ -554,13 +550,13 @@ class DriveNode(SimNode):
         if index == 0x6041:
             return self.statusword
         if index == 0x606C:
-            return lambda: self.vel_raw
+            return self._vel_raw
         if index == 0x6077:
-            return lambda: self.torque_raw
+            return self._torque_raw
         if index == 0x6061:
             return lambda: self.mode
         if index == 0x6064:
-            return lambda: self.pos_raw
+            return self._pos_raw
         if index == 0x60FF:
             return lambda: self.target
         if index == 0x6040:
@@ -568,11 +564,11 @@ class DriveNode(SimNode):
         if index == 0x603F:
             return lambda: self.error_code
         if index == 0x2110:
-            return lambda: self.ext_pos_raw
+            return self._ext_pos_raw
         if index == 0x2111 and subindex in (1, 2):
             return lambda: self.ext_p_raw[subindex - 1]
         if index == 0x60E5 and subindex == 1:
-            return lambda: self.roll_raw
+            return self._roll_raw
         return super().reader(index, subindex)
 
     def write_value(self, index: int, subindex: int, value: Any) -> None:
@@ -732,17 +728,53 @@ class DriveNode(SimNode):
             self.u = 0.0
 
     def sample(self, x: float, p1: float, p2: float, omega: float, t: float) -> None:
-        factor = self.velocity_factor
-        host = self.host
-        self.vel_raw = _clamp_i32(omega / factor)
+        """Keep this SYNC's sample with this SYNC's velocity unit. The raw process values are
+        computed from it when a TPDO or an SDO upload reads them (most are mapped in no TPDO):
+        the values a computation at the sample gives, since the plant does not move before the
+        next SYNC (in a free run without SYNC, the shaft angle and roll speed are read as they
+        are then)."""
+        self._sample = (x, p1, p2, omega, self.velocity_factor)
+
+    # ---- the raw process values of the last sample (0 before the first) -------------------------
+    def _vel_raw(self) -> int:
+        """0x606C velocity actual value [velocity units]."""
+        s = self._sample
+        return 0 if s is None else _clamp_i32(s[3] / s[4])
+
+    def _torque_raw(self) -> int:
+        """0x6077 torque actual value [per mille of 0x6076], the ideal pump torque."""
+        s = self._sample
+        if s is None:
+            return 0
         rated = self.param(0x6076, 0) * 1e-3  # [N m]
-        torque = host.pump_displacement() * (p1 - p2)  # ideal pump torque [N m]
-        self.torque_raw = _clamp_i16(1000.0 * torque / rated) if rated > 0 else 0
-        theta = host.motor_angle()
-        self.pos_raw = _clamp_i32(theta / _TWO_PI * 65536.0)
-        self.ext_pos_raw = _clamp_i32(x * 1e9)
-        self.ext_p_raw = (_clamp_i32(p1), _clamp_i32(p2))
-        self.roll_raw = _clamp_i32(host.roll_speed() / factor)  # NaN (no roll) -> 0
+        torque = self.host.pump_displacement() * (s[1] - s[2])  # [N m]
+        return _clamp_i16(1000.0 * torque / rated) if rated > 0 else 0
+
+    def _pos_raw(self) -> int:
+        """0x6064 position actual value [1/65536 revolution], the motor shaft's angle."""
+        return 0 if self._sample is None else _clamp_i32(self.host.motor_angle() / _TWO_PI * 65536.0)
+
+    def _ext_pos_raw(self) -> int:
+        """0x2110 the cylinder's position from the drive's external input [nm]."""
+        s = self._sample
+        return 0 if s is None else _clamp_i32(s[0] * 1e9)
+
+    def _roll_raw(self) -> int:
+        """0x60E5:1 the second encoder, the work roll [velocity units] (no roll: NaN -> 0)."""
+        s = self._sample
+        return 0 if s is None else _clamp_i32(self.host.roll_speed() / s[4])
+
+    vel_raw = property(_vel_raw)
+    torque_raw = property(_torque_raw)
+    pos_raw = property(_pos_raw)
+    ext_pos_raw = property(_ext_pos_raw)
+    roll_raw = property(_roll_raw)
+
+    @property
+    def ext_p_raw(self) -> tuple[int, int]:
+        """0x2111:1, 2 both chamber pressures from the drive's external inputs [Pa]."""
+        s = self._sample
+        return (0, 0) if s is None else (_clamp_i32(s[1]), _clamp_i32(s[2]))
 
 
 def _velocity_factor(code: int) -> float:

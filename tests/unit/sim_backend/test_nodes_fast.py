@@ -112,3 +112,29 @@ def test_the_drive_leaves_operation_enabled_as_cia402_says(cw: int) -> None:
         assert drive.controlword == cw
         # still driven while enabled or ramping down in quick stop; otherwise the stage is off
         assert drive.u == (3.0 if drive.state.name in ("OPERATION_ENABLED", "QUICK_STOP_ACTIVE") else 0.0)
+
+
+def test_the_drives_process_values_are_those_of_the_last_sample() -> None:
+    """The drive computes its raw process values from the last SYNC's sample when they are read
+    (TPDO or SDO upload): 0 before the first SYNC, then the CiA units of that sample by hand."""
+    params = CylinderParams()
+    with _operational_mill("nodes-drive-raw") as mill:
+        drive = mill.drive
+        assert drive is not None
+        objects = ((0x606C, 0), (0x6077, 0), (0x6064, 0), (0x2110, 0), (0x2111, 1), (0x2111, 2),
+                   (0x60E5, 1))
+        assert [drive.value(i, s) for i, s in objects] == [0] * len(objects)
+        mill.sensors.sample = lambda state: (0.08, 1.2e7, 3.0e6, 10.0)  # x, p1, p2, omega
+        mill._on_sync()  # noqa: SLF001
+        mill._on_sync()  # noqa: SLF001 -- the plant has moved: a shaft angle to read
+        theta = mill.plant.state.theta
+        rated = drive.param(0x6076, 0) * 1e-3  # [N m]
+        want = [round(10.0 / (2 * math.pi / 60 * 1e-3)),  # 0.001 rpm
+                round(1000.0 * params.Dp * (1.2e7 - 3.0e6) / rated),  # per mille of rated
+                math.floor(theta / (2 * math.pi) * 65536.0 + 0.5), 80_000_000,  # nm
+                12_000_000, 3_000_000, 0]  # Pa, Pa; no roll turning
+        assert [drive.value(i, s) for i, s in objects] == want
+        assert (drive.vel_raw, drive.torque_raw, drive.pos_raw) == tuple(want[:3])
+        assert theta != 0.0 and want[2] != 0
+        sent = _tpdo_values(drive)
+        assert (sent[(0x606C, 0)], sent[(0x6077, 0)]) == (want[0], want[1])
