@@ -126,7 +126,7 @@ def test_the_drives_process_values_are_those_of_the_last_sample() -> None:
         assert [drive.value(i, s) for i, s in objects] == [0] * len(objects)
         mill.sensors.sample = lambda state: (0.08, 1.2e7, 3.0e6, 10.0)  # x, p1, p2, omega
         mill._on_sync()  # noqa: SLF001
-        mill._on_sync()  # noqa: SLF001 -- the plant has moved: a shaft angle to read
+        mill.plant._state = mill.plant.state._replace(theta=5.0)  # noqa: SLF001 -- a shaft angle
         theta = mill.plant.state.theta
         rated = drive.param(0x6076, 0) * 1e-3  # [N m]
         want = [round(10.0 / (2 * math.pi / 60 * 1e-3)),  # 0.001 rpm
@@ -135,6 +135,6 @@ def test_the_drives_process_values_are_those_of_the_last_sample() -> None:
                 12_000_000, 3_000_000, 0]  # Pa, Pa; no roll turning
         assert [drive.value(i, s) for i, s in objects] == want
         assert (drive.vel_raw, drive.torque_raw, drive.pos_raw) == tuple(want[:3])
-        assert theta != 0.0 and want[2] != 0
+        assert want[2] == 52152  # 5 rad of 2 pi in 65536 steps
         sent = _tpdo_values(drive)
         assert (sent[(0x606C, 0)], sent[(0x6077, 0)]) == (want[0], want[1])
