@@ -10,8 +10,8 @@ the shutdown cancel. Needs ``valgrind`` (Debian: ``apt-get install valgrind``); 
 ~20-60 s under it.
 
 1. The cycle: in process without CAN (``hardware.kind: sim``), over CAN on the zero-copy
-   channel, and (``--memory-sink``) over CAN with the in-memory sink of ``run_lockstep`` (HIL
-   tests, studies: every record and frame kept).
+   channel, and (``--memory-sink``) over CAN through ``bringup.run_lockstep`` (HIL tests,
+   studies: its in-memory sink keeps every record and frame).
 2. With ``--parts``, the CAN cycle by part. A part (a function) is called through a C function
    of its own (``operator.call``, ``functools.reduce``, ...), so callgrind's inclusive count of
    that C function is the part's count; each set holds parts that do not call one another. What
@@ -83,8 +83,8 @@ PART_SETS: dict[str, tuple[str, ...]] = {
 #: the lockstep variants: (label, config files, --set, in-memory sink)
 VARIANTS = {"inprocess": ("in process, no CAN", [], ["hardware.kind=sim"], False),
             "can": ("over CAN, zero-copy", ["configs/site/simulated-can.yaml"], [], False),
-            "can+memory": ("over CAN, zero-copy, in-memory sink", ["configs/site/simulated-can.yaml"],
-                           [], True)}
+            "can+memory": ("over CAN, zero-copy, run_lockstep (in-memory sink)",
+                           ["configs/site/simulated-can.yaml"], [], True)}
 
 
 # ---- inside valgrind ----------------------------------------------------------------------------
@@ -118,7 +118,6 @@ def run_inside(variant: str, controller: str, seconds: float, part_set: str,
     sys.path.insert(0, str(ROOT))
     from agc_rt import bringup
     from agc_rt.config import load
-    from agc_rt.datalog.memory_sink import MemorySink
 
     calls: collections.Counter[str] = collections.Counter()
     if part_set == "calibrate":  # the trampolines on an empty function, 1000 calls a second
@@ -137,8 +136,10 @@ def run_inside(variant: str, controller: str, seconds: float, part_set: str,
         _, files, sets, memory = VARIANTS[variant]
         cfg = load(files, ["loop.clock=lockstep", "log.enabled=false", f"loop.duration={seconds}",
                            f"controller.kind={controller}", *sets], "step-10um")
-        parts = bringup.assemble(cfg, sinks=[MemorySink()] if memory else [])
-        parts.loop.run(cfg.loop.duration)
+        if memory:  # what HIL tests and studies run: bringup.run_lockstep, its sink and gc freeze
+            bringup.run_lockstep(cfg)
+        else:
+            bringup.assemble(cfg, sinks=[]).loop.run(cfg.loop.duration)
     Path(calls_file).write_text(json.dumps(calls))
 
 
