@@ -254,19 +254,32 @@ def run(cfg: AppConfig, *, sinks: list[CycleSink] | None = None, log_path: Path 
     return RunOutcome(result, parts.summary(result), parts.sinks)
 
 
+#: [cycles] how often a lockstep run freezes what it made since the last freeze (run_lockstep)
+LOCKSTEP_FREEZE_CYCLES = 1000
+
+
 def run_lockstep(cfg: AppConfig, *, sinks: list[CycleSink] | None = None) -> RunOutcome:
     """Run ``cfg`` in virtual time with an in-memory sink (tools, tests, tuning).
 
     The objects that exist before the run are frozen for the cyclic garbage collector during
-    it (``gc.freeze``; unfrozen after): the run keeps every record, so the collector's full
-    passes come every few thousand cycles, and each would otherwise walk the whole process
-    (modules, object dictionaries, earlier runs' results) again. Objects made during the run
-    are collected as usual."""
+    it (``gc.freeze``; unfrozen after), and every :data:`LOCKSTEP_FREEZE_CYCLES` cycles those
+    made since: the run keeps every record, so the collector's full passes would otherwise walk
+    the whole process (modules, object dictionaries, earlier runs' results) and every record
+    kept so far again and again. Garbage made during the run is collected as usual when it dies
+    within those cycles (cyclic garbage that outlives a freeze waits for the end of the run).
+    A caller that froze objects itself keeps its freeze: the objects before the run are frozen
+    and nothing is unfrozen then (nor frozen during the run, which would outlive it)."""
     lockstep = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, clock="lockstep"))
     caller_froze = gc.get_freeze_count() > 0  # (then the caller's policy stays as it was)
     gc.freeze()
-    try:
+    if caller_froze:
         return run(lockstep, sinks=[MemorySink(), *(sinks or [])])
+
+    def freeze_now_and_then(rec: CycleRecord) -> None:
+        if rec.tick.seq % LOCKSTEP_FREEZE_CYCLES == 0:
+            gc.freeze()
+
+    try:
+        return run(lockstep, sinks=[MemorySink(), *(sinks or [])], on_tick=freeze_now_and_then)
     finally:
-        if not caller_froze:
-            gc.unfreeze()
+        gc.unfreeze()
