@@ -197,8 +197,8 @@ def main() -> int:
     whole = {}
     for variant in ("inprocess", "can", *(("can+memory",) if args.memory_sink else ())):
         whole[variant] = per_cycle(variant, ctl, "none", tmp)[0]
-        print(f"  {VARIANTS[variant][0]:40s} {whole[variant] / 1e3:8.1f}k", flush=True)
-    print(f"  {'CAN path (over CAN less in process)':40s} {(whole['can'] - whole['inprocess']) / 1e3:8.1f}k")
+        print(f"  {VARIANTS[variant][0]:52s} {whole[variant] / 1e3:8.1f}k", flush=True)
+    print(f"  {'CAN path (over CAN less in process)':52s} {(whole['can'] - whole['inprocess']) / 1e3:8.1f}k")
     if args.parts:
         _, cost, calls = per_cycle("can", ctl, "calibrate", tmp)
         unit = {name: cost[name] / calls[name] for name, _ in TRAMPOLINES}  # per call
