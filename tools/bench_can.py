@@ -17,7 +17,8 @@
    (``hardware.kind: sim``, the ceiling), over CAN on python-can's ``VirtualBus``
    (``hardware.zero_copy=false``, before) and on the zero-copy channel (after). CPU time of this
    process per cycle (one core; other load on the machine does not count), best of
-   ``--repeats`` interleaved runs.
+   ``--repeats`` interleaved runs. The same cycle in CPU instructions (load-independent), whole
+   and by part: ``tools/bench_can_ir.py``.
 5. With ``--hil S``: S seconds of the real-time loop (1 kHz, PID, the master produces SYNC)
    across processes (agc-sim and agc-run on udp_multicast in a private network namespace with
    only loopback): SYNC period and SYNC -> last TPDO latency (p50/p99/max) seen by a third
