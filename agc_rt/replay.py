@@ -26,6 +26,7 @@ import gc
 import math
 import re
 import struct
+import sys
 import time
 from array import array
 from operator import itemgetter
@@ -246,6 +247,9 @@ class _Feed:
         self.meas: Measurement | None = None
         self.ref: Reference | None = None
         self.nxt: bytes | None = next(self.it, None)
+        self.next_seq = -1  #: the seq the next cycle should have (less its missed periods)
+        #: (first seq missing, how many) for each run of cycles the log does not hold
+        self.gaps: list[tuple[int, int]] = []
 
     def advance(self) -> Tick:
         data = self.nxt
@@ -254,10 +258,14 @@ class _Feed:
         self.nxt = next(self.it, None)
         self.cur = cur = self.loads(data)
         try:
-            self.tick, self.meas, self.ref = self.inputs_of(cur)
+            tick, self.meas, self.ref = self.inputs_of(cur)
         except (KeyError, TypeError, ValueError) as err:
             raise bad_cycle(self.codec, cur, err) from None
-        return self.tick
+        self.tick = tick
+        if tick.seq != self.next_seq + tick.missed and self.next_seq >= 0:
+            self.gaps.append((self.next_seq, tick.seq - tick.missed - self.next_seq))
+        self.next_seq = tick.seq + 1
+        return tick
 
     @property
     def at_end(self) -> bool:
@@ -411,7 +419,9 @@ class ReplayComparison:
         self.keep = keep_series
         self._diag_keys = [f"diag_{k}" for k in codec.diag_fields]
         self._diag_same_keys: bool | None = None
-        self._diag_keyset = set(codec.diag_fields)
+        # interned, as the controllers' own keys are (names in their source): the per-cycle
+        # check that the replayed diag has the logged keys then matches by identity
+        self._diag_keyset = {sys.intern(k) for k in codec.diag_fields}
         self.cols: dict[str, array] = {k: array("d") for k in  # type: ignore[type-arg]
                                        ("raw", "applied", "old_raw", "old_applied")}
         self.ints: dict[str, array] = {k: array("q") for k in  # type: ignore[type-arg]
@@ -684,8 +694,12 @@ def _replay(run: LoggedRun, cycles: Iterator[bytes], notes: list[str],
         notes.append(f"{sum(map(len, changes.values()))} run-time change(s) in the log not "
                      f"applied: they were made to the logged controller and config")
     if changes or actions:
-        loop.on_tick = _apply_changes(loop, RuntimeParams(loop, cfg) if same else None,
-                                      changes, actions, notes)
+        params = RuntimeParams(loop, cfg) if same else None
+        if params is not None:
+            # a logged change was accepted when it was made: the step limit (newer than some
+            # logs, and a guard for an operator's request) does not refuse it again
+            params.step_max = None
+        loop.on_tick = _apply_changes(loop, params, changes, actions, notes)
     t0 = time.perf_counter()
     with _young_garbage_only():
         result = loop.run(None)  # closes the sink: the last block is compared
@@ -701,6 +715,13 @@ def _replay(run: LoggedRun, cycles: Iterator[bytes], notes: list[str],
     # controller, an override) has the rest of the log unread, not lost
     beyond = len(lifecycle_record([(e.t, e.kind, e.message) for e in events if e.t > t_end])) \
         if feed.at_end else 0
+    if feed.gaps:
+        first, n = feed.gaps[0]
+        notes.append(f"{sum(n for _, n in feed.gaps)} cycle(s) are not in the log, in "
+                     f"{len(feed.gaps)} gap(s), the first {n} from seq {first} (a killed log "
+                     f"writer's unflushed records, or records dropped when the log queue was "
+                     f"full): a replay cannot follow a controller across a gap, so the commands "
+                     f"after it differ")
     if beyond:  # the events are written ahead of the cycles: a cut file can keep them
         notes.append(f"{beyond} logged transition(s) after the last readable cycle "
                      f"(t={last.t:.6f} s) not compared: their cycles are not in the files given "

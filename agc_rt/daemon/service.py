@@ -31,7 +31,7 @@ from agc_rt.config import AppConfig, ConfigError, controllers
 from agc_rt.cycle.lifecycle import StopLatch
 from agc_rt.cycle.loop import ControlLoop
 from agc_rt.daemon import rt
-from agc_rt.daemon.control_socket import ControlServer, default_socket_path
+from agc_rt.daemon.control_socket import ControlServer, ControlSocketError, default_socket_path
 from agc_rt.daemon.operator import Operator
 from agc_rt.daemon.systemd import SystemdNotifier, WatchdogGate
 from agc_rt.interfaces import CycleSink
@@ -56,6 +56,10 @@ def stays_tripped(cfg: AppConfig) -> bool:
     if cfg.loop.on_trip == "auto":
         return control_enabled(cfg)
     return cfg.loop.on_trip == "wait"
+
+
+#: [s] of loop time between two looks at the log writer's health (a waitpid and a few reads)
+LOG_CHECK_EVERY = 0.5
 
 
 class Housekeeping:
@@ -93,6 +97,13 @@ class Housekeeping:
         self.last_status = ""
         self.trips_seen = 0
         self.log_path: str | None = None  #: the run's log file, shown in the status line
+        #: the run's MCAP sink, asked at each status line whether its writer still writes
+        self.log_sink: McapSink | None = None
+        self.log_note = ""  #: the log's state in the status line ("" while it writes)
+        self.log_lost = False  #: the run is no longer logged (said once)
+        self.log_restarting = False
+        self.log_restarts_said = 0
+        self.t_log_check = 0.0
 
     def on_tick(self, rec: CycleRecord) -> None:
         tick = rec.tick
@@ -114,6 +125,9 @@ class Housekeeping:
             self.server.poll()
         if self.opcua is not None:
             self._serve_opcua(tick.t, t)
+        if self.log_sink is not None and t >= self.t_log_check:
+            self.t_log_check = tick.t + LOG_CHECK_EVERY
+            self._check_log(tick.t)
         if self.status_every and t >= self.t_status:
             self.t_status = tick.t + self.status_every
             self._status(tick.t)
@@ -171,10 +185,54 @@ class Housekeeping:
                   f"late_max={self.win_late_max * 1e6:.0f}us",
                   f"compute_max={self.win_compute_max * 1e6:.0f}us"]
         if self.log_path:
-            parts.append(f"log={self.log_path}")
+            parts.append(f"log={self.log_path}{self.log_note}")
         if st.trip is not None:
             parts.append(f"TRIP[{st.trip.rule.value}]: {st.trip.reason}")
         return " ".join(parts)
+
+    def _check_log(self, t: float) -> None:
+        """Look after the log writer: a killed one (SIGKILL, the OOM killer) is replaced by a
+        new writer that continues the run in the next part, from where the rings stand (the
+        loop goes on meanwhile; the cylinder's control never waits on its log). A writer that
+        failed by itself (a full disk), or one that cannot be restarted, is said once at error
+        priority: from there the run is not logged, which the operator must know now."""
+        sink = self.log_sink
+        if sink is None or self.log_lost:
+            return
+        if sink.restarts > self.log_restarts_said:  # by us below, or by a lockstep wait
+            if not self.log_restarting:
+                self.log_restarting = True
+                self._log_killed(t)
+            note = sink.restart_note
+            if not note:
+                return  # under way
+            self.log_restarts_said, self.log_restarting = sink.restarts, False
+            if note.startswith("failed"):
+                self._log_lost(t, f"; a new writer {note}")
+            else:
+                self.log_note = f"(writer restarted at t={t:.1f}s)"
+                journal.say(self.out, logging.WARNING, f"log: {note}; the stopped part ends "
+                            f"unfinished ('agc-log recover' finishes it)")
+            return
+        if not sink.stats().failed:
+            return
+        if sink.restart(t):
+            self.log_restarting = True
+            self._log_killed(t)
+            return
+        self._log_lost(t, "")
+
+    def _log_killed(self, t: float) -> None:
+        journal.say(self.out, logging.WARNING, f"log: the writer of {self.log_path} was killed "
+                    f"(found at t={t:.1f}s); starting a new one")
+
+    def _log_lost(self, t: float, why: str) -> None:
+        self.log_lost = True
+        self.log_note = f"(FAILED at t={t:.1f}s)"
+        journal.say(self.out, logging.ERROR,
+                    f"log: the writer of {self.log_path} has stopped (t={t:.1f}s){why}; the loop "
+                    f"goes on, but from here the run is not logged; the file may be "
+                    f"unfinished ('agc-log recover' salvages it); restart agc-run to log again")
 
     def _status(self, t: float) -> None:
         line = self.status_line(t)
@@ -224,7 +282,10 @@ def preflight(cfg: AppConfig, log_path: Path | None = None) -> list[str]:
     if control_enabled(cfg):
         path = Path(cfg.control.socket) if cfg.control.socket else default_socket_path()
         server = ControlServer(path, lambda request: {"ok": False, "error": "checking"})
-        server.open()
+        try:
+            server.open()
+        except ControlSocketError as err:  # e.g. the daemon runs: a run would be refused so
+            raise ConfigError(str(err)) from None
         server.close()
         done.append(f"control socket {path}")
     if log_path is not None or cfg.log.get("enabled", False):
@@ -295,6 +356,7 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
         if server is not None:
             server.handler = _logging_refusals(operator.handle, out)
         house.log_path = None if parts.log_path is None else str(parts.log_path)
+        house.log_sink = next((s for s in parts.sinks if isinstance(s, McapSink)), None)
         operator.log_path = house.log_path  # agc-ctl status shows it too
         loop.on_tick = house.on_tick
         loop.on_ready = functools.partial(_ready, cfg, loop, server, opcua, house, notifier, out,
