@@ -96,7 +96,8 @@ def format_status(s: dict[str, Any]) -> str:
         lines.append(f"timing    {timing['rate_hz']:g} Hz   this window: lateness max "
                      f"{timing['window_lateness_max_us']:.0f} us, compute max "
                      f"{timing['window_compute_max_us']:.0f} us, missed {timing['window_missed']}")
-    lines.append(f"log       {s.get('log') or '(none)'}")
+    state = f"  ({s['log_state']})" if s.get("log_state") else ""
+    lines.append(f"log       {s.get('log') or '(none)'}{state}")
     return "\n".join(lines)
 
 

@@ -70,6 +70,8 @@ class Operator:
         self.params = params
         self._by = ""
         self.log_path: str | None = None  #: the run's log file (first part), in the status
+        #: how the log writer is ("" writing; "FAILED at t=..."; "writer restarted at t=...")
+        self.log_state: Callable[[], str] = lambda: ""
 
     @property
     def x_lo(self) -> float:
@@ -253,6 +255,7 @@ class Operator:
                 "stale": st.stale,
             },
             "log": self.log_path,
+            "log_state": self.log_state(),
         }
         if self.timing is not None:
             out["timing"] = self.timing()

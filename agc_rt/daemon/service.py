@@ -358,6 +358,7 @@ def serve(cfg: AppConfig, *, log_path: Path | None = None, sinks: list[CycleSink
         house.log_path = None if parts.log_path is None else str(parts.log_path)
         house.log_sink = next((s for s in parts.sinks if isinstance(s, McapSink)), None)
         operator.log_path = house.log_path  # agc-ctl status shows it too
+        operator.log_state = lambda: house.log_note.strip("()")
         loop.on_tick = house.on_tick
         loop.on_ready = functools.partial(_ready, cfg, loop, server, opcua, house, notifier, out,
                                           reports)

@@ -167,10 +167,15 @@ def test_sigkill_of_the_log_writer_is_replaced_and_the_run_goes_on_in_the_next_p
     had taken from the ring but not flushed (at most a flush interval and one batch)."""
     from agc_rt.datalog.writer_process import BATCH
 
-    proc = agc_run(tmp_path, "--duration", "100000")
+    from agc_rt.daemon.control_socket import request
+
+    sock = tmp_path / "ctl.sock"
+    proc = agc_run(tmp_path, "--duration", "100000", "--set", "control.enabled=true",
+                   "--set", f"control.socket={sock}")
     try:
         assert proc.stderr is not None
         t_kill = wait_status(proc.stderr, 0.5)
+        assert request(sock, {"cmd": "status"})["status"]["log_state"] == ""
         os.kill(writer_pid(proc.pid), signal.SIGKILL)
         said: list[str] = []
         t_after = 0.0
@@ -184,6 +189,9 @@ def test_sigkill_of_the_log_writer_is_replaced_and_the_run_goes_on_in_the_next_p
         assert killed and "starting a new one" in killed[0], said[-5:]
         assert any("a new writer continues the run in part 1" in ln for ln in said), said[-5:]
         assert "(writer restarted at t=" in said[-1], said[-1]
+        # and agc-ctl status (the operator's view) says so too
+        state = request(sock, {"cmd": "status"})["status"]["log_state"]
+        assert state.startswith("writer restarted at t="), state
         proc.send_signal(signal.SIGTERM)
         _, rest = proc.communicate(timeout=60)
     finally:
