@@ -65,6 +65,8 @@ STATUS: dict[str, tuple[tuple[str, ...], ua.VariantType, str]] = {
     "Holds": (("counters", "holds"), ua.VariantType.Int64, "cycles held by the supervisor"),
     "Trips": (("counters", "trips"), ua.VariantType.Int64, "trips of the run"),
     "LogPath": (("log_path",), ua.VariantType.String, "the run's log file"),
+    "LogState": (("log_state",), ua.VariantType.String,
+                 "'' while logging; 'writer restarted at t=...' or 'FAILED at t=...'"),
 }
 PARAMETERS: tuple[str, ...] = tuple(dict.fromkeys(
     [f"controller.{n}" for names in CONTROLLER.values() for n in names] + list(SUPERVISOR)))

@@ -156,7 +156,8 @@ def test_browse_the_address_space(daemon: Daemon) -> None:
             status = await node(client, "AGC.Status")
             fields = {(await c.read_browse_name()).Name for c in await status.get_children()}
             assert {"State", "Position", "Reference", "Error", "PressureA", "PressureB",
-                    "MotorSpeed", "Controller", "TripReason", "Cycles", "Missed", "LogPath"} <= fields
+                    "MotorSpeed", "Controller", "TripReason", "Cycles", "Missed", "LogPath",
+                    "LogState"} <= fields
             params = await node(client, "AGC.Parameters")
             pnames = {(await c.read_browse_name()).Name for c in await params.get_children()}
             assert {"controller.kp", "controller.kp_flow", "safety.x_max"} <= pnames
@@ -174,6 +175,7 @@ def test_read_status_and_subscribe(daemon: Daemon) -> None:
         try:
             assert await read(client, "State") == "active"
             assert await read(client, "Controller") == "pid"
+            assert await read(client, "LogState") == ""  # (this daemon logs nothing: no writer)
             x = await read(client, "Position")
             assert 0.08 < x < 0.085  # the simulated cylinder's open-gap hold (SI metres)
             got: list[int] = []
