@@ -326,6 +326,16 @@ def _prefault(mm: mmap.mmap, step: int = 1 << 20) -> None:
 MAX_RESTARTS = 3
 
 
+def _below_the_loop() -> None:
+    """This thread (and so the writer process it starts, until that lowers itself) at the
+    normal policy: a thread started by the loop thread inherits its SCHED_FIFO, and a new
+    writer importing at the loop's priority could hold a CPU the loop needs for hundreds of ms."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # 0: this thread (Linux)
+    except (AttributeError, OSError):
+        pass
+
+
 def _reply(proc: subprocess.Popen[bytes], timeout: float) -> str:
     """The writer's first line (``ok`` or ``error: ...``)."""
     assert proc.stdout is not None
@@ -470,6 +480,7 @@ class _ProcessWriter:
         return True
 
     def _respawn(self, t: float | None, code: int) -> None:
+        _below_the_loop()
         st = [self.frames.stat(i) for i in range(STAT_DONE + 1)]
         start = {**self._start, "first_part": max(1, st[STAT_PARTS]),
                  "diag_fields": self._diag_keys}
