@@ -474,11 +474,13 @@ class SimulatedMill:  # the sim_backend.nodes.NodeHost of its nodes
         self.sync_count = k + 1
         self._t_step_wall = time.monotonic()
         if self.clock == "sync":
-            self.t = k * dt
-        t = self.now()
+            t = self.t = k * dt  # what now() gives on this clock
+        else:
+            t = self.now()
         if not blocked:
             for node in self.nodes:
-                node.apply_sync_rpdos()
+                if node.rpdos:  # (the sensor nodes receive none)
+                    node.apply_sync_rpdos()
         state = self.plant.state
         if drive is not None:
             drive.update(t, dt, state.n)
