@@ -254,32 +254,20 @@ def run(cfg: AppConfig, *, sinks: list[CycleSink] | None = None, log_path: Path 
     return RunOutcome(result, parts.summary(result), parts.sinks)
 
 
-#: [cycles] how often a lockstep run freezes what it made since the last freeze (run_lockstep)
-LOCKSTEP_FREEZE_CYCLES = 1000
-
-
 def run_lockstep(cfg: AppConfig, *, sinks: list[CycleSink] | None = None) -> RunOutcome:
     """Run ``cfg`` in virtual time with an in-memory sink (tools, tests, tuning).
 
-    The objects that exist before the run are frozen for the cyclic garbage collector during
-    it (``gc.freeze``; unfrozen after), and every :data:`LOCKSTEP_FREEZE_CYCLES` cycles those
-    made since: the run keeps every record, so the collector's full passes would otherwise walk
-    the whole process (modules, object dictionaries, earlier runs' results) and every record
-    kept so far again and again. Garbage made during the run is collected as usual when it dies
-    within those cycles (cyclic garbage that outlives a freeze waits for the end of the run).
-    A caller that froze objects itself keeps its freeze: the objects before the run are frozen
-    and nothing is unfrozen then (nor frozen during the run, which would outlive it)."""
+    The cyclic garbage collector's automatic passes are off during the run (``gc.disable``; on
+    again after it, unless the caller had them off): the run keeps every record, and each pass
+    walked the records kept so far again (16k of 480k instructions a cycle over CAN), while the
+    loop itself makes no cyclic garbage (4822 unreachable objects after a 1 s and a 10 s run
+    alike, all from bring-up and shutdown: collected after the run). ``gc.collect()`` still
+    works during it."""
     lockstep = dataclasses.replace(cfg, loop=dataclasses.replace(cfg.loop, clock="lockstep"))
-    caller_froze = gc.get_freeze_count() > 0  # (then the caller's policy stays as it was)
-    gc.freeze()
-    if caller_froze:
-        return run(lockstep, sinks=[MemorySink(), *(sinks or [])])
-
-    def freeze_now_and_then(rec: CycleRecord) -> None:
-        if rec.tick.seq % LOCKSTEP_FREEZE_CYCLES == 0:
-            gc.freeze()
-
+    was_enabled = gc.isenabled()
+    gc.disable()
     try:
-        return run(lockstep, sinks=[MemorySink(), *(sinks or [])], on_tick=freeze_now_and_then)
+        return run(lockstep, sinks=[MemorySink(), *(sinks or [])])
     finally:
-        gc.unfreeze()
+        if was_enabled:
+            gc.enable()
