@@ -517,6 +517,12 @@ class DriveNode(SimNode):
         self.controlword = self.target = self.mode = self.error_code = 0
         self.u = 0.0
 
+    def boot(self, reset_application: bool = False) -> None:
+        # CiA 301: a reset restores 0x1016 and the consumer starts again with the first
+        # heartbeat it receives; the last session's master (its time, its loss) is forgotten
+        self.master_hb_last, self.master_hb_lost = -math.inf, False
+        super().boot(reset_application)
+
     # ---- units --------------------------------------------------------------------------------------
     @property
     def velocity_factor(self) -> float:

@@ -138,3 +138,30 @@ def test_the_drives_process_values_are_those_of_the_last_sample() -> None:
         assert want[2] == 52152  # 5 rad of 2 pi in 65536 steps
         sent = _tpdo_values(drive)
         assert (sent[(0x606C, 0)], sent[(0x6077, 0)]) == (want[0], want[1])
+
+
+def test_a_reset_starts_the_drives_master_heartbeat_consumer_afresh() -> None:
+    """CiA 301: NMT reset communication restores 0x1016, and the consumer starts again with the
+    first heartbeat it receives. The last session's master (when it was last heard) must not
+    trip the new one: a new master writes 0x1016 before its heartbeat is due, and the drive had
+    then quick-stopped at once with EMCY 0x8130 ('heartbeat lost' of a master long gone)."""
+    with _operational_mill("nodes-consumer") as mill:
+        drive = mill.drive
+        assert drive is not None
+        consumer = (1 << 16) | 30  # master node 1, 30 ms
+
+        def download_consumer() -> None:
+            drive.local.set_data(0x1016, 1, drive._var(0x1016, 1).encode_raw(consumer))  # noqa: SLF001
+
+        download_consumer()
+        drive.master_heartbeat(1, 0.0)  # the last session's master, at t = 0
+        drive.nmt_command(0x82)  # a new master: reset communication ...
+        download_consumer()  # ... writes 0x1016 again, its heartbeat comes later
+        emcy = drive.emcy_count
+        drive._check_master_heartbeat(5.0)  # noqa: SLF001 - 5 s on: no heartbeat yet
+        assert drive.emcy_count == emcy and not drive.master_hb_lost
+        drive.master_heartbeat(1, 5.0)  # the new master's first heartbeat arms the consumer
+        drive._check_master_heartbeat(5.02)  # noqa: SLF001
+        assert drive.emcy_count == emcy
+        drive._check_master_heartbeat(5.04)  # noqa: SLF001 - 40 ms silent: lost, as before
+        assert drive.master_hb_lost and drive.emcy_count > emcy
