@@ -245,9 +245,11 @@ def test_a_full_disk_ends_the_log_cleanly_and_the_loop_goes_on(tmp_path: Path) -
     assert (tmp_path / "run.mcap").stat().st_size <= limit
     cycles, ran, handed = _killed_or_full_writer(tmp_path, err)
     assert ran == 4000
-    # lost before the disk filled: the chunk not yet flushed, and what waited in the hand-off
+    # lost when the disk filled: the chunk not yet flushed, the rest of the batch the writer had
+    # taken from the hand-off when the failed write came (up to QUEUE here), and what waited in
+    # the hand-off behind it (up to QUEUE): 169 once under a loaded CI (bound was one QUEUE)
     lost = handed - len(cycles)
-    assert 0 <= lost <= round(FLUSH / DT) + QUEUE, (handed, len(cycles))
+    assert 0 <= lost <= round(FLUSH / DT) + 2 * QUEUE, (handed, len(cycles))
     record("full disk under the log (RLIMIT_FSIZE)", rule="(none: control unaffected)",
            reaction="log ends at the full disk; loop goes on; clear error", detect_cycles=None,
            safe_cycles=None, logged=len(cycles), ran=ran, handed=handed,
