@@ -93,7 +93,7 @@ def _nodes_already_on(bus: can.BusABC, nodes: MillNodes) -> list[str]:
     both answer every SDO and send every PDO; the master would read either. Each node is asked
     for its device type (SDO upload 0x1000:00, which any CANopen device answers), and whatever
     a node of that id sends meanwhile (an SDO answer, a heartbeat or boot-up, an EMCY) claims it."""
-    ids = dict((nid, name) for name, nid in nodes.items())
+    ids = {nid: name for name, nid in nodes.items()}
     for nid in ids:
         bus.send(can.Message(arbitration_id=0x600 + nid, is_extended_id=False,
                              data=bytes([0x40, 0x00, 0x10, 0x00, 0, 0, 0, 0])))

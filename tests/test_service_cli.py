@@ -64,7 +64,8 @@ def test_version_on_every_command(capsys: pytest.CaptureFixture[str]) -> None:
                           (agc_ctl, "agc-ctl"), (agc_sim, "agc-sim")):
         code, out, _ = call(command, name, "--version", capsys=capsys)
         assert code == 0
-        assert out.startswith(f"{name} {__version__} (")  # version, then git describe or "not a checkout"
+        # version, then git describe or "not a checkout"
+        assert out.startswith(f"{name} {__version__} (")
 
 
 def test_every_console_script_runs_under_the_exit_code_wrapper(

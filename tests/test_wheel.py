@@ -88,7 +88,8 @@ def test_version(installed: Installed) -> None:
     for tool in ("agc-run", "agc-log", "agc-replay", "agc-ctl", "agc-sim"):
         r = installed.run(tool, "--version")
         # an installed wheel is no git checkout: it says so instead of guessing
-        assert r.returncode == 0 and r.stdout.strip() == f"{tool} {__version__} (not a git checkout)", r
+        assert r.returncode == 0, r
+        assert r.stdout.strip() == f"{tool} {__version__} (not a git checkout)", r
 
 
 def test_check_run_log_info_and_replay_from_outside_the_checkout(installed: Installed) -> None:

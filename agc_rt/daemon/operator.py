@@ -166,7 +166,8 @@ class Operator:
             raise Refused(f"duration {duration:g} s outside [{c.min_duration:g}, "
                           f"{c.max_duration:g}] s")
         if not self.x_lo <= x <= self.x_hi:
-            shown = f"{x * 1e3:.4f}" if abs(x) < 1.0 else f"{x * 1e3:.4g}"  # 1e300 m: not 300 digits
+            # 1e300 m: one short line, not 300 digits
+            shown = f"{x * 1e3:.4f}" if abs(x) < 1.0 else f"{x * 1e3:.4g}"
             raise Refused(f"target {shown} mm outside the allowed range "
                           f"[{self.x_lo * 1e3:.3f}, {self.x_hi * 1e3:.3f}] mm")
         t = loop.t

@@ -482,8 +482,8 @@ class _ProcessWriter:
     def _respawn(self, t: float | None, code: int) -> None:
         _below_the_loop()
         st = [self.frames.stat(i) for i in range(STAT_DONE + 1)]
-        start = {**self._start, "first_part": max(1, st[STAT_PARTS]),
-                 "diag_fields": self._diag_keys}
+        part = max(1, st[STAT_PARTS])  # the next part (a new LogFile skips one that exists)
+        start = {**self._start, "first_part": part, "diag_fields": self._diag_keys}
         try:
             proc, pipe = self._spawn(start)
         except OSError as err:
@@ -495,15 +495,15 @@ class _ProcessWriter:
         for stream in (old.stdin, old.stdout):
             if stream is not None:
                 stream.close()
-        part = max(1, st[STAT_PARTS])
         self.restart_note = f"a new writer continues the run in part {part}"
         if t is None:  # started from the loop's wait for room: the time of what comes next
             head = self.cycles.oldest() if self.cycles is not None else None
             t = float(head[1]) if head is not None else 0.0
-        self.event(t, "log", f"log writer restarted: the previous one was killed (signal "
-                   f"{-code}); this part continues the run, the previous part ends unfinished "
-                   f"('agc-log recover' finishes it)", {"restart": self.restarts, "signal": -code,
-                                         "unix_time": time.time()})
+        why = (f"log writer restarted: the previous one was killed (signal {-code}); this part "
+               f"continues the run, the previous part ends unfinished ('agc-log recover' "
+               f"finishes it)")
+        self.event(t, "log", why, {"restart": self.restarts, "signal": -code,
+                                   "unix_time": time.time()})
 
     def _release_rings(self) -> None:
         """The rings' header views hold exports of the mapping: drop them before closing it."""

@@ -229,5 +229,6 @@ def _never_waits(bus: can.BusABC) -> bool:
     return isinstance(bus, InstantBus) and bus.never_waits
 
 
-__all__ = ["no_other_master", "reset_nodes", "start_nodes", "configure_node", "configure_drive", "enable_by_sdo",
+__all__ = ["no_other_master", "reset_nodes", "start_nodes", "configure_node", "configure_drive",
+           "enable_by_sdo",
            "assign_sync_producer", "interpolation_period"]
